@@ -1,0 +1,57 @@
+cmake_minimum_required(VERSION 3.22)
+# C is enabled because PCL's config may look for MPI's C component through VTK.
+project(posevote VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(POSEVOTE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(POSEVOTE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(POSEVOTE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(POSEVOTE_WITH_TORCH "Build the LibTorch parts (nn library, learned plugins, doctor's torch report)" ON)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(PosevoteWarnings)
+include(PosevoteSanitizers)
+include(PosevotePlugin)
+include(GNUInstallDirs)
+
+# Plugins and libraries land in fixed folders of the build tree so the loader's
+# build-tree search path is known at compile time.
+set(POSEVOTE_BUILD_PLUGIN_DIR ${CMAKE_BINARY_DIR}/lib/posevote/plugins)
+set(POSEVOTE_INSTALL_PLUGIN_DIR ${CMAKE_INSTALL_FULL_LIBDIR}/posevote/plugins)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_BUILD_RPATH ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_INSTALL_RPATH ${CMAKE_INSTALL_FULL_LIBDIR})
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(yaml-cpp 0.7 REQUIRED)
+find_package(nlohmann_json 3.11 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
+find_package(OpenMP REQUIRED)
+if(POSEVOTE_WITH_TORCH)
+  find_package(Torch REQUIRED)
+endif()
+
+add_subdirectory(core)
+add_subdirectory(plugins)
+add_subdirectory(apps)
+
+if(POSEVOTE_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(POSEVOTE_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(benchmarks)
+endif()

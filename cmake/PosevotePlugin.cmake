@@ -1,0 +1,31 @@
+# posevote_add_plugin_library(NAME family ENTRY entry.cc SOURCES ... [LIBS ...])
+#
+# Builds plugins/<family> twice from the same sources:
+#  - posevote_<family>_impl: a static library of the plugin code, for tests and static builds
+#    that call the family's register function directly (no dlopen);
+#  - posevote_<family>: the MODULE library libposevote_<family>.so in the build tree's plugin
+#    folder, which adds ENTRY (the POSEVOTE_PLUGIN_LIBRARY line). Everything but the two C entry
+#    points is hidden, enforced by a version script.
+function(posevote_add_plugin_library)
+  cmake_parse_arguments(P "" "NAME;ENTRY" "SOURCES;LIBS" ${ARGN})
+  set(impl posevote_${P_NAME}_impl)
+  add_library(${impl} STATIC ${P_SOURCES})
+  posevote_warnings(${impl})
+  target_link_libraries(${impl} PUBLIC posevote_core ${P_LIBS})
+  target_include_directories(${impl} PUBLIC ${PROJECT_SOURCE_DIR}/plugins)
+  set_target_properties(${impl} PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+
+  set(target posevote_${P_NAME})
+  add_library(${target} MODULE ${P_ENTRY})
+  posevote_warnings(${target})
+  target_link_libraries(${target} PRIVATE ${impl})
+  set_target_properties(${target} PROPERTIES
+    CXX_VISIBILITY_PRESET hidden
+    VISIBILITY_INLINES_HIDDEN ON
+    LIBRARY_OUTPUT_DIRECTORY ${POSEVOTE_BUILD_PLUGIN_DIR}
+    LINK_DEPENDS ${PROJECT_SOURCE_DIR}/cmake/plugin.map)
+  target_link_options(${target} PRIVATE
+    -Wl,--version-script=${PROJECT_SOURCE_DIR}/cmake/plugin.map -Wl,--no-undefined)
+  install(TARGETS ${target} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/posevote/plugins)
+  set_property(GLOBAL APPEND PROPERTY POSEVOTE_PLUGIN_TARGETS ${target})
+endfunction()

@@ -1,0 +1,142 @@
+// The data types of the pipeline's data path (ARCHITECTURE §1):
+//   Frame → Observation → FieldPrediction → VoteInput (per object) → Keypoints → PoseEstimate
+//
+// Conventions (all types):
+//   - units are metres and radians; millimetres appear only at the BOP file boundary;
+//   - transforms are named target_from_source: x_cam = cam_from_obj * x_obj;
+//   - offsets follow the reference code: offset = point − keypoint (metres); a direction is a
+//     unit offset;
+//   - object ids are BOP ids (≥ 1); label 0 is background.
+// These are plain value types: copyable, no shared state, safe to use from one thread each.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "posevote/geometry/types.h"
+#include "posevote/util/status.h"
+
+namespace posevote::pipeline {
+
+// Ground truth of one object instance in a frame (synthetic scenes and datasets).
+struct ObjectGroundTruth {
+  int obj_id = 0;
+  geometry::Rigid3d cam_from_obj;
+};
+
+// One RGB-D frame as it comes from a camera or a dataset.
+struct Frame {
+  cv::Mat rgb;                         // CV_8UC3, RGB order, height × width
+  cv::Mat depth;                       // CV_32FC1, metres, 0 = invalid
+  geometry::CameraIntrinsics camera;
+  std::string frame_id;
+  // Optional: present for synthetic scenes and annotated datasets (used by the oracle
+  // predictor and by evaluation, never by a learned predictor).
+  std::vector<ObjectGroundTruth> ground_truth;
+  cv::Mat label_map;                   // CV_32SC1 object id per pixel (0 = background), may be empty
+};
+
+// Index structures over the sampled points, for the point backbone (filled by core/geometry).
+struct PointPyramid {
+  struct Level {
+    Eigen::MatrixXi neighbours;   // N_l × k: k nearest neighbours among the level's points
+    Eigen::MatrixXi pool;         // N_{l+1} × k: pooling indices into level l
+    Eigen::VectorXi upsample;     // N_l: nearest point of level l+1 (1-NN up-sampling)
+    int num_points = 0;
+  };
+  std::vector<Level> levels;
+};
+
+// The preprocessed frame: what a predictor consumes.
+struct Observation {
+  cv::Mat xyz_map;                 // CV_32FC3, camera frame, metres; 0 where depth is invalid
+  Points3f points;                 // N × 3 sampled points, camera frame, metres
+  Points3f normals;                // N × 3 unit normals (may be empty)
+  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> colors;  // N × 3, RGB 0–255
+  Eigen::VectorXi pixel_index;     // N: row * width + column of each point
+  PointPyramid pyramid;
+  std::vector<int> gt_labels;      // N: ground-truth object id per point when the frame has a label map
+  int width = 0, height = 0;
+};
+
+// What a predictor writes: per point a label and, for each of K keypoints and (optionally) the
+// center, an offset and a confidence. Field f ∈ [0, K) is keypoint f; field K is the center
+// when has_center.
+struct FieldPrediction {
+  int num_keypoints = 0;           // K, not counting the center
+  bool has_center = true;
+  bool offsets_have_magnitude = true;  // false: only the directions are meaningful
+  std::vector<int> labels;         // N: object id per point (0 = background)
+  std::vector<float> label_scores; // N: probability of the chosen label (may be empty)
+  std::vector<Points3f> offsets;   // num_fields() of N × 3, offset = point − keypoint (m)
+  std::vector<Eigen::VectorXf> confidences;  // num_fields() of N, in (0, 1]; empty = all 1
+  int num_fields() const { return num_keypoints + (has_center ? 1 : 0); }
+  int num_points() const { return static_cast<int>(labels.size()); }
+};
+
+// The votes of one object instance: the input of a voter.
+struct VoteInput {
+  int obj_id = 0;
+  Points3f points;                 // M × 3 camera-frame points of the object
+  std::vector<Points3f> offsets;   // F of M × 3, offset = point − keypoint (m)
+  std::vector<Eigen::VectorXf> weights;  // F of M confidences in [0, 1]; empty = all 1
+  bool offsets_have_magnitude = true;
+  int num_fields() const { return static_cast<int>(offsets.size()); }
+  int num_points() const { return static_cast<int>(points.rows()); }
+};
+
+// What a voter writes: one 3-D position per field, in the camera frame.
+struct Keypoints {
+  Points3d positions;              // F × 3, metres
+  std::vector<Eigen::Matrix3d> covariances;  // F (may be empty when the voter has none), m²
+  std::vector<double> spread_m;    // F: weighted RMS residual of the votes (m)
+  std::vector<int> inlier_counts;  // F: votes that supported the winner
+  std::vector<double> condition;   // F: condition number of the normal matrix, if the voter has one
+  // Per field: OK, or why that keypoint is unreliable (kDegenerate: parallel lines, ...).
+  std::vector<util::Status> field_status;
+};
+
+// Wall time of each stage, milliseconds, in execution order.
+struct StageTimings {
+  std::vector<std::pair<std::string, double>> stages_ms;
+  void Add(std::string stage, double ms) { stages_ms.emplace_back(std::move(stage), ms); }
+  double Total() const {
+    double total = 0;
+    for (const auto& s : stages_ms) total += s.second;
+    return total;
+  }
+};
+
+// The final pose of one object.
+struct PoseEstimate {
+  int obj_id = 0;
+  geometry::Rigid3d cam_from_obj;
+  double score = 0;                // in [0, 1], higher is better
+  Keypoints keypoints;             // the voted keypoints the pose was fit to
+  StageTimings timings;            // vote, solve, refine
+  util::Status status;             // not OK: no pose should be used
+};
+
+// What posevote knows about an object: its model points and keypoints (object frame).
+struct ObjectModel {
+  int obj_id = 0;
+  std::string name;
+  Points3f vertices;               // model surface points (object frame, metres)
+  Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> faces;  // triangles (may be empty)
+  Points3d keypoints;              // K × 3 keypoints (object frame, metres), without the center
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();  // bounding-box center (object frame)
+  double diameter = 0;             // largest vertex-to-vertex distance (m)
+  double radius = 0;               // largest distance from the center to a vertex (m)
+  bool symmetric = false;          // evaluated with ADD-S
+  // The fields a pipeline fits to: the keypoints, then the center (F × 3).
+  Points3d FieldPoints(bool with_center) const;
+};
+
+// The objects of a scene or dataset, by id.
+using ObjectSet = std::map<int, ObjectModel>;
+
+}  // namespace posevote::pipeline

@@ -1,0 +1,105 @@
+// Registry: plugin factories keyed "kind/name".
+//
+// Each entry carries a one-line description, the parameter schema, and a factory that builds
+// a configured instance from validated params. A Registry is filled by register functions
+// (built in, or found in shared libraries by plugin::Loader) and is read-only afterwards:
+// concurrent Find/Create calls on a registry nobody is adding to are safe.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "posevote/config/node.h"
+#include "posevote/config/schema.h"
+#include "posevote/plugin/plugin.h"
+#include "posevote/util/status.h"
+
+namespace posevote::plugin {
+
+using Factory = std::function<util::Result<std::unique_ptr<Plugin>>(const config::ConfigNode& resolved_params)>;
+
+struct PluginInfo {
+  std::string key;          // "voter/wvwv": kind, slash, name
+  std::string description;  // one line
+  std::shared_ptr<const config::ParamSchema> schema;  // never null
+  Factory factory;
+  std::string library;      // path of the .so it came from, or "<builtin>"
+
+  std::string kind() const;  // the part before the slash
+  std::string name() const;  // the part after the slash
+};
+
+// Builds a PluginInfo for `Impl`, constructed as Impl(const Options&) from validated params.
+template <typename Impl, typename Options>
+PluginInfo MakePluginInfo(std::string key, std::string description, config::OptionsSchema<Options> schema) {
+  PluginInfo info;
+  info.key = std::move(key);
+  info.description = std::move(description);
+  info.schema = schema.shared_schema();
+  info.factory = [schema](const config::ConfigNode& params) -> util::Result<std::unique_ptr<Plugin>> {
+    return std::unique_ptr<Plugin>(std::make_unique<Impl>(schema.Read(params)));
+  };
+  return info;
+}
+
+class Registry : public config::ComponentResolver {
+ public:
+  Registry() = default;
+  Registry(const Registry&) = delete;
+  Registry& operator=(const Registry&) = delete;
+  Registry(Registry&&) = default;
+  Registry& operator=(Registry&&) = default;
+
+  // Adds one plugin. Errors: kInvalidArgument for a malformed key ("kind/name", lowercase
+  // letters, digits, '_' only) or a missing factory/schema; kAlreadyExists for a duplicate key
+  // (the message names both libraries).
+  util::Status Add(PluginInfo info);
+  // Moves every entry of `other` into this registry. On a duplicate nothing is moved and the
+  // Status names the key and both libraries.
+  util::Status Merge(Registry&& other);
+
+  const PluginInfo* Find(std::string_view key) const;
+  // All entries of a kind ("" = all), sorted by key.
+  std::vector<const PluginInfo*> List(std::string_view kind = "") const;
+  std::vector<std::string> Keys(std::string_view kind = "") const;
+  std::size_t size() const { return entries_.size(); }
+
+  // kNotFound Status for an unknown key: lists the known keys of that kind and the closest match.
+  util::Status UnknownKey(std::string_view key) const;
+
+  // Creates an instance from *resolved* params (see config::ParamSchema::Resolve).
+  util::Result<std::unique_ptr<Plugin>> CreatePlugin(std::string_view key, const config::ConfigNode& resolved_params) const;
+
+  // Typed creation: checks that `key` is of Interface::kKind.
+  template <typename Interface>
+  util::Result<std::unique_ptr<Interface>> Create(std::string_view key, const config::ConfigNode& resolved_params) const {
+    if (!key.starts_with(std::string(Interface::kKind) + "/")) {
+      return util::InvalidArgument("plugin '" + std::string(key) + "' is not of kind '" +
+                                   std::string(Interface::kKind) + "'");
+    }
+    auto created = CreatePlugin(key, resolved_params);
+    if (!created.ok()) return created.status();
+    std::unique_ptr<Plugin> base = std::move(created).value();
+    auto* typed = dynamic_cast<Interface*>(base.get());
+    if (typed == nullptr) {
+      return util::Internal("plugin '" + std::string(key) + "' does not implement the " +
+                            std::string(Interface::kKind) + " interface");
+    }
+    base.release();
+    return std::unique_ptr<Interface>(typed);
+  }
+
+  // config::ComponentResolver
+  const config::ParamSchema* FindSchema(const std::string& kind, const std::string& key,
+                                        const util::SourceMark& mark, const std::string& path,
+                                        util::Diagnostics& diagnostics) const override;
+
+ private:
+  std::vector<PluginInfo> entries_;  // sorted by key
+};
+
+}  // namespace posevote::plugin

@@ -1,0 +1,23 @@
+# posevote_add_test(NAME name SOURCES ... [LIBS ...]): one GoogleTest binary, one CTest entry.
+# A binary per module keeps process start-up cheap (torch-linked binaries cost ~0.5 s each).
+function(posevote_add_test)
+  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS" ${ARGN})
+  add_executable(${T_NAME} ${T_SOURCES})
+  posevote_warnings(${T_NAME})
+  target_link_libraries(${T_NAME} PRIVATE posevote_core GTest::gtest GTest::gtest_main ${T_LIBS})
+  target_compile_definitions(${T_NAME} PRIVATE
+    POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    POSEVOTE_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}")
+  add_test(NAME ${T_NAME} COMMAND ${T_NAME} --gtest_brief=1)
+  set_tests_properties(${T_NAME} PROPERTIES ENVIRONMENT "POSEVOTE_PLUGIN_PATH=")
+endfunction()
+
+# Each folder under tests/ with a CMakeLists.txt holds the tests of one module or family.
+file(GLOB POSEVOTE_TEST_DIRS LIST_DIRECTORIES true ${CMAKE_CURRENT_SOURCE_DIR}/*)
+list(SORT POSEVOTE_TEST_DIRS)
+foreach(dir ${POSEVOTE_TEST_DIRS})
+  if(IS_DIRECTORY ${dir} AND EXISTS ${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
