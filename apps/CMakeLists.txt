@@ -1,8 +1,25 @@
 # The posevote command line.
-file(GLOB POSEVOTE_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-if(POSEVOTE_APP_SOURCES)
-  add_executable(posevote ${POSEVOTE_APP_SOURCES})
-  posevote_warnings(posevote)
-  target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json)
-  install(TARGETS posevote RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+add_executable(posevote main.cc cli_util.cc cmd_config.cc cmd_doctor.cc)
+posevote_warnings(posevote)
+target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(posevote PRIVATE
+  POSEVOTE_VERSION="${PROJECT_VERSION}"
+  POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  POSEVOTE_PCL_VERSION="${PCL_VERSION}"
+  POSEVOTE_CERES_VERSION="${Ceres_VERSION}"
+  POSEVOTE_YAML_CPP_VERSION="${yaml-cpp_VERSION}"
+  POSEVOTE_OPENCV_VERSION="${OpenCV_VERSION}")
+if(POSEVOTE_WITH_TORCH)
+  # BLAS trap (docs/blas.md): libceres NEEDs ATLAS, and torch's sgemm_ binds to whichever BLAS
+  # comes first in the process's global scope. Linking OpenBLAS as the executable's first
+  # NEEDED library makes every sgemm_ in the process (torch's included) resolve to OpenBLAS.
+  find_library(POSEVOTE_OPENBLAS_LIBRARY NAMES openblas
+    PATHS /usr/lib/x86_64-linux-gnu/openblas-pthread NO_DEFAULT_PATH)
+  if(NOT POSEVOTE_OPENBLAS_LIBRARY)
+    message(FATAL_ERROR "OpenBLAS not found: run scripts/install-deps.sh (package libopenblas-dev)")
+  endif()
+  target_link_libraries(posevote PRIVATE -Wl,--no-as-needed ${POSEVOTE_OPENBLAS_LIBRARY} -Wl,--as-needed posevote_nn)
+  target_compile_definitions(posevote PRIVATE POSEVOTE_WITH_TORCH=1)
 endif()
+install(TARGETS posevote RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -5,6 +5,9 @@ file(GLOB POSEVOTE_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/src/geometry/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/src/config/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/src/plugin/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/io/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/render/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/eval/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/src/pipeline/*.cc)
 
 add_library(posevote_core SHARED ${POSEVOTE_CORE_SOURCES})
@@ -13,7 +16,7 @@ target_include_directories(posevote_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
 target_link_libraries(posevote_core
   PUBLIC Eigen3::Eigen opencv_core
-  PRIVATE yaml-cpp ${CMAKE_DL_LIBS} OpenMP::OpenMP_CXX)
+  PRIVATE yaml-cpp ${CMAKE_DL_LIBS} OpenMP::OpenMP_CXX nanoflann::nanoflann opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(posevote_core PRIVATE
   POSEVOTE_VERSION="${PROJECT_VERSION}"
   POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}"

@@ -1,0 +1,38 @@
+// Helpers shared by the subcommands: loading plugins and configs with diagnostics printed the
+// same way everywhere.
+#pragma once
+
+#include <iosfwd>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "posevote/pipeline/config.h"
+#include "posevote/plugin/loader.h"
+#include "posevote/plugin/registry.h"
+#include "posevote/util/diagnostics.h"
+
+namespace posevote::apps {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;
+inline constexpr int kExitUsage = 2;
+
+// The process-wide plugin state: libraries stay loaded for the life of the process.
+struct PluginContext {
+  plugin::Loader loader;
+  plugin::Registry registry;
+};
+PluginContext& Plugins();
+
+// Loads the plugin libraries of the default search path (POSEVOTE_PLUGIN_PATH, build tree,
+// install prefix); failures are printed to stderr and returned as false.
+bool LoadDefaultPlugins(const std::vector<std::string>& extra_folders = {});
+
+// Loads and validates a pipeline config; prints all diagnostics to stderr.
+std::optional<pipeline::LoadedConfig> LoadConfigOrReport(const std::string& path,
+                                                         const std::vector<std::string>& overrides);
+
+void PrintDiagnostics(const util::Diagnostics& diagnostics, std::ostream& os);
+
+}  // namespace posevote::apps

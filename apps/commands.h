@@ -1,0 +1,13 @@
+// The subcommands of the posevote command line. Each Add*Command registers its options on
+// `app` and, when it runs, writes the process exit code to `*exit_code`:
+//   0 success, 1 the work failed (bad input data, a failing stage), 2 bad usage or config.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace posevote::apps {
+
+void AddConfigCommands(CLI::App& app, int* exit_code);  // check-config, dump-config, plugins
+void AddDoctorCommand(CLI::App& app, int* exit_code);   // doctor
+
+}  // namespace posevote::apps

@@ -1,0 +1,34 @@
+// posevote: keypoint-voting 6D object pose estimation from RGB-D frames.
+#include <exception>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+
+#include "commands.h"
+#include "cli_util.h"
+#ifdef POSEVOTE_WITH_TORCH
+#include "posevote/nn/runtime.h"
+#endif
+
+int main(int argc, char** argv) {
+#ifdef POSEVOTE_WITH_TORCH
+  // torch defaults to half the hardware threads here (1 of 2); use them all (docs/blas.md).
+  posevote::nn::ConfigureTorchRuntime();
+#endif
+  CLI::App app{"posevote: keypoint-voting 6D object pose estimation (DFTr, FFB6D, PVN3D) from RGB-D frames"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("posevote ") + POSEVOTE_VERSION);
+  int exit_code = posevote::apps::kExitOk;
+  posevote::apps::AddConfigCommands(app, &exit_code);
+  posevote::apps::AddDoctorCommand(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : posevote::apps::kExitUsage;
+  } catch (const std::exception& e) {
+    std::cerr << "error: " << e.what() << "\n";
+    return posevote::apps::kExitFailure;
+  }
+  return exit_code;
+}

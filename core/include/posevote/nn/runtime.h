@@ -1,0 +1,37 @@
+// The torch runtime of a posevote process: thread counts, which BLAS torch's matmul binds to,
+// and a matmul speed probe (for `posevote doctor`).
+//
+// Two traps on Debian 12 (see docs/blas.md): libtorch defaults to hardware_concurrency()/2
+// intra-op threads (1 on a 2-core machine) and lowers OpenMP's max threads with it; and
+// libceres pulls in ATLAS, whose serial sgemm_ torch may bind to. posevote links OpenBLAS
+// first (so sgemm_ resolves there) and calls ConfigureTorchRuntime() at start-up.
+#pragma once
+
+#include <string>
+
+namespace posevote::nn {
+
+struct TorchRuntimeInfo {
+  std::string torch_version;     // TORCH_VERSION as compiled
+  std::string blas_library;      // file that provides sgemm_ in this process
+  std::string blas_config;       // openblas_get_config() when OpenBLAS is in use, else ""
+  int torch_intraop_threads = 0; // at::get_num_threads()
+  int torch_interop_threads = 0; // at::get_num_interop_threads()
+  int omp_max_threads = 0;       // omp_get_max_threads()
+  int blas_threads = 0;          // openblas_get_num_threads(), 0 when unknown
+  int hardware_threads = 0;      // std::thread::hardware_concurrency()
+  bool cuda_available = false;
+  std::string parallel_info;     // at::get_parallel_info(), multi-line
+};
+
+// Sets torch's intra-op threads, OpenMP's max threads and OpenBLAS's threads to `threads`
+// (0 = POSEVOTE_THREADS from the environment if set, else all hardware threads). Call once,
+// early, from the main thread. Returns the count used.
+int ConfigureTorchRuntime(int threads = 0);
+
+TorchRuntimeInfo QueryTorchRuntime();
+
+// GFLOP/s of an n×n float32 torch::matmul (median of `repeats` timed runs after a warm-up).
+double MeasureMatmulGflops(int n = 512, int repeats = 20);
+
+}  // namespace posevote::nn

@@ -1,0 +1,64 @@
+// The pipeline's top-level configuration (ARCHITECTURE §4) and how a config file becomes a
+// validated PipelineOptions: parse → apply --set overrides → load the plugin libraries on the
+// search path → validate every section against its schema (plugins' own schemas included).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "posevote/config/node.h"
+#include "posevote/config/schema.h"
+#include "posevote/plugin/loader.h"
+#include "posevote/plugin/registry.h"
+#include "posevote/util/diagnostics.h"
+
+namespace posevote::pipeline {
+
+// Preprocessing of a frame into an Observation.
+struct PreprocessOptions {
+  int num_points = 12800;  // N sampled points (reference: 12 800)
+  int seed = 0;            // sampling seed (reproducible runs)
+};
+
+// The center-cluster mask filter of [FFB6D]/[DFTr] (see pipeline/mask_filter.h).
+struct MaskFilterOptions {
+  bool enabled = true;
+  double radius_factor = 0.8;  // relabel only within radius_factor · object radius
+};
+
+struct PipelineOptions {
+  int posevote = 1;                       // config format version; required
+  std::vector<std::string> plugin_path;   // extra plugin folders, relative to the config file
+  PreprocessOptions preprocess;
+  config::ComponentConfig predictor;      // required
+  MaskFilterOptions mask_filter;
+  config::ComponentConfig voter;          // required
+  config::ComponentConfig solver{"solver/kabsch", {}, {}, {}};
+  config::ComponentConfig refiner;        // optional (type empty = none)
+};
+
+// The one schema of the top level (drives validation, dump-config and docs).
+const config::OptionsSchema<PipelineOptions>& PipelineSchema();
+
+struct LoadedConfig {
+  std::string path;                // the file it came from ("" for a string config)
+  config::ConfigNode resolved;     // every default filled (what dump-config prints)
+  PipelineOptions options;
+};
+
+// Parses `path`, applies `overrides` ("a.b=value", in order), loads the plugin libraries on the
+// search path (config plugin_path, POSEVOTE_PLUGIN_PATH, build tree, install prefix) into
+// `registry` through `loader`, and validates. Every problem is appended to `diagnostics`
+// (FILE:LINE:COL: error: path: message); returns nullopt if there was any error.
+std::optional<LoadedConfig> LoadPipelineConfig(const std::string& path, const std::vector<std::string>& overrides,
+                                               plugin::Loader& loader, plugin::Registry& registry,
+                                               util::Diagnostics& diagnostics);
+
+// The same for an already-parsed tree (`source_dir` resolves relative plugin paths).
+std::optional<LoadedConfig> LoadPipelineConfigTree(config::ConfigNode root, const std::string& source_dir,
+                                                   const std::vector<std::string>& overrides,
+                                                   plugin::Loader& loader, plugin::Registry& registry,
+                                                   util::Diagnostics& diagnostics);
+
+}  // namespace posevote::pipeline

@@ -1,0 +1,8 @@
+#include "posevote/nn/interfaces.h"
+
+namespace posevote::nn {
+// Key functions: vtables and typeinfo live in libposevote_nn only.
+FeatureExtractor::~FeatureExtractor() = default;
+FusionBlock::~FusionBlock() = default;
+VectorFieldHead::~VectorFieldHead() = default;
+}  // namespace posevote::nn

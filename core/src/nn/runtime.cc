@@ -1,0 +1,76 @@
+#include "posevote/nn/runtime.h"
+
+#include <dlfcn.h>
+#include <omp.h>
+
+#include <ATen/ATen.h>
+#include <ATen/Parallel.h>
+#include <torch/version.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <thread>
+#include <vector>
+
+namespace posevote::nn {
+
+namespace {
+using OpenblasSetThreads = void (*)(int);
+using OpenblasGetThreads = int (*)();
+using OpenblasGetConfig = char* (*)();
+
+template <typename Fn>
+Fn LookupSymbol(const char* name) {
+  return reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, name));
+}
+}  // namespace
+
+int ConfigureTorchRuntime(int threads) {
+  if (threads <= 0) {
+    if (const char* env = std::getenv("POSEVOTE_THREADS")) threads = std::atoi(env);
+  }
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  at::set_num_threads(threads);
+  omp_set_num_threads(threads);
+  if (auto set_blas = LookupSymbol<OpenblasSetThreads>("openblas_set_num_threads")) set_blas(threads);
+  return threads;
+}
+
+TorchRuntimeInfo QueryTorchRuntime() {
+  TorchRuntimeInfo info;
+  info.torch_version = TORCH_VERSION;
+  Dl_info dl{};
+  if (void* sgemm = dlsym(RTLD_DEFAULT, "sgemm_"); sgemm != nullptr && dladdr(sgemm, &dl) != 0 && dl.dli_fname) {
+    info.blas_library = dl.dli_fname;
+  } else {
+    info.blas_library = "<not found>";
+  }
+  if (auto get_config = LookupSymbol<OpenblasGetConfig>("openblas_get_config")) info.blas_config = get_config();
+  if (auto get_threads = LookupSymbol<OpenblasGetThreads>("openblas_get_num_threads")) info.blas_threads = get_threads();
+  info.torch_intraop_threads = at::get_num_threads();
+  info.torch_interop_threads = at::get_num_interop_threads();
+  info.omp_max_threads = omp_get_max_threads();
+  info.hardware_threads = static_cast<int>(std::thread::hardware_concurrency());
+  info.cuda_available = at::hasCUDA();
+  info.parallel_info = at::get_parallel_info();
+  return info;
+}
+
+double MeasureMatmulGflops(int n, int repeats) {
+  at::NoGradGuard no_grad;
+  const at::Tensor a = at::rand({n, n}, at::kFloat);
+  const at::Tensor b = at::rand({n, n}, at::kFloat);
+  at::Tensor c = at::matmul(a, b);  // warm-up (thread pools, page faults)
+  std::vector<double> seconds;
+  for (int i = 0; i < std::max(1, repeats); ++i) {
+    const auto start = std::chrono::steady_clock::now();
+    c = at::matmul(a, b);
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  std::nth_element(seconds.begin(), seconds.begin() + seconds.size() / 2, seconds.end());
+  const double median = seconds[seconds.size() / 2];
+  return 2.0 * n * n * static_cast<double>(n) / median / 1e9;
+}
+
+}  // namespace posevote::nn

@@ -1,0 +1,224 @@
+#include "posevote/pipeline/pipeline.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "posevote/geometry/depth.h"
+#include "posevote/util/strings.h"
+#include "posevote/util/timer.h"
+
+namespace posevote::pipeline {
+
+namespace {
+
+// Creates the plugin named by a resolved component, reporting failures at its mark.
+template <typename Interface>
+std::unique_ptr<Interface> CreateStage(const config::ComponentConfig& component, const std::string& path,
+                                       const plugin::Registry& registry, util::Diagnostics& diagnostics) {
+  auto created = registry.Create<Interface>(component.type, component.params);
+  if (!created.ok()) {
+    diagnostics.Error(component.mark, path, created.status().message());
+    return nullptr;
+  }
+  return std::move(created).value();
+}
+
+// Reports every capability `consumer` requires that `producer` does not provide.
+void CheckFeeds(const plugin::Plugin& producer, const std::string& producer_path, const plugin::Plugin& consumer,
+                const std::string& consumer_path, const util::SourceMark& consumer_mark,
+                util::Diagnostics& diagnostics) {
+  const std::vector<std::string> provided = producer.Provides();
+  for (const std::string& need : consumer.Requires()) {
+    if (std::find(provided.begin(), provided.end(), need) != provided.end()) continue;
+    diagnostics.Error(consumer_mark, consumer_path,
+                      "'" + consumer.key() + "' (" + consumer_path + ") needs '" + need + "', which '" +
+                          producer.key() + "' (" + producer_path + ") does not provide; it provides: " +
+                          (provided.empty() ? std::string("nothing") : util::Join(provided, ", ")));
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<Pipeline> Pipeline::Compose(const PipelineOptions& options, const plugin::Registry& registry,
+                                            util::Diagnostics& diagnostics) {
+  std::unique_ptr<Pipeline> p(new Pipeline());
+  p->options_ = options;
+  p->predictor_ = CreateStage<FieldPredictor>(options.predictor, "predictor", registry, diagnostics);
+  p->voter_ = CreateStage<Voter>(options.voter, "voter", registry, diagnostics);
+  p->solver_ = CreateStage<PoseSolver>(options.solver, "solver", registry, diagnostics);
+  if (!options.refiner.type.empty()) {
+    p->refiner_ = CreateStage<PoseRefiner>(options.refiner, "refiner", registry, diagnostics);
+    if (p->refiner_ == nullptr) return nullptr;
+  }
+  if (p->predictor_ == nullptr || p->voter_ == nullptr || p->solver_ == nullptr) return nullptr;
+
+  const std::size_t errors_before = diagnostics.num_errors();
+  CheckFeeds(*p->predictor_, "predictor", *p->voter_, "voter", options.voter.mark, diagnostics);
+  CheckFeeds(*p->voter_, "voter", *p->solver_, "solver", options.solver.mark, diagnostics);
+  if (p->refiner_) CheckFeeds(*p->voter_, "voter", *p->refiner_, "refiner", options.refiner.mark, diagnostics);
+  if (diagnostics.num_errors() > errors_before) return nullptr;
+  return p;
+}
+
+util::Result<Observation> Pipeline::Preprocess(const Frame& frame) const {
+  auto xyz = geometry::BackProject(frame.depth, frame.camera);
+  if (!xyz.ok()) return xyz.status();
+  auto pixels = geometry::SampleValidPixels(frame.depth, options_.preprocess.num_points,
+                                            static_cast<std::uint64_t>(options_.preprocess.seed));
+  if (!pixels.ok()) return pixels.status();
+
+  Observation obs;
+  obs.width = frame.depth.cols;
+  obs.height = frame.depth.rows;
+  obs.xyz_map = std::move(xyz).value();
+  const std::vector<int>& idx = pixels.value();
+  const int n = static_cast<int>(idx.size());
+  obs.points.resize(n, 3);
+  obs.pixel_index.resize(n);
+  const bool has_rgb = !frame.rgb.empty() && frame.rgb.type() == CV_8UC3 && frame.rgb.size() == frame.depth.size();
+  if (has_rgb) obs.colors.resize(n, 3);
+  const bool has_labels =
+      !frame.label_map.empty() && frame.label_map.type() == CV_32SC1 && frame.label_map.size() == frame.depth.size();
+  if (has_labels) obs.gt_labels.resize(n);
+  for (int i = 0; i < n; ++i) {
+    const int row = idx[i] / obs.width;
+    const int col = idx[i] % obs.width;
+    const cv::Vec3f& x = obs.xyz_map.at<cv::Vec3f>(row, col);
+    obs.points.row(i) << x[0], x[1], x[2];
+    obs.pixel_index[i] = idx[i];
+    if (has_rgb) {
+      const cv::Vec3b& c = frame.rgb.at<cv::Vec3b>(row, col);
+      obs.colors.row(i) << c[0], c[1], c[2];
+    }
+    if (has_labels) obs.gt_labels[i] = frame.label_map.at<int>(row, col);
+  }
+  return obs;
+}
+
+std::vector<VoteInput> SplitByObject(const FieldPrediction& prediction, const Points3f& points) {
+  std::map<int, std::vector<int>> members;
+  for (int i = 0; i < prediction.num_points(); ++i) {
+    if (prediction.labels[i] > 0) members[prediction.labels[i]].push_back(i);
+  }
+  std::vector<VoteInput> inputs;
+  for (const auto& [obj_id, rows] : members) {
+    VoteInput in;
+    in.obj_id = obj_id;
+    in.offsets_have_magnitude = prediction.offsets_have_magnitude;
+    const int m = static_cast<int>(rows.size());
+    in.points.resize(m, 3);
+    for (int j = 0; j < m; ++j) in.points.row(j) = points.row(rows[j]);
+    for (int f = 0; f < prediction.num_fields(); ++f) {
+      Points3f off(m, 3);
+      for (int j = 0; j < m; ++j) off.row(j) = prediction.offsets[f].row(rows[j]);
+      in.offsets.push_back(std::move(off));
+      if (!prediction.confidences.empty()) {
+        Eigen::VectorXf w(m);
+        for (int j = 0; j < m; ++j) w[j] = prediction.confidences[f][rows[j]];
+        in.weights.push_back(std::move(w));
+      }
+    }
+    inputs.push_back(std::move(in));
+  }
+  return inputs;
+}
+
+PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center) const {
+  PoseEstimate est;
+  est.obj_id = votes.obj_id;
+  util::Stopwatch watch;
+  auto keypoints = voter_->Vote(votes);
+  est.timings.Add("vote", watch.ElapsedMs());
+  if (!keypoints.ok()) {
+    est.status = keypoints.status();
+    return est;
+  }
+  est.keypoints = std::move(keypoints).value();
+  const Points3d model_points = model.FieldPoints(has_center);
+  if (model_points.rows() != est.keypoints.positions.rows()) {
+    est.status = util::FailedPrecondition("object " + std::to_string(model.obj_id) + " has " +
+                                          std::to_string(model_points.rows()) + " model fields but the voter returned " +
+                                          std::to_string(est.keypoints.positions.rows()));
+    return est;
+  }
+  watch.Restart();
+  auto pose = solver_->Solve(model_points, est.keypoints);
+  est.timings.Add("solve", watch.ElapsedMs());
+  if (!pose.ok()) {
+    est.status = pose.status();
+    return est;
+  }
+  est.cam_from_obj = pose.value();
+  if (refiner_) {
+    watch.Restart();
+    RefineInput in;
+    in.cam_from_obj = est.cam_from_obj;
+    in.model_points = &model_points;
+    in.keypoints = &est.keypoints;
+    in.votes = &votes;
+    in.model = &model;
+    auto refined = refiner_->Refine(in);
+    est.timings.Add("refine", watch.ElapsedMs());
+    if (!refined.ok()) {
+      est.status = refined.status();
+      return est;
+    }
+    est.cam_from_obj = refined.value().cam_from_obj;
+  }
+  if (!est.cam_from_obj.ToMatrix().allFinite()) {
+    est.status = util::Internal("the solved pose is not finite");
+    return est;
+  }
+  // Score: the fraction of fields that voted cleanly.
+  int ok_fields = 0;
+  for (const util::Status& s : est.keypoints.field_status) ok_fields += s.ok() ? 1 : 0;
+  est.score = est.keypoints.field_status.empty()
+                  ? 1.0
+                  : static_cast<double>(ok_fields) / static_cast<double>(est.keypoints.field_status.size());
+  return est;
+}
+
+util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Observation& observation,
+                                                   const ObjectSet& objects) const {
+  FrameResult result;
+  util::Stopwatch watch;
+  auto prediction = predictor_->Predict(frame, observation, objects);
+  result.timings.Add("predict", watch.ElapsedMs());
+  if (!prediction.ok()) return prediction.status();
+  result.prediction = std::move(prediction).value();
+  if (result.prediction.num_points() != observation.points.rows()) {
+    return util::Internal("predictor '" + predictor_->key() + "' returned " +
+                          std::to_string(result.prediction.num_points()) + " labels for " +
+                          std::to_string(observation.points.rows()) + " points");
+  }
+
+  double vote_ms = 0, solve_ms = 0, refine_ms = 0;
+  for (const VoteInput& votes : SplitByObject(result.prediction, observation.points)) {
+    auto model = objects.find(votes.obj_id);
+    if (model == objects.end()) continue;  // a label of an object we have no model for
+    PoseEstimate est = EstimatePose(votes, model->second, result.prediction.has_center);
+    for (const auto& [stage, ms] : est.timings.stages_ms) {
+      (stage == "vote" ? vote_ms : stage == "solve" ? solve_ms : refine_ms) += ms;
+    }
+    result.poses.push_back(std::move(est));
+  }
+  result.timings.Add("vote", vote_ms);
+  result.timings.Add("solve", solve_ms);
+  if (refiner_) result.timings.Add("refine", refine_ms);
+  return result;
+}
+
+util::Result<FrameResult> Pipeline::Run(const Frame& frame, const ObjectSet& objects) const {
+  util::Stopwatch watch;
+  auto observation = Preprocess(frame);
+  const double preprocess_ms = watch.ElapsedMs();
+  if (!observation.ok()) return observation.status();
+  auto result = RunObservation(frame, observation.value(), objects);
+  if (!result.ok()) return result.status();
+  FrameResult out = std::move(result).value();
+  out.timings.stages_ms.insert(out.timings.stages_ms.begin(), {"preprocess", preprocess_ms});
+  return out;
+}
+
+}  // namespace posevote::pipeline
