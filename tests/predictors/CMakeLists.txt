@@ -1,0 +1,1 @@
+posevote_add_test(NAME predictors_test SOURCES oracle_test.cc LIBS posevote_predictors_impl)
