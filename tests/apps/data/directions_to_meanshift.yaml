@@ -1,0 +1,3 @@
+posevote: 1
+predictor: {type: predictor/oracle, params: {directions_only: true}}
+voter: {type: voter/meanshift}

@@ -1,0 +1,4 @@
+posevote: 1
+predictor: predictor/oracle
+voter: voter/wvwv
+voter: voter/meanshift
