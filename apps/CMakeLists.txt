@@ -1,8 +1,9 @@
 # The posevote command line.
-add_executable(posevote main.cc cli_util.cc cmd_config.cc cmd_doctor.cc)
+add_executable(posevote main.cc cli_util.cc experiment.cc cmd_config.cc cmd_doctor.cc cmd_vote_bench.cc cmd_demo.cc)
 posevote_warnings(posevote)
 target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json
+  opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(posevote PRIVATE
   POSEVOTE_VERSION="${PROJECT_VERSION}"
   POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -9,5 +9,7 @@ namespace posevote::apps {
 
 void AddConfigCommands(CLI::App& app, int* exit_code);  // check-config, dump-config, plugins
 void AddDoctorCommand(CLI::App& app, int* exit_code);   // doctor
+void AddVoteBenchCommand(CLI::App& app, int* exit_code);  // vote-bench
+void AddDemoCommand(CLI::App& app, int* exit_code);     // demo
 
 }  // namespace posevote::apps

@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
   int exit_code = posevote::apps::kExitOk;
   posevote::apps::AddConfigCommands(app, &exit_code);
   posevote::apps::AddDoctorCommand(app, &exit_code);
+  posevote::apps::AddVoteBenchCommand(app, &exit_code);
+  posevote::apps::AddDemoCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
