@@ -148,4 +148,14 @@ std::vector<std::string> ConfigNode::Keys() const {
   return keys;
 }
 
+std::string ChildPath(std::string_view parent, std::string_view key) {
+  std::string path(parent);
+  if (!path.empty()) path += '.';
+  path += key;
+  return path;
+}
+std::string ItemPath(std::string_view parent, std::size_t index) {
+  return std::string(parent) + "[" + std::to_string(index) + "]";
+}
+
 }  // namespace posevote::config

@@ -8,6 +8,7 @@
 // Value type; not thread-safe for concurrent mutation.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -88,6 +89,11 @@ struct ConfigEntry {
   ConfigNode value;
 };
 
+// Dotted config paths as diagnostics print them: ChildPath("voter", "params") == "voter.params",
+// ChildPath("", "voter") == "voter", ItemPath("fusion", 3) == "fusion[3]".
+std::string ChildPath(std::string_view parent, std::string_view key);
+std::string ItemPath(std::string_view parent, std::size_t index);
+
 // Parses YAML text into a tree. All problems (syntax errors, duplicate keys, an empty
 // document) go to `diagnostics` with file:line:col; returns nullopt when there were errors.
 // `source_name` is the file name used in marks. Anchors and aliases are resolved by copy;
@@ -96,6 +102,10 @@ std::optional<ConfigNode> ParseYamlString(std::string_view text, const std::stri
                                           util::Diagnostics& diagnostics);
 // Reads and parses a file; a missing, unreadable or empty file is a diagnostic naming it.
 std::optional<ConfigNode> ParseYamlFile(const std::string& path, util::Diagnostics& diagnostics);
+
+// One-line flow form of a node ("null", "0.5", "[1, 2]", "{type: solver/kabsch, params: {}}"), quoted
+// where needed like EmitYaml; for messages and `posevote plugins --params`.
+std::string EmitYamlInline(const ConfigNode& node);
 
 // Emits block-style YAML (maps and sequences of maps in block style, scalar sequences in flow
 // style). Scalars that would not read back as the same text are quoted.
