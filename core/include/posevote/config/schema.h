@@ -66,8 +66,8 @@ struct ParamSpec {
   std::vector<std::string> choices;    // for kEnum
   std::string component_kind;          // for kComponent(List): the plugin kind, e.g. "backbone"
   std::shared_ptr<const ParamSchema> nested;  // for kMap; for kComponentList: extra per-item keys
-  // Also accept this bare string for a component: `solver: solver/kabsch`.
-  // (Components always accept both the map and the bare-string form.)
+  // Components always accept both the map and the bare-string form (`solver: solver/kabsch`).
+  bool is_int32 = false;               // kInt/kIntList read into `int`: values must fit in 32 bits
 };
 
 // Looks up the schema of a component plugin; supplied by the plugin layer so that config does
@@ -93,15 +93,21 @@ class ParamSchema {
   bool allow_unknown_keys = false;
 
   // Validates `node` (a map, or Null meaning "all defaults") against this schema and returns
-  // the resolved map: every param present, defaults filled, ints written where floats are
-  // expected kept as written. All problems are appended to diagnostics, each naming
-  // `path_prefix + "." + name`; unknown keys get a "did you mean". `resolver` may be null
-  // when the schema has no component params.
+  // the resolved map: every param present in schema order, defaults filled (Null for optional
+  // params without one), ints written where floats are expected kept as written, unknown keys
+  // kept after the params when allow_unknown_keys. A param written as null takes its default.
+  // Components resolve to {type: kind/name, params: {resolved}} (list items add their item
+  // keys). Written nodes keep their marks; filled defaults take the mark of the enclosing map.
+  // All problems are appended to diagnostics, each naming `path_prefix + "." + name` (list
+  // items as `name[3]`); unknown keys and enum choices get a "did you mean". An invalid value
+  // is replaced by Null, so Read() on the result never aborts. `resolver` may be null when the
+  // schema has no component params (a component then is an error, not a crash).
   ConfigNode Resolve(const ConfigNode& node, const std::string& path_prefix,
                      const ComponentResolver* resolver, util::Diagnostics& diagnostics) const;
 
-  // Human-readable table: name, type, default, range, unit, help (one line each), indented
-  // by `indent` spaces; nested maps are listed under their parent.
+  // Human-readable table: name, type, default, range and unit, help (one aligned line each),
+  // indented by `indent` spaces; nested maps (and component list item keys) are listed under
+  // their parent, two spaces further in. Enums show their choices in the type column.
   std::string Describe(int indent = 0) const;
 
  private:
@@ -193,8 +199,9 @@ class OptionsSchema {
     spec.type = detail::ParamTypeOf<T>::value;
     const Options defaults{};
     spec.default_value = detail::ToNode(defaults.*member);
-    if (spec.type == ParamType::kComponent && (defaults.*member).type.empty()) {
-      spec.default_value = ConfigNode::Null();
+    spec.is_int32 = std::is_same_v<T, int> || std::is_same_v<T, std::vector<int>>;
+    if constexpr (std::is_same_v<T, ComponentConfig>) {
+      if ((defaults.*member).type.empty()) spec.default_value = ConfigNode::Null();
     }
     ParamSpec& added = schema_->Add(std::move(spec));
     readers_.push_back([name, member](const ConfigNode& resolved, Options& out) {
