@@ -40,7 +40,7 @@ std::string DescribeValue(const ConfigNode& node) {
       break;
   }
   const std::string& text = node.scalar();
-  if (node.quoted()) return "the string " + EmitYamlInline(ConfigNode::Scalar(text, {}, /*quoted=*/true));
+  if (node.quoted()) return "the string \"" + text + "\"";
   if (node.AsInt()) return "the int " + text;
   if (node.AsFloat()) return "the float " + text;
   if (node.AsBool()) return "the bool " + text;
@@ -55,7 +55,7 @@ bool IsIntegerText(const ConfigNode& node) {
   return !text.empty() && std::all_of(text.begin(), text.end(), [](char c) { return c >= '0' && c <= '9'; });
 }
 
-// "[0.001, 1] m", ">= 1", "<= 10 deg", or "" when unbounded.
+// "[0.001, 1] m", ">= 1", "<= 10 deg", "m" (a unit, no bounds), or "".
 std::string RangeText(const ParamSpec& spec) {
   std::string range;
   if (spec.min && spec.max) {
@@ -65,7 +65,7 @@ std::string RangeText(const ParamSpec& spec) {
   } else if (spec.max) {
     range = "<= " + FormatNumber(*spec.max);
   }
-  if (!spec.unit.empty() && !range.empty()) range += " " + spec.unit;
+  if (!spec.unit.empty()) range += (range.empty() ? "" : " ") + spec.unit;
   return range;
 }
 
@@ -192,8 +192,9 @@ class Validator {
       return std::nullopt;
     };
     if (!value.is_scalar()) {
-      if (type == ParamType::kEnum)
+      if (type == ParamType::kEnum) {
         return fail("expected one of " + util::Join(spec.choices, ", ") + ", got " + DescribeValue(value));
+      }
       return fail("expected " + WithArticle(ParamTypeName(type)) + ", got " + DescribeValue(value));
     }
     switch (type) {

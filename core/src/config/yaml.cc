@@ -232,9 +232,8 @@ std::optional<ConfigNode> ParseDocument(std::string_view text, const MarkMapper&
   TreeBuilder builder(to_mark, root_path, diagnostics);
   try {
     YAML::Parser parser(stream);
-    if (parser.HandleNextDocument(builder)) {
-      parser.HandleNextDocument(builder);
-    }
+    // A second document is only counted (and reported below).
+    if (parser.HandleNextDocument(builder)) parser.HandleNextDocument(builder);
   } catch (const YAML::ParserException& e) {
     diagnostics.Error(to_mark(e.mark), root_path, "invalid YAML: " + e.msg);
   } catch (const YAML::Exception& e) {
@@ -494,14 +493,15 @@ bool ApplyOverride(ConfigNode& root, std::string_view assignment, int index, uti
   if (!value) return false;
   if (value->is_null() && value->mark().file.empty()) value->set_mark(at(value_offset));
 
-  if (root.is_null()) root = ConfigNode::Map(root.mark());
-  if (!root.is_map()) {
+  if (!root.is_null() && !root.is_map()) {
     diagnostics.Error(
         at(0), key,
         "cannot apply override: the config is a " + std::string(ConfigNode::TypeName(root.type())) + ", not a map");
     return false;
   }
-  ConfigNode* node = &root;
+  // Edits a copy, so that a failed override leaves `root` as it was.
+  ConfigNode updated = root.is_null() ? ConfigNode::Map(root.mark()) : root;
+  ConfigNode* node = &updated;
   std::string walked;
   for (std::size_t i = 0; i + 1 < segments.size(); ++i) {
     walked = ChildPath(walked, segments[i]);
@@ -529,6 +529,7 @@ bool ApplyOverride(ConfigNode& root, std::string_view assignment, int index, uti
   const std::size_t last = segments.size() - 1;
   if (segments[last] == "type") DropParamsOfReplacedType(*node, *value, walked, at(offsets[last]), diagnostics);
   node->Set(segments[last], std::move(*value), at(offsets[last]));
+  root = std::move(updated);
   return true;
 }
 

@@ -96,8 +96,10 @@ std::string ItemPath(std::string_view parent, std::size_t index);
 
 // Parses YAML text into a tree. All problems (syntax errors, duplicate keys, an empty
 // document) go to `diagnostics` with file:line:col; returns nullopt when there were errors.
-// `source_name` is the file name used in marks. Anchors and aliases are resolved by copy;
-// only the first document of a stream is read (more than one document is an error).
+// `source_name` is the file name used in marks. Anchors and aliases are resolved by copy (an
+// alias copy is marked where the alias stands); only the first document of a stream is read
+// (more than one document is an error). Quoted, block and `!!str` scalars are `quoted`; plain
+// `~`, `null`, `Null`, `NULL` and empty values are Null nodes. Keys must be scalars.
 std::optional<ConfigNode> ParseYamlString(std::string_view text, const std::string& source_name,
                                           util::Diagnostics& diagnostics);
 // Reads and parses a file; a missing, unreadable or empty file is a diagnostic naming it.
@@ -111,12 +113,16 @@ std::string EmitYamlInline(const ConfigNode& node);
 // style). Scalars that would not read back as the same text are quoted.
 std::string EmitYaml(const ConfigNode& node);
 
-// Applies one command-line override "a.b.c=value" to `root` (a map). `value` is parsed as a
-// YAML flow value, so `--set voter.params.top_k=40`, `--set x=[1,2]` and
-// `--set voter={type: voter/meanshift}` all work. Missing intermediate maps are created;
-// stepping into a scalar or sequence is an error. Marks of the new nodes read
-// "--set:N:COL" where N is `index` (1-based position of the override on the command line).
-// Errors go to diagnostics; returns false on error.
+// Applies one command-line override "a.b.c=value" to `root` (a map; Null becomes one). `value` is
+// parsed as a YAML flow value, so `--set voter.params.top_k=40`, `--set x=[1,2]` and
+// `--set voter={type: voter/meanshift}` all work; an empty value sets null. Missing intermediate
+// maps are created; stepping into a scalar or sequence is an error, except that a component
+// written as a bare name (`voter: voter/wvwv`) turns into {type: voter/wvwv} when the next
+// segment is `type` or `params`. Setting `X.type` to another type drops the params of X that
+// the file wrote for the old type (a note says which); params set by `--set` stay. Marks of the
+// new nodes read "--set:N:COL" where N is `index` (1-based position of the override on the
+// command line) and COL the 1-based position in `assignment`. Errors go to diagnostics;
+// returns false on error (and leaves `root` unchanged).
 bool ApplyOverride(ConfigNode& root, std::string_view assignment, int index, util::Diagnostics& diagnostics);
 
 }  // namespace posevote::config
