@@ -1,0 +1,1 @@
+posevote_add_test(NAME config_test SOURCES config_test.cc)
