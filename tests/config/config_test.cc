@@ -662,6 +662,8 @@ TEST_F(ConfigTest, ComponentListItemsCarryTheirItemKeys) {
             "test.yaml:9:5: error: fusion[4].at: missing required key 'at'\n"
             "test.yaml:10:21: error: fusion[5].type: 'voter/wvwv' is not a fusion plugin; known fusion plugins: "
             "fusion/densefusion, fusion/dftr\n");
+  EXPECT_EQ(ResolveErrors(learned.schema(), backbones + "fusion: fusion/dftr\n"),
+            "test.yaml:4:9: error: fusion: expected a list of fusion components, got 'fusion/dftr'\n");
   const ConfigNode resolved = ResolveOk(learned.schema(), backbones + "fusion: [{type: fusion/dftr, at: up1}]\n");
   EXPECT_EQ(EmitYamlInline(*resolved.Find("fusion")),
             "[{type: fusion/dftr, params: {dim: 512, heads: 2, layers: 1}, at: up1}]");  // item keys last

@@ -239,17 +239,18 @@ class Validator {
     return false;
   }
 
-  std::optional<ConfigNode> List(const ParamSpec& spec, ParamType element, const ConfigNode& value,
-                                 const std::string& path) {
+  // A sequence whose items `resolve_item(item, item_path)` all accept, or nullopt after the errors.
+  template <typename ResolveItem>
+  std::optional<ConfigNode> Sequence(const ConfigNode& value, const std::string& path, const std::string& expected,
+                                     ResolveItem resolve_item) {
     if (!value.is_sequence()) {
-      diagnostics_.Error(value.mark(), path,
-                         "expected " + WithArticle(ParamTypeName(spec.type)) + ", got " + DescribeValue(value));
+      diagnostics_.Error(value.mark(), path, "expected " + expected + ", got " + DescribeValue(value));
       return std::nullopt;
     }
     ConfigNode out = ConfigNode::Sequence(value.mark());
     bool ok = true;
     for (std::size_t i = 0; i < value.items().size(); ++i) {
-      std::optional<ConfigNode> item = Scalar(spec, element, value.items()[i], ItemPath(path, i));
+      std::optional<ConfigNode> item = resolve_item(value.items()[i], ItemPath(path, i));
       if (item) {
         out.Append(std::move(*item));
       } else {
@@ -258,6 +259,13 @@ class Validator {
     }
     if (!ok) return std::nullopt;
     return out;
+  }
+
+  std::optional<ConfigNode> List(const ParamSpec& spec, ParamType element, const ConfigNode& value,
+                                 const std::string& path) {
+    return Sequence(
+        value, path, WithArticle(ParamTypeName(spec.type)),
+        [&](const ConfigNode& item, const std::string& item_path) { return Scalar(spec, element, item, item_path); });
   }
 
   // `kind/name` or {type: kind/name, params: {...}} (plus `item_keys` for component list items),
@@ -326,23 +334,10 @@ class Validator {
   }
 
   std::optional<ConfigNode> ComponentList(const ParamSpec& spec, const ConfigNode& value, const std::string& path) {
-    if (!value.is_sequence()) {
-      diagnostics_.Error(value.mark(), path,
-                         "expected a list of " + spec.component_kind + " components, got " + DescribeValue(value));
-      return std::nullopt;
-    }
-    ConfigNode out = ConfigNode::Sequence(value.mark());
-    bool ok = true;
-    for (std::size_t i = 0; i < value.items().size(); ++i) {
-      std::optional<ConfigNode> item = Component(spec, value.items()[i], ItemPath(path, i), spec.nested.get());
-      if (item) {
-        out.Append(std::move(*item));
-      } else {
-        ok = false;
-      }
-    }
-    if (!ok) return std::nullopt;
-    return out;
+    return Sequence(value, path, "a list of " + spec.component_kind + " components",
+                    [&](const ConfigNode& item, const std::string& item_path) {
+                      return Component(spec, item, item_path, spec.nested.get());
+                    });
   }
 
   const ComponentResolver* resolver_;
