@@ -1,3 +1,20 @@
+# posevote_plugin_module_options(target)
+#
+# The compile and link settings every plugin MODULE library needs: the project's warnings,
+# hidden visibility, and a version script (cmake/plugin.map) that leaves only the two C entry
+# points (posevote_plugin_abi, posevote_plugin_register) exported. Used by
+# posevote_add_plugin_library and by test fixture libraries that must be built the same way
+# but land outside the real plugin folder.
+function(posevote_plugin_module_options target)
+  posevote_warnings(${target})
+  set_target_properties(${target} PROPERTIES
+    CXX_VISIBILITY_PRESET hidden
+    VISIBILITY_INLINES_HIDDEN ON
+    LINK_DEPENDS ${PROJECT_SOURCE_DIR}/cmake/plugin.map)
+  target_link_options(${target} PRIVATE
+    -Wl,--version-script=${PROJECT_SOURCE_DIR}/cmake/plugin.map -Wl,--no-undefined)
+endfunction()
+
 # posevote_add_plugin_library(NAME family ENTRY entry.cc SOURCES ... [LIBS ...])
 #
 # Builds plugins/<family> twice from the same sources:
@@ -17,15 +34,9 @@ function(posevote_add_plugin_library)
 
   set(target posevote_${P_NAME})
   add_library(${target} MODULE ${P_ENTRY})
-  posevote_warnings(${target})
+  posevote_plugin_module_options(${target})
   target_link_libraries(${target} PRIVATE ${impl})
-  set_target_properties(${target} PROPERTIES
-    CXX_VISIBILITY_PRESET hidden
-    VISIBILITY_INLINES_HIDDEN ON
-    LIBRARY_OUTPUT_DIRECTORY ${POSEVOTE_BUILD_PLUGIN_DIR}
-    LINK_DEPENDS ${PROJECT_SOURCE_DIR}/cmake/plugin.map)
-  target_link_options(${target} PRIVATE
-    -Wl,--version-script=${PROJECT_SOURCE_DIR}/cmake/plugin.map -Wl,--no-undefined)
+  set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${POSEVOTE_BUILD_PLUGIN_DIR})
   install(TARGETS ${target} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/posevote/plugins)
   set_property(GLOBAL APPEND PROPERTY POSEVOTE_PLUGIN_TARGETS ${target})
 endfunction()

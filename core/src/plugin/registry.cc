@@ -58,6 +58,10 @@ util::Status Registry::Merge(Registry&& other) {
   return util::Status::Ok();
 }
 
+void Registry::SetLibrary(const std::string& library) {
+  for (PluginInfo& info : entries_) info.library = library;
+}
+
 const PluginInfo* Registry::Find(std::string_view key) const {
   auto it = std::lower_bound(entries_.begin(), entries_.end(), key,
                              [](const PluginInfo& e, std::string_view k) { return e.key < k; });

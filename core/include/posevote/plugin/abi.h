@@ -10,7 +10,6 @@
 
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
 #include <exception>
 #include <string>
 
@@ -29,16 +28,22 @@ struct PosevotePluginAbi {
   std::uint32_t sizeof_registry;  // sizeof(posevote::plugin::Registry)
   std::uint32_t sizeof_plugin_info;
   std::uint32_t sizeof_config_node;
-  const char* compiler;           // __VERSION__
-  const char* family;             // "voting", "solvers", ...
+  const char* compiler;  // __VERSION__
+  const char* family;    // "voting", "solvers", ...
 };
 using PosevoteRegisterFn = int (*)(posevote::plugin::Registry* registry, char* error, std::size_t error_size);
 }
 
 namespace posevote::plugin {
-// The record of the framework that is running (what a library's record must match).
+// The record of the framework that is running (what a library's record must match). `family`
+// is stored as given (not copied): it must outlive the record.
 PosevotePluginAbi HostAbi(const char* family = "");
-// Empty when compatible, else what differs ("abi_version 2 (library) vs 1 (framework)").
+// Empty when compatible, else what differs, "; "-separated, library first:
+// "abi_version 2 (library) vs 1 (framework)", "sizeof(std::string) 32 (library) vs 24 (framework)".
+// When abi_version differs nothing else is compared (the rest of the record may be laid out
+// differently). `compiler` alone is never a mismatch (GCC and Clang share libstdc++'s ABI);
+// it is named as the last item when something else differs and the compilers differ too.
+// Null `compiler`/`family` pointers are allowed.
 std::string AbiMismatch(const PosevotePluginAbi& library, const PosevotePluginAbi& host);
 
 namespace detail {
@@ -59,25 +64,28 @@ int RunRegister(Fn&& fn, Registry* registry, char* error, std::size_t error_size
   } catch (...) {
     message = "unknown exception";
   }
-  if (error != nullptr && error_size > 0) std::snprintf(error, error_size, "%s", message.c_str());
+  // Cut to the buffer, always terminated.
+  if (error != nullptr && error_size > 0) error[message.copy(error, error_size - 1)] = '\0';
   return 1;
 }
 }  // namespace detail
 }  // namespace posevote::plugin
 
+// The initializer of a PosevotePluginAbi record as this translation unit sees the framework:
+// used by POSEVOTE_PLUGIN_LIBRARY for a library's record and by HostAbi() for the framework's,
+// so that the two are computed the same way.
+#define POSEVOTE_PLUGIN_ABI_INITIALIZER(family_name)                                                                \
+  {                                                                                                                 \
+    POSEVOTE_PLUGIN_ABI_VERSION, _GLIBCXX_USE_CXX11_ABI, sizeof(std::string), sizeof(::posevote::plugin::Registry), \
+        sizeof(::posevote::plugin::PluginInfo), sizeof(::posevote::config::ConfigNode), __VERSION__, family_name    \
+  }
+
 // Defines the two exported symbols. `register_function` is a function
 // `posevote::util::Status f(posevote::plugin::Registry&)` in the library.
-#define POSEVOTE_PLUGIN_LIBRARY(family_name, register_function)                                      \
-  extern "C" __attribute__((visibility("default"))) const PosevotePluginAbi posevote_plugin_abi = {  \
-      POSEVOTE_PLUGIN_ABI_VERSION,                                                                  \
-      _GLIBCXX_USE_CXX11_ABI,                                                                       \
-      sizeof(std::string),                                                                          \
-      sizeof(::posevote::plugin::Registry),                                                         \
-      sizeof(::posevote::plugin::PluginInfo),                                                       \
-      sizeof(::posevote::config::ConfigNode),                                                       \
-      __VERSION__,                                                                                  \
-      family_name};                                                                                 \
-  extern "C" __attribute__((visibility("default"))) int posevote_plugin_register(                  \
-      ::posevote::plugin::Registry* registry, char* error, std::size_t error_size) {               \
+#define POSEVOTE_PLUGIN_LIBRARY(family_name, register_function)                                     \
+  extern "C" __attribute__((visibility("default"))) const PosevotePluginAbi posevote_plugin_abi =   \
+      POSEVOTE_PLUGIN_ABI_INITIALIZER(family_name);                                                 \
+  extern "C" __attribute__((visibility("default"))) int posevote_plugin_register(                   \
+      ::posevote::plugin::Registry* registry, char* error, std::size_t error_size) {                \
     return ::posevote::plugin::detail::RunRegister(register_function, registry, error, error_size); \
   }

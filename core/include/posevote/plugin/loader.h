@@ -2,13 +2,21 @@
 //
 // Libraries are opened with RTLD_NOW | RTLD_LOCAL and are never closed: objects created by a
 // library's factories may live anywhere in the process, so a library stays loaded for the
-// life of the process. Loading the same file twice is a no-op.
+// life of the process (a library that failed to load stays mapped too; nothing of it is
+// registered). Loading the same file (same real path, so a symlink counts as its target) into
+// the same registry twice is a no-op; loading it into another registry registers its plugins
+// there as well.
+//
+// A library's register function fills a staging Registry; its entries are stamped with the
+// library's path (PluginInfo::library) and merged into the target registry only when all of
+// them can be, so a failing library leaves the registry unchanged.
 //
 // Search path, in order (ARCHITECTURE §3): the config's `plugin_path`, then the folders in
 // POSEVOTE_PLUGIN_PATH (colon-separated), then the build tree's plugin folder, then the
 // install prefix's. In each folder every file named libposevote_*.so is a plugin library;
-// a family found in an earlier folder hides the same file name in later ones.
-// Thread-safety: a Loader is used from one thread at a time.
+// a file name loaded from an earlier folder hides the same file name in later ones.
+// Thread-safety: a Loader is used from one thread at a time, and nobody may read a registry
+// while a Loader adds to it.
 #pragma once
 
 #include <string>
@@ -21,36 +29,47 @@
 namespace posevote::plugin {
 
 struct LoadedLibrary {
-  std::string path;    // as opened
-  std::string family;  // from its ABI record
-  std::vector<std::string> keys;  // what it registered
+  std::string path;                    // as given to LoadLibrary; also stamped on its PluginInfo::library
+  std::string real_path;               // canonical path: the file's identity
+  std::string family;                  // from its ABI record
+  std::vector<std::string> keys;       // what it registered, sorted
+  const Registry* registry = nullptr;  // where it was loaded into (not owned)
 };
 
 class Loader {
  public:
-  // Loads one library file into `registry`. Failure modes, each naming the file:
+  // Loads one library file into `registry`. Failure modes, each message of the form
+  // "plugin library '<path>': <cause>":
   //   kNotFound            the file does not exist
   //   kParseError          not a loadable shared library (dlopen's message is included)
-  //   kNotFound            no posevote_plugin_abi / posevote_plugin_register symbol
+  //   kNotFound            the library itself does not define posevote_plugin_abi and/or
+  //                        posevote_plugin_register (the message names the missing ones)
   //   kAbiMismatch         the ABI record differs from the framework's (says what differs)
   //   kInternal            the register function reported failure (its message is included)
-  //   kAlreadyExists       a key it registers is already registered (names both libraries)
+  //                        or let an exception escape (caught here)
+  //   kAlreadyExists       a key it registers is already registered (names the key and both
+  //                        libraries)
   // On failure the registry is unchanged.
   util::Status LoadLibrary(const std::string& path, Registry& registry);
 
-  // Loads every plugin library in `folders` (see the search rules above). A folder that does
-  // not exist is skipped. Every library failure is reported in the returned Status (all of
-  // them, one per line); libraries that loaded stay loaded.
+  // Loads every plugin library in `folders` (see the search rules above; files in a folder
+  // are loaded in file-name order). A folder that does not exist is skipped. Every failure
+  // (a library, or a folder that cannot be read) is reported in the returned Status, one line
+  // each in load order; its code is that of the first failure. Libraries that loaded stay
+  // loaded and registered.
   util::Status LoadFolders(const std::vector<std::string>& folders, Registry& registry);
 
+  // Every library this Loader loaded, in load order.
   const std::vector<LoadedLibrary>& libraries() const { return libraries_; }
 
  private:
   std::vector<LoadedLibrary> libraries_;
 };
 
-// The search path: `config_plugin_path`, then POSEVOTE_PLUGIN_PATH, then the build tree's
-// plugin folder, then the install prefix's (both fixed at compile time).
+// The search path: `config_plugin_path`, then POSEVOTE_PLUGIN_PATH (empty entries ignored),
+// then the build tree's plugin folder, then the install prefix's (both fixed at compile
+// time). Entries are lexically normalised ("a/./b/" → "a/b"); an entry naming the same folder
+// as an earlier one (after resolving symlinks of the parts that exist) is dropped.
 std::vector<std::string> PluginSearchPath(const std::vector<std::string>& config_plugin_path);
 
 }  // namespace posevote::plugin

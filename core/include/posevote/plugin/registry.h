@@ -61,6 +61,9 @@ class Registry : public config::ComponentResolver {
   // Moves every entry of `other` into this registry. On a duplicate nothing is moved and the
   // Status names the key and both libraries.
   util::Status Merge(Registry&& other);
+  // Sets PluginInfo::library of every entry. The loader stamps the staging registry that a
+  // library's register function filled with that library's path before merging it.
+  void SetLibrary(const std::string& library);
 
   const PluginInfo* Find(std::string_view key) const;
   // All entries of a kind ("" = all), sorted by key.

@@ -1,0 +1,190 @@
+#include "posevote/plugin/loader.h"
+
+#include <dlfcn.h>
+#include <link.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <set>
+#include <string_view>
+#include <system_error>
+
+#include "posevote/plugin/abi.h"
+#include "posevote/util/strings.h"
+
+namespace posevote::plugin {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr char kAbiSymbol[] = "posevote_plugin_abi";
+constexpr char kRegisterSymbol[] = "posevote_plugin_register";
+constexpr std::string_view kFilePrefix = "libposevote_";
+constexpr std::string_view kFileSuffix = ".so";
+// Room for the register function's message; longer messages are cut.
+constexpr std::size_t kErrorBufferSize = 4096;
+
+util::Status LibraryError(util::StatusCode code, const std::string& path, const std::string& cause) {
+  return {code, "plugin library '" + path + "': " + cause};
+}
+
+std::string LastDlError() {
+  const char* error = dlerror();
+  return error != nullptr ? error : "unknown dynamic loader error";
+}
+
+// dlsym on a handle also searches the library's dependencies; only a symbol that the library
+// itself defines counts (a dependency that happens to export the name must not stand in).
+void* OwnSymbol(void* handle, const char* name) {
+  void* symbol = dlsym(handle, name);
+  if (symbol == nullptr) return nullptr;
+  link_map* library = nullptr;
+  Dl_info owner{};
+  if (dlinfo(handle, RTLD_DI_LINKMAP, &library) != 0 || library == nullptr || dladdr(symbol, &owner) == 0 ||
+      owner.dli_fname == nullptr || library->l_name == nullptr) {
+    return symbol;  // cannot tell the owner: trust dlsym
+  }
+  return std::strcmp(owner.dli_fname, library->l_name) == 0 ? symbol : nullptr;
+}
+
+bool IsPluginFileName(std::string_view name) {
+  return name.size() > kFilePrefix.size() + kFileSuffix.size() && name.starts_with(kFilePrefix) &&
+         name.ends_with(kFileSuffix);
+}
+
+// "a/./b/" → "a/b"; the root stays "/".
+std::string NormalizeFolder(const std::string& folder) {
+  std::string normal = fs::path(folder).lexically_normal().string();
+  while (normal.size() > 1 && normal.back() == '/') normal.pop_back();
+  return normal;
+}
+
+}  // namespace
+
+util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
+  std::error_code error;
+  if (!fs::exists(path, error)) return LibraryError(util::StatusCode::kNotFound, path, "file not found");
+  const fs::path real_path = fs::canonical(path, error);
+  if (error) return LibraryError(util::StatusCode::kIoError, path, "cannot resolve the path: " + error.message());
+  for (const LoadedLibrary& loaded : libraries_) {
+    if (loaded.real_path == real_path.string() && loaded.registry == &registry) return util::Status::Ok();
+  }
+
+  // Opened by its real path so that a bare file name is never looked up on the library path.
+  // The handle is deliberately never closed (see the header).
+  void* handle = dlopen(real_path.c_str(), RTLD_NOW | RTLD_LOCAL);
+  if (handle == nullptr) {
+    return LibraryError(util::StatusCode::kParseError, path, "not a loadable shared library: " + LastDlError());
+  }
+  void* abi_symbol = OwnSymbol(handle, kAbiSymbol);
+  void* register_symbol = OwnSymbol(handle, kRegisterSymbol);
+  if (abi_symbol == nullptr || register_symbol == nullptr) {
+    std::vector<std::string> missing;
+    if (abi_symbol == nullptr) missing.emplace_back(kAbiSymbol);
+    if (register_symbol == nullptr) missing.emplace_back(kRegisterSymbol);
+    return LibraryError(util::StatusCode::kNotFound, path,
+                        "not a posevote plugin library: it does not export " + util::Join(missing, " and ") +
+                            " (define both with POSEVOTE_PLUGIN_LIBRARY)");
+  }
+
+  const auto* abi = static_cast<const PosevotePluginAbi*>(abi_symbol);
+  const std::string mismatch = AbiMismatch(*abi, HostAbi(abi->family));
+  if (!mismatch.empty()) {
+    return LibraryError(util::StatusCode::kAbiMismatch, path,
+                        "ABI mismatch: " + mismatch + "; rebuild it against this posevote");
+  }
+
+  PosevoteRegisterFn register_function = nullptr;
+  static_assert(sizeof(register_function) == sizeof(register_symbol));
+  std::memcpy(&register_function, &register_symbol, sizeof(register_function));
+  Registry staging;
+  std::vector<char> message(kErrorBufferSize, '\0');
+  int result = 0;
+  // The entry point must not throw (it is a C function); a hand-written one might.
+  try {
+    result = register_function(&staging, message.data(), message.size());
+  } catch (const std::exception& e) {
+    return LibraryError(util::StatusCode::kInternal, path,
+                        std::string("register function let an exception escape: ") + e.what());
+  } catch (...) {
+    return LibraryError(util::StatusCode::kInternal, path, "register function let an unknown exception escape");
+  }
+  message.back() = '\0';
+  if (result != 0) {
+    return LibraryError(util::StatusCode::kInternal, path,
+                        "register function failed: " +
+                            (message.front() != '\0' ? std::string(message.data()) : std::string("(no message)")));
+  }
+
+  LoadedLibrary loaded;
+  loaded.path = path;
+  loaded.real_path = real_path.string();
+  loaded.family = abi->family != nullptr ? abi->family : "";
+  loaded.keys = staging.Keys();
+  loaded.registry = &registry;
+  staging.SetLibrary(path);
+  util::Status merged = registry.Merge(std::move(staging));
+  if (!merged.ok()) return LibraryError(merged.code(), path, merged.message());
+  libraries_.push_back(std::move(loaded));
+  return util::Status::Ok();
+}
+
+util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Registry& registry) {
+  std::vector<util::Status> failures;
+  std::set<std::string> loaded_names;  // file names loaded from an earlier folder
+  for (const std::string& folder : folders) {
+    std::error_code error;
+    if (!fs::is_directory(folder, error)) continue;
+    std::vector<fs::path> files;
+    for (fs::directory_iterator it(folder, error), end; !error && it != end; it.increment(error)) {
+      if (IsPluginFileName(it->path().filename().string()) && !it->is_directory(error)) files.push_back(it->path());
+    }
+    if (error) {
+      failures.push_back(util::IoError("plugin folder '" + folder + "': cannot be read: " + error.message()));
+    }
+    std::sort(files.begin(), files.end());
+    for (const fs::path& file : files) {
+      const std::string name = file.filename().string();
+      if (loaded_names.contains(name)) continue;
+      util::Status status = LoadLibrary(file.string(), registry);
+      if (status.ok()) {
+        loaded_names.insert(name);
+      } else {
+        failures.push_back(std::move(status));
+      }
+    }
+  }
+  if (failures.empty()) return util::Status::Ok();
+  std::vector<std::string> lines;
+  for (const util::Status& failure : failures) lines.push_back(failure.message());
+  return {failures.front().code(), util::Join(lines, "\n")};
+}
+
+std::vector<std::string> PluginSearchPath(const std::vector<std::string>& config_plugin_path) {
+  std::vector<std::string> candidates = config_plugin_path;
+  if (const char* env = std::getenv("POSEVOTE_PLUGIN_PATH"); env != nullptr) {
+    for (std::string& folder : util::Split(env, ':')) candidates.push_back(std::move(folder));
+  }
+  candidates.emplace_back(POSEVOTE_BUILD_PLUGIN_DIR);
+  candidates.emplace_back(POSEVOTE_INSTALL_PLUGIN_DIR);
+
+  std::vector<std::string> search_path;
+  std::vector<fs::path> identities;  // what each entry of search_path resolves to
+  for (const std::string& candidate : candidates) {
+    if (candidate.empty()) continue;
+    const std::string folder = NormalizeFolder(candidate);
+    std::error_code error;
+    fs::path identity = fs::weakly_canonical(fs::absolute(folder, error), error);
+    if (error) identity = fs::path(folder).lexically_normal();
+    if (std::find(identities.begin(), identities.end(), identity) != identities.end()) continue;
+    identities.push_back(std::move(identity));
+    search_path.push_back(folder);
+  }
+  return search_path;
+}
+
+}  // namespace posevote::plugin
