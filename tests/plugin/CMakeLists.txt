@@ -1,0 +1,35 @@
+# plugin_test: the registry/loader boundary, through real dlopen of real libraries.
+#
+# The fixture libraries (one good, the others broken on purpose) are MODULE libraries built
+# with the same settings as real plugins (posevote_plugin_module_options) but written to a
+# folder of their own, so they never land in POSEVOTE_BUILD_PLUGIN_DIR. Their paths reach the
+# test as compile definitions POSEVOTE_FIXTURE_<NAME>.
+set(fixture_dir ${CMAKE_CURRENT_BINARY_DIR}/fixtures)
+set(fixture_targets)
+set(fixture_definitions POSEVOTE_FIXTURE_DIR="${fixture_dir}")
+foreach(name alpha empty failing future half rawthrow throwing twin)
+  set(target posevote_test_fixture_${name})
+  add_library(${target} MODULE fixtures/${name}.cc)
+  posevote_plugin_module_options(${target})
+  target_link_libraries(${target} PRIVATE posevote_core)
+  set_target_properties(${target} PROPERTIES
+    OUTPUT_NAME posevote_${name}
+    LIBRARY_OUTPUT_DIRECTORY ${fixture_dir})
+  list(APPEND fixture_targets ${target})
+  string(TOUPPER ${name} upper)
+  list(APPEND fixture_definitions POSEVOTE_FIXTURE_${upper}="$<TARGET_FILE:${target}>")
+endforeach()
+# A text file named like a plugin library.
+configure_file(fixtures/bogus.txt ${fixture_dir}/libposevote_bogus.so COPYONLY)
+list(APPEND fixture_definitions POSEVOTE_FIXTURE_BOGUS="${fixture_dir}/libposevote_bogus.so")
+
+posevote_add_test(NAME plugin_test SOURCES abi_test.cc loader_test.cc search_path_test.cc)
+add_dependencies(plugin_test ${fixture_targets})
+target_compile_definitions(plugin_test PRIVATE ${fixture_definitions}
+  POSEVOTE_INSTALL_PLUGIN_DIR="${POSEVOTE_INSTALL_PLUGIN_DIR}"
+  POSEVOTE_NM="${CMAKE_NM}")
+# The real plugin libraries of this build, for the test that loads the build tree's plugin folder.
+get_property(real_plugin_targets GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)
+if(real_plugin_targets)
+  add_dependencies(plugin_test ${real_plugin_targets})
+endif()

@@ -1,0 +1,381 @@
+// Loader tests through a real dlopen of real libraries: the good fixture (libposevote_alpha.so)
+// and one deliberately broken library per failure mode (see fixtures/ and CMakeLists.txt).
+#include "posevote/plugin/loader.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "posevote/pipeline/interfaces.h"
+#include "posevote/util/strings.h"
+
+namespace posevote::plugin {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+using util::StatusCode;
+
+const std::string kAlpha = POSEVOTE_FIXTURE_ALPHA;
+const std::string kTwin = POSEVOTE_FIXTURE_TWIN;
+
+// "plugin library '<path>': " — the start of every message about one library.
+std::string Prefix(const std::string& path) { return "plugin library '" + path + "': "; }
+
+// A fresh folder per test, removed afterwards.
+class TempFolder {
+ public:
+  TempFolder() {
+    const auto* test = ::testing::UnitTest::GetInstance()->current_test_info();
+    path_ = fs::temp_directory_path() /
+            ("posevote_plugin_test_" + std::to_string(getpid()) + "_" + test->test_suite_name() + "_" + test->name());
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempFolder() {
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  TempFolder(const TempFolder&) = delete;
+  TempFolder& operator=(const TempFolder&) = delete;
+
+  // Creates folder/name as a symlink to `target` and returns its path.
+  std::string Link(const std::string& relative, const std::string& target) const {
+    const fs::path link = path_ / relative;
+    fs::create_directories(link.parent_path());
+    fs::create_symlink(target, link);
+    return link.string();
+  }
+  std::string Sub(const std::string& relative) const { return (path_ / relative).string(); }
+  std::string path() const { return path_.string(); }
+
+ private:
+  fs::path path_;
+};
+
+// The votes of one object whose field 0 keypoint is `keypoint`: point i votes for
+// keypoint + noise_i, where the noises sum to zero (mean exact) and the middle one is zero
+// (median exact); `outlier` is added to the first point's vote, whose noise is positive, so
+// for a positive outlier the median vote stays the zero-noise one.
+pipeline::VoteInput VotesFor(const Eigen::Vector3f& keypoint, const Eigen::Vector3f& outlier) {
+  pipeline::VoteInput input;
+  input.obj_id = 1;
+  input.points.resize(3, 3);
+  input.points << 0.5f, 0.25f, 1.0f,  //
+      -0.25f, 0.75f, 1.5f,            //
+      0.0f, -0.5f, 2.0f;
+  Points3f noise(3, 3);
+  noise << 0.125f, -0.0625f, 0.25f,  //
+      0.0f, 0.0f, 0.0f,              //
+      -0.125f, 0.0625f, -0.25f;
+  noise.row(0) += outlier.transpose();
+  Points3f votes = noise.rowwise() + keypoint.transpose();
+  input.offsets.push_back(input.points - votes);
+  return input;
+}
+
+TEST(LoaderTest, GoodLibraryRegistersEntriesStampedWithItsPath) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  EXPECT_THAT(registry.Keys(), ElementsAre("voter/mean", "voter/median"));
+  for (const PluginInfo* info : registry.List()) {
+    EXPECT_EQ(info->library, kAlpha) << info->key;
+    EXPECT_NE(info->schema->Find("min_points"), nullptr) << info->key;
+  }
+  ASSERT_EQ(loader.libraries().size(), 1u);
+  const LoadedLibrary& loaded = loader.libraries()[0];
+  EXPECT_EQ(loaded.path, kAlpha);
+  EXPECT_EQ(loaded.real_path, fs::canonical(kAlpha).string());
+  EXPECT_EQ(loaded.family, "alpha");
+  EXPECT_THAT(loaded.keys, ElementsAre("voter/mean", "voter/median"));
+  EXPECT_EQ(loaded.registry, &registry);
+}
+
+TEST(LoaderTest, VotersFromALoadedLibraryWorkThroughTheCoreInterface) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  // Create<Voter> dynamic_casts the library's object to the core's Voter: this only works when
+  // the interface's typeinfo lives in libposevote_core alone (RTLD_LOCAL, hidden visibility).
+  auto mean = registry.Create<pipeline::Voter>("voter/mean", config::ConfigNode::Map());
+  ASSERT_TRUE(mean.ok()) << mean.status().ToString();
+  EXPECT_EQ((*mean)->key(), "voter/mean");
+  auto median = registry.Create<pipeline::Voter>("voter/median", config::ConfigNode::Map());
+  ASSERT_TRUE(median.ok()) << median.status().ToString();
+
+  const Eigen::Vector3f keypoint(0.125f, -0.375f, 0.75f);
+  auto clean = (*mean)->Vote(VotesFor(keypoint, Eigen::Vector3f::Zero()));
+  ASSERT_TRUE(clean.ok()) << clean.status().ToString();
+  ASSERT_EQ(clean->positions.rows(), 1);
+  // Inputs are dyadic fractions, so every step is exact in float.
+  EXPECT_EQ(clean->positions.row(0), keypoint.cast<double>().transpose());
+  EXPECT_THAT(clean->inlier_counts, ElementsAre(3));
+
+  // One vote off by 0.75 m on x: the mean moves by 0.25 m, the median does not move.
+  const Eigen::Vector3f outlier(0.75f, 0.0f, 0.0f);
+  auto mean_votes = (*mean)->Vote(VotesFor(keypoint, outlier));
+  auto median_votes = (*median)->Vote(VotesFor(keypoint, outlier));
+  ASSERT_TRUE(mean_votes.ok() && median_votes.ok());
+  EXPECT_EQ(mean_votes->positions(0, 0), 0.375);
+  EXPECT_EQ(median_votes->positions.row(0), keypoint.cast<double>().transpose());
+}
+
+TEST(LoaderTest, ParamsReachTheLibrarysPlugin) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  config::ConfigNode params = config::ConfigNode::Map();
+  params.Set("min_points", config::ConfigNode::Scalar("5"));
+  auto voter = registry.Create<pipeline::Voter>("voter/mean", params);
+  ASSERT_TRUE(voter.ok()) << voter.status().ToString();
+  auto votes = (*voter)->Vote(VotesFor(Eigen::Vector3f::Zero(), Eigen::Vector3f::Zero()));
+  ASSERT_FALSE(votes.ok());
+  EXPECT_EQ(votes.status().code(), StatusCode::kDegenerate);
+  EXPECT_EQ(votes.status().message(), "voter/mean: 3 points, need at least 5");
+}
+
+TEST(LoaderTest, CreateChecksTheKindOfALoadedPlugin) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  auto solver = registry.Create<pipeline::PoseSolver>("voter/mean", config::ConfigNode::Map());
+  ASSERT_FALSE(solver.ok());
+  EXPECT_EQ(solver.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver.status().message(), "plugin 'voter/mean' is not of kind 'solver'");
+}
+
+// The dynamic symbol table as `nm -D --defined-only` lists it: one name per defined symbol.
+std::set<std::string> DefinedDynamicSymbols(const std::string& library) {
+  const std::string command = std::string(POSEVOTE_NM) + " -D --defined-only '" + library + "' 2>&1";
+  std::unique_ptr<FILE, int (*)(FILE*)> pipe(popen(command.c_str(), "r"), &pclose);
+  EXPECT_NE(pipe, nullptr) << command;
+  std::set<std::string> names;
+  if (pipe == nullptr) return names;
+  char line[4096];
+  while (std::fgets(line, sizeof(line), pipe.get()) != nullptr) {
+    std::istringstream fields(line);
+    std::string field, last;
+    while (fields >> field) last = field;  // "ADDRESS TYPE NAME": the name is the last field
+    if (!last.empty()) names.insert(last);
+  }
+  return names;
+}
+
+TEST(LoaderTest, GoodLibraryExportsExactlyTheTwoEntrySymbols) {
+  EXPECT_THAT(DefinedDynamicSymbols(kAlpha), ElementsAre("posevote_plugin_abi", "posevote_plugin_register"));
+}
+
+TEST(LoaderTest, LoadingTheSameFileTwiceIsANoOp) {
+  TempFolder folder;
+  const std::string alias = folder.Link("libposevote_alias.so", kAlpha);
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  const util::Status again = loader.LoadLibrary(kAlpha, registry);
+  EXPECT_TRUE(again.ok()) << again.ToString();
+  const util::Status via_symlink = loader.LoadLibrary(alias, registry);  // same real path
+  EXPECT_TRUE(via_symlink.ok()) << via_symlink.ToString();
+  EXPECT_EQ(loader.libraries().size(), 1u);
+  EXPECT_EQ(registry.size(), 2u);
+  EXPECT_EQ(registry.Find("voter/mean")->library, kAlpha);
+}
+
+TEST(LoaderTest, SameFileCanFillASecondRegistry) {
+  Registry first, second;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, first).ok());
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, second).ok());
+  EXPECT_THAT(second.Keys(), ElementsAre("voter/mean", "voter/median"));
+  EXPECT_EQ(loader.libraries().size(), 2u);
+}
+
+// Loads `path` into an empty registry, expects failure, and checks that nothing was added.
+util::Status LoadExpectingFailure(const std::string& path) {
+  Registry registry;
+  Loader loader;
+  util::Status status = loader.LoadLibrary(path, registry);
+  EXPECT_FALSE(status.ok()) << path;
+  EXPECT_EQ(registry.size(), 0u) << path;
+  EXPECT_TRUE(loader.libraries().empty()) << path;
+  return status;
+}
+
+TEST(LoaderFailureTest, MissingFile) {
+  const std::string path = std::string(POSEVOTE_FIXTURE_DIR) + "/libposevote_missing.so";
+  const util::Status status = LoadExpectingFailure(path);
+  EXPECT_EQ(status.code(), StatusCode::kNotFound);
+  EXPECT_EQ(status.message(), Prefix(path) + "file not found");
+}
+
+TEST(LoaderFailureTest, TextFileIsNotASharedLibrary) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_BOGUS);
+  EXPECT_EQ(status.code(), StatusCode::kParseError);
+  EXPECT_THAT(status.message(), StartsWith(Prefix(POSEVOTE_FIXTURE_BOGUS) + "not a loadable shared library: "));
+  EXPECT_THAT(status.message(), HasSubstr("invalid ELF header"));  // dlopen's own words
+}
+
+TEST(LoaderFailureTest, LibraryWithoutEntrySymbols) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_EMPTY);
+  EXPECT_EQ(status.code(), StatusCode::kNotFound);
+  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_EMPTY) +
+                                  "not a posevote plugin library: it does not export posevote_plugin_abi and "
+                                  "posevote_plugin_register (define both with POSEVOTE_PLUGIN_LIBRARY)");
+}
+
+TEST(LoaderFailureTest, LibraryWithOnlyTheAbiRecord) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_HALF);
+  EXPECT_EQ(status.code(), StatusCode::kNotFound);
+  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_HALF) +
+                                  "not a posevote plugin library: it does not export posevote_plugin_register "
+                                  "(define both with POSEVOTE_PLUGIN_LIBRARY)");
+}
+
+TEST(LoaderFailureTest, AbiVersionMismatch) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_FUTURE);
+  EXPECT_EQ(status.code(), StatusCode::kAbiMismatch);
+  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_FUTURE) +
+                                  "ABI mismatch: abi_version 999 (library) vs 1 (framework); rebuild it against "
+                                  "this posevote");
+}
+
+TEST(LoaderFailureTest, RegisterFunctionReportsFailure) {
+  // The library registers voter/partial before failing: the staging registry keeps it out.
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_FAILING);
+  EXPECT_EQ(status.code(), StatusCode::kInternal);
+  EXPECT_EQ(status.message(),
+            Prefix(POSEVOTE_FIXTURE_FAILING) + "register function failed: calibration table 'alpha.bin' is missing");
+}
+
+TEST(LoaderFailureTest, RegisterFunctionThrowsAndTheLibraryCatchesIt) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_THROWING);
+  EXPECT_EQ(status.code(), StatusCode::kInternal);
+  EXPECT_EQ(status.message(),
+            Prefix(POSEVOTE_FIXTURE_THROWING) + "register function failed: exception: boom in RegisterThrowing");
+}
+
+TEST(LoaderFailureTest, ExceptionEscapingAHandWrittenEntryPointIsCaught) {
+  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_RAWTHROW);
+  EXPECT_EQ(status.code(), StatusCode::kInternal);
+  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_RAWTHROW) +
+                                  "register function let an exception escape: escaped from posevote_plugin_register");
+}
+
+TEST(LoaderFailureTest, DuplicateKeyAcrossLibrariesLeavesTheRegistryUnchanged) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  const util::Status status = loader.LoadLibrary(kTwin, registry);
+  EXPECT_EQ(status.code(), StatusCode::kAlreadyExists);
+  EXPECT_EQ(status.message(),
+            Prefix(kTwin) + "plugin 'voter/mean' from " + kTwin + " is already registered by " + kAlpha);
+  EXPECT_THAT(registry.Keys(), ElementsAre("voter/mean", "voter/median"));  // no voter/twin_only
+  EXPECT_EQ(registry.Find("voter/mean")->library, kAlpha);
+  EXPECT_EQ(loader.libraries().size(), 1u);
+}
+
+TEST(LoaderFailureTest, UnknownKeyListsKnownKeysOfThatKindAndTheClosestMatch) {
+  Registry registry;
+  Loader loader;
+  ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
+  const std::string expected =
+      "unknown plugin 'voter/meen' (did you mean 'voter/mean'?); known voter plugins: voter/mean, voter/median";
+  const util::Status unknown = registry.UnknownKey("voter/meen");
+  EXPECT_EQ(unknown.code(), StatusCode::kNotFound);
+  EXPECT_EQ(unknown.message(), expected);
+  auto created = registry.Create<pipeline::Voter>("voter/meen", config::ConfigNode::Map());
+  ASSERT_FALSE(created.ok());
+  EXPECT_EQ(created.status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(created.status().message(), expected);
+  EXPECT_EQ(registry.UnknownKey("solver/kabsch").message(),
+            "unknown plugin 'solver/kabsch'; no plugins of kind 'solver' are loaded");
+}
+
+TEST(LoadFoldersTest, LoadsTheGoodLibrariesAndReportsEachBadOne) {
+  const std::string dir = POSEVOTE_FIXTURE_DIR;
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({dir}, registry);
+  // Files load in name order; the first failure (the text file) gives the code.
+  EXPECT_EQ(status.code(), StatusCode::kParseError);
+  const std::vector<std::string> lines = util::Split(status.message(), '\n');
+  const std::vector<std::string> bad = {"bogus", "empty", "failing", "future", "half", "rawthrow", "throwing", "twin"};
+  ASSERT_EQ(lines.size(), bad.size()) << status.message();
+  for (std::size_t i = 0; i < bad.size(); ++i) {
+    EXPECT_THAT(lines[i], StartsWith(Prefix(dir + "/libposevote_" + bad[i] + ".so"))) << i;
+  }
+  EXPECT_THAT(lines.back(),
+              HasSubstr("plugin 'voter/mean' from " + dir + "/libposevote_twin.so is already registered by " + dir +
+                        "/libposevote_alpha.so"));
+  EXPECT_THAT(registry.Keys(), ElementsAre("voter/mean", "voter/median"));
+  ASSERT_EQ(loader.libraries().size(), 1u);
+  EXPECT_EQ(loader.libraries()[0].path, dir + "/libposevote_alpha.so");
+}
+
+TEST(LoadFoldersTest, AFileNameLoadedFromAnEarlierFolderHidesLaterOnes) {
+  TempFolder folder;
+  const std::string first = folder.Sub("first");
+  const std::string second = folder.Sub("second");
+  folder.Link("first/libposevote_alpha.so", kAlpha);
+  // Loading this one would fail (twin duplicates voter/mean): it must not be tried.
+  folder.Link("second/libposevote_alpha.so", kTwin);
+  folder.Link("second/not_a_plugin.so", POSEVOTE_FIXTURE_BOGUS);  // wrong name: ignored
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({folder.Sub("missing"), first, second}, registry);
+  EXPECT_TRUE(status.ok()) << status.ToString();
+  ASSERT_EQ(loader.libraries().size(), 1u);
+  EXPECT_EQ(loader.libraries()[0].path, first + "/libposevote_alpha.so");
+  EXPECT_EQ(registry.Find("voter/mean")->library, first + "/libposevote_alpha.so");
+  EXPECT_EQ(registry.Find("voter/twin_only"), nullptr);
+}
+
+TEST(LoadFoldersTest, AFileNameThatFailedInAnEarlierFolderIsTriedAgain) {
+  TempFolder folder;
+  const std::string stale = folder.Link("stale/libposevote_alpha.so", POSEVOTE_FIXTURE_FUTURE);
+  const std::string good = folder.Link("good/libposevote_alpha.so", kAlpha);
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({folder.Sub("stale"), folder.Sub("good")}, registry);
+  EXPECT_EQ(status.code(), StatusCode::kAbiMismatch);
+  EXPECT_THAT(status.message(), StartsWith(Prefix(stale) + "ABI mismatch: abi_version 999"));
+  EXPECT_EQ(util::Split(status.message(), '\n').size(), 1u);
+  EXPECT_EQ(registry.Find("voter/mean")->library, good);
+}
+
+TEST(LoadFoldersTest, MissingFoldersAreSkippedSilently) {
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({"/nonexistent/posevote/plugins", ""}, registry);
+  EXPECT_TRUE(status.ok()) << status.ToString();
+  EXPECT_EQ(registry.size(), 0u);
+}
+
+// The real plugin libraries of this build (whatever families the tree has) all load, and each
+// of their entries names its library.
+TEST(LoadFoldersTest, BuildTreePluginLibrariesLoad) {
+  const std::string dir = POSEVOTE_BUILD_PLUGIN_DIR;
+  std::error_code error;
+  if (!fs::is_directory(dir, error) || fs::is_empty(dir, error)) GTEST_SKIP() << "no plugin libraries in " << dir;
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({dir}, registry);
+  ASSERT_TRUE(status.ok()) << status.ToString();
+  for (const LoadedLibrary& library : loader.libraries()) {
+    EXPECT_THAT(library.path, StartsWith(dir + "/libposevote_" + library.family + ".so"));
+    for (const std::string& key : library.keys) EXPECT_EQ(registry.Find(key)->library, library.path) << key;
+  }
+}
+
+}  // namespace
+}  // namespace posevote::plugin
