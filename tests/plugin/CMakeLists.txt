@@ -7,7 +7,7 @@
 set(fixture_dir ${CMAKE_CURRENT_BINARY_DIR}/fixtures)
 set(fixture_targets)
 set(fixture_definitions POSEVOTE_FIXTURE_DIR="${fixture_dir}")
-foreach(name alpha empty failing future half rawthrow throwing twin)
+foreach(name alpha borrower empty failing future half rawthrow throwing twin)
   set(target posevote_test_fixture_${name})
   add_library(${target} MODULE fixtures/${name}.cc)
   posevote_plugin_module_options(${target})
@@ -19,6 +19,17 @@ foreach(name alpha empty failing future half rawthrow throwing twin)
   string(TOUPPER ${name} upper)
   list(APPEND fixture_definitions POSEVOTE_FIXTURE_${upper}="$<TARGET_FILE:${target}>")
 endforeach()
+# A correct entry point in a library the loader never picks up (its name does not match
+# libposevote_*.so), linked into the borrower fixture as a dependency.
+add_library(posevote_test_entry_provider SHARED fixtures/provider.cc)
+posevote_plugin_module_options(posevote_test_entry_provider)
+target_link_libraries(posevote_test_entry_provider PRIVATE posevote_core)
+set_target_properties(posevote_test_entry_provider PROPERTIES
+  OUTPUT_NAME fixture_entry_provider
+  LIBRARY_OUTPUT_DIRECTORY ${fixture_dir})
+target_link_libraries(posevote_test_fixture_borrower PRIVATE posevote_test_entry_provider)
+list(APPEND fixture_definitions POSEVOTE_FIXTURE_PROVIDER="$<TARGET_FILE:posevote_test_entry_provider>")
+
 # A text file named like a plugin library.
 configure_file(fixtures/bogus.txt ${fixture_dir}/libposevote_bogus.so COPYONLY)
 list(APPEND fixture_definitions POSEVOTE_FIXTURE_BOGUS="${fixture_dir}/libposevote_bogus.so")

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <ostream>
 #include <set>
 #include <sstream>
 #include <string>
@@ -200,78 +201,78 @@ TEST(LoaderTest, SameFileCanFillASecondRegistry) {
   EXPECT_EQ(loader.libraries().size(), 2u);
 }
 
-// Loads `path` into an empty registry, expects failure, and checks that nothing was added.
-util::Status LoadExpectingFailure(const std::string& path) {
+// One broken library per failure mode: loading it into an empty registry fails with `code`
+// and exactly the message "plugin library '<path>': <cause>", and adds nothing.
+struct FailureCase {
+  std::string name;
+  std::string path;
+  StatusCode code;
+  std::string cause;
+};
+
+void PrintTo(const FailureCase& failure, std::ostream* os) { *os << failure.name; }
+
+class LoaderFailureTest : public ::testing::TestWithParam<FailureCase> {};
+
+TEST_P(LoaderFailureTest, FailsNamingTheFileAndTheCauseAndAddsNothing) {
+  const FailureCase& failure = GetParam();
   Registry registry;
   Loader loader;
-  util::Status status = loader.LoadLibrary(path, registry);
-  EXPECT_FALSE(status.ok()) << path;
-  EXPECT_EQ(registry.size(), 0u) << path;
-  EXPECT_TRUE(loader.libraries().empty()) << path;
-  return status;
+  const util::Status status = loader.LoadLibrary(failure.path, registry);
+  EXPECT_EQ(status.code(), failure.code) << status.ToString();
+  EXPECT_EQ(status.message(), Prefix(failure.path) + failure.cause);
+  EXPECT_EQ(registry.size(), 0u);
+  EXPECT_TRUE(loader.libraries().empty());
 }
 
-TEST(LoaderFailureTest, MissingFile) {
-  const std::string path = std::string(POSEVOTE_FIXTURE_DIR) + "/libposevote_missing.so";
-  const util::Status status = LoadExpectingFailure(path);
-  EXPECT_EQ(status.code(), StatusCode::kNotFound);
-  EXPECT_EQ(status.message(), Prefix(path) + "file not found");
+INSTANTIATE_TEST_SUITE_P(
+    Modes, LoaderFailureTest,
+    ::testing::Values(
+        FailureCase{"MissingFile", std::string(POSEVOTE_FIXTURE_DIR) + "/libposevote_missing.so", StatusCode::kNotFound,
+                    "file not found"},
+        FailureCase{"NoEntrySymbols", POSEVOTE_FIXTURE_EMPTY, StatusCode::kNotFound,
+                    "not a posevote plugin library: it does not export posevote_plugin_abi and "
+                    "posevote_plugin_register (define both with POSEVOTE_PLUGIN_LIBRARY)"},
+        FailureCase{"OnlyTheAbiRecord", POSEVOTE_FIXTURE_HALF, StatusCode::kNotFound,
+                    "not a posevote plugin library: it does not export posevote_plugin_register "
+                    "(define both with POSEVOTE_PLUGIN_LIBRARY)"},
+        // Its dependency defines both entry points; only the library's own symbols count.
+        FailureCase{"EntryPointsOnlyInADependency", POSEVOTE_FIXTURE_BORROWER, StatusCode::kNotFound,
+                    "not a posevote plugin library: it does not export posevote_plugin_abi and "
+                    "posevote_plugin_register (define both with POSEVOTE_PLUGIN_LIBRARY)"},
+        // The register function would succeed: the record is refused before it is called.
+        FailureCase{"AbiVersionMismatch", POSEVOTE_FIXTURE_FUTURE, StatusCode::kAbiMismatch,
+                    "ABI mismatch: abi_version 999 (library) vs 1 (framework); rebuild it against this posevote"},
+        // The library registers voter/partial before failing: the staging registry keeps it out.
+        FailureCase{"RegisterReportsFailure", POSEVOTE_FIXTURE_FAILING, StatusCode::kInternal,
+                    "register function failed: calibration table 'alpha.bin' is missing"},
+        FailureCase{"RegisterThrowsAndTheLibraryCatchesIt", POSEVOTE_FIXTURE_THROWING, StatusCode::kInternal,
+                    "register function failed: exception: boom in RegisterThrowing"},
+        FailureCase{"ExceptionEscapesAHandWrittenEntryPoint", POSEVOTE_FIXTURE_RAWTHROW, StatusCode::kInternal,
+                    "register function let an exception escape: escaped from posevote_plugin_register"}),
+    [](const ::testing::TestParamInfo<FailureCase>& param_info) { return param_info.param.name; });
+
+// The borrower fixture is refused only because its entry points belong to this dependency,
+// which is itself a good library.
+TEST(LoaderTest, TheBorrowersDependencyIsAGoodLibrary) {
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadLibrary(POSEVOTE_FIXTURE_PROVIDER, registry);
+  ASSERT_TRUE(status.ok()) << status.ToString();
+  EXPECT_THAT(registry.Keys(), ElementsAre("voter/provided"));
 }
 
-TEST(LoaderFailureTest, TextFileIsNotASharedLibrary) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_BOGUS);
+TEST(LoaderTest, TextFileIsNotASharedLibrary) {
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadLibrary(POSEVOTE_FIXTURE_BOGUS, registry);
   EXPECT_EQ(status.code(), StatusCode::kParseError);
   EXPECT_THAT(status.message(), StartsWith(Prefix(POSEVOTE_FIXTURE_BOGUS) + "not a loadable shared library: "));
   EXPECT_THAT(status.message(), HasSubstr("invalid ELF header"));  // dlopen's own words
+  EXPECT_EQ(registry.size(), 0u);
 }
 
-TEST(LoaderFailureTest, LibraryWithoutEntrySymbols) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_EMPTY);
-  EXPECT_EQ(status.code(), StatusCode::kNotFound);
-  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_EMPTY) +
-                                  "not a posevote plugin library: it does not export posevote_plugin_abi and "
-                                  "posevote_plugin_register (define both with POSEVOTE_PLUGIN_LIBRARY)");
-}
-
-TEST(LoaderFailureTest, LibraryWithOnlyTheAbiRecord) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_HALF);
-  EXPECT_EQ(status.code(), StatusCode::kNotFound);
-  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_HALF) +
-                                  "not a posevote plugin library: it does not export posevote_plugin_register "
-                                  "(define both with POSEVOTE_PLUGIN_LIBRARY)");
-}
-
-TEST(LoaderFailureTest, AbiVersionMismatch) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_FUTURE);
-  EXPECT_EQ(status.code(), StatusCode::kAbiMismatch);
-  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_FUTURE) +
-                                  "ABI mismatch: abi_version 999 (library) vs 1 (framework); rebuild it against "
-                                  "this posevote");
-}
-
-TEST(LoaderFailureTest, RegisterFunctionReportsFailure) {
-  // The library registers voter/partial before failing: the staging registry keeps it out.
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_FAILING);
-  EXPECT_EQ(status.code(), StatusCode::kInternal);
-  EXPECT_EQ(status.message(),
-            Prefix(POSEVOTE_FIXTURE_FAILING) + "register function failed: calibration table 'alpha.bin' is missing");
-}
-
-TEST(LoaderFailureTest, RegisterFunctionThrowsAndTheLibraryCatchesIt) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_THROWING);
-  EXPECT_EQ(status.code(), StatusCode::kInternal);
-  EXPECT_EQ(status.message(),
-            Prefix(POSEVOTE_FIXTURE_THROWING) + "register function failed: exception: boom in RegisterThrowing");
-}
-
-TEST(LoaderFailureTest, ExceptionEscapingAHandWrittenEntryPointIsCaught) {
-  const util::Status status = LoadExpectingFailure(POSEVOTE_FIXTURE_RAWTHROW);
-  EXPECT_EQ(status.code(), StatusCode::kInternal);
-  EXPECT_EQ(status.message(), Prefix(POSEVOTE_FIXTURE_RAWTHROW) +
-                                  "register function let an exception escape: escaped from posevote_plugin_register");
-}
-
-TEST(LoaderFailureTest, DuplicateKeyAcrossLibrariesLeavesTheRegistryUnchanged) {
+TEST(LoaderTest, DuplicateKeyAcrossLibrariesLeavesTheRegistryUnchanged) {
   Registry registry;
   Loader loader;
   ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
@@ -284,7 +285,7 @@ TEST(LoaderFailureTest, DuplicateKeyAcrossLibrariesLeavesTheRegistryUnchanged) {
   EXPECT_EQ(loader.libraries().size(), 1u);
 }
 
-TEST(LoaderFailureTest, UnknownKeyListsKnownKeysOfThatKindAndTheClosestMatch) {
+TEST(LoaderTest, UnknownKeyListsKnownKeysOfThatKindAndTheClosestMatch) {
   Registry registry;
   Loader loader;
   ASSERT_TRUE(loader.LoadLibrary(kAlpha, registry).ok());
@@ -309,7 +310,8 @@ TEST(LoadFoldersTest, LoadsTheGoodLibrariesAndReportsEachBadOne) {
   // Files load in name order; the first failure (the text file) gives the code.
   EXPECT_EQ(status.code(), StatusCode::kParseError);
   const std::vector<std::string> lines = util::Split(status.message(), '\n');
-  const std::vector<std::string> bad = {"bogus", "empty", "failing", "future", "half", "rawthrow", "throwing", "twin"};
+  const std::vector<std::string> bad = {"bogus", "borrower", "empty",    "failing", "future",
+                                        "half",  "rawthrow", "throwing", "twin"};
   ASSERT_EQ(lines.size(), bad.size()) << status.message();
   for (std::size_t i = 0; i < bad.size(); ++i) {
     EXPECT_THAT(lines[i], StartsWith(Prefix(dir + "/libposevote_" + bad[i] + ".so"))) << i;
