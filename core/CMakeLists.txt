@@ -17,6 +17,8 @@ target_include_directories(posevote_core PUBLIC
 target_link_libraries(posevote_core
   PUBLIC Eigen3::Eigen opencv_core
   PRIVATE yaml-cpp ${CMAKE_DL_LIBS} OpenMP::OpenMP_CXX nanoflann::nanoflann opencv_imgproc opencv_imgcodecs)
+# A missing definition is a link error here, not a surprise in whatever links core later.
+target_link_options(posevote_core PRIVATE -Wl,--no-undefined)
 target_compile_definitions(posevote_core PRIVATE
   POSEVOTE_VERSION="${PROJECT_VERSION}"
   POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}"
