@@ -1,0 +1,1 @@
+posevote_add_test(NAME eval_test SOURCES metrics_test.cc)
