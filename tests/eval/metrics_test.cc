@@ -146,7 +146,7 @@ TEST(MetricsTest, DiameterCriterionIsStrict) {
 }
 
 // The closed form of metrics_and_bop.md §2: 100·(0.1·m − Σ_{k<m} d_(k)) / (0.1·n).
-double ClosedFormAuc(std::vector<double> d, double max = 0.1) {
+double ClosedFormAuc(const std::vector<double>& d, double max = 0.1) {
   const double n = static_cast<double>(d.size());
   std::vector<double> finite;
   for (double x : d) {

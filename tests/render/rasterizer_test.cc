@@ -30,8 +30,9 @@ CameraIntrinsics YcbCamera() { return {1066.778, 1067.487, 312.9869, 241.3109, 6
 // Rectangle [x0, x1] × [y0, y1] in the object plane z = 0, two triangles sharing the diagonal.
 TriangleMesh Quad(double x0, double x1, double y0, double y1) {
   TriangleMesh mesh;
-  mesh.vertices.resize(4, 3);
-  mesh.vertices << x0, y0, 0, x1, y0, 0, x1, y1, 0, x0, y1, 0;
+  Eigen::Matrix<double, 4, 3, Eigen::RowMajor> corners;
+  corners << x0, y0, 0, x1, y0, 0, x1, y1, 0, x0, y1, 0;
+  mesh.vertices = corners.cast<float>();
   mesh.faces.resize(2, 3);
   mesh.faces << 0, 1, 2, 0, 2, 3;
   return mesh;
@@ -218,6 +219,7 @@ TEST(RasterizerTest, TiltedPlaneDepthIsTheRayPlaneIntersection) {
   const Eigen::Vector3d normal = pose.rotation.col(2);
   const double offset = normal.dot(pose.translation);
   std::vector<Eigen::Vector2d> polygon;
+  polygon.reserve(4);
   for (int i = 0; i < 4; ++i) {
     polygon.push_back(Project(camera, pose * Eigen::Vector3d(quad.vertices.row(i).cast<double>().transpose())));
   }
@@ -296,7 +298,7 @@ TEST(RasterizerTest, BackProjectedDepthLiesOnTheMeshSurface) {
       for (int v = 0; v < camera.height; v += 2) {
         for (int u = 0; u < camera.width; u += 2) {
           if (depth.at<float>(v, u) == 0) continue;
-          const cv::Vec3f p = xyz.at<cv::Vec3f>(v, u);
+          const cv::Vec3f& p = xyz.at<cv::Vec3f>(v, u);
           max_distance =
               std::max(max_distance, DistanceToMesh(meshes[m], obj_from_cam * Eigen::Vector3d(p[0], p[1], p[2])));
           ++checked;

@@ -103,6 +103,16 @@ TEST(SyntheticTest, FrameIsConsistentWithItsGroundTruth) {
                     cv::countNonZero(alone.col(639)),
                 0);
     }
+    // Bounding spheres are disjoint, so no two objects interpenetrate.
+    for (std::size_t i = 0; i < frame.ground_truth.size(); ++i) {
+      for (std::size_t j = i + 1; j < frame.ground_truth.size(); ++j) {
+        const ObjectModel& a = objects.at(frame.ground_truth[i].obj_id);
+        const ObjectModel& b = objects.at(frame.ground_truth[j].obj_id);
+        const Eigen::Vector3d ca = frame.ground_truth[i].cam_from_obj * a.center;
+        const Eigen::Vector3d cb = frame.ground_truth[j].cam_from_obj * b.center;
+        EXPECT_GE((ca - cb).norm(), a.radius + b.radius);
+      }
+    }
     // Only background and the drawn ids appear in the label map.
     std::set<int> labels;
     for (int v = 0; v < frame.label_map.rows; ++v) {
@@ -148,6 +158,10 @@ TEST(SyntheticTest, RejectsInvalidOptionsAndImpossibleScenes) {
   options.max_depth_m = 1;
   EXPECT_EQ(RenderSyntheticFrame(objects, options, 0).status().code(), util::StatusCode::kInvalidArgument);
   EXPECT_EQ(RenderSyntheticFrame(ObjectSet(), SyntheticSceneOptions(), 0).status().code(),
+            util::StatusCode::kInvalidArgument);
+  ObjectSet without_faces = objects;
+  without_faces.at(1).faces.resize(0, 3);
+  EXPECT_EQ(RenderSyntheticFrame(without_faces, SyntheticSceneOptions(), 0).status().code(),
             util::StatusCode::kInvalidArgument);
   // Objects this close cannot fit the view.
   options = {};

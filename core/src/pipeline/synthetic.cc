@@ -92,6 +92,7 @@ Eigen::Matrix3d UniformRotation(std::mt19937_64& rng) {
 struct Placement {
   int obj_id = 0;
   Eigen::Vector3d position;  // camera frame position of the object's center
+  double radius_m = 0;
   double radius_px = 0;
   Eigen::Vector2d pixel;
   geometry::Rigid3d cam_from_obj;
@@ -139,9 +140,11 @@ bool TryPlace(const ObjectModel& object, const SyntheticSceneOptions& options, c
   for (const Placement& other : placed) {
     const double allowed = (1 - options.max_disc_overlap) * (radius_px + other.radius_px);
     if ((pixel - other.pixel).norm() < allowed) return false;
+    if ((position - other.position).norm() < r + other.radius_m) return false;
   }
   out.obj_id = object.obj_id;
   out.position = position;
+  out.radius_m = r;
   out.radius_px = radius_px;
   out.pixel = pixel;
   out.cam_from_obj.rotation = rotation;
@@ -153,11 +156,11 @@ bool TryPlace(const ObjectModel& object, const SyntheticSceneOptions& options, c
 // covering the view with a 10% margin on every side.
 util::Result<geometry::TriangleMesh> TableMesh(const SyntheticSceneOptions& options,
                                                const geometry::CameraIntrinsics& camera,
-                                               const std::vector<Placement>& placed, const ObjectSet& objects) {
+                                               const std::vector<Placement>& placed) {
   const double tilt = options.table_tilt_deg * std::numbers::pi / 180;
   const Eigen::Vector3d m(0, std::sin(tilt), std::cos(tilt));
   double k = 0;
-  for (const Placement& p : placed) k = std::max(k, m.dot(p.position) + objects.at(p.obj_id).radius);
+  for (const Placement& p : placed) k = std::max(k, m.dot(p.position) + p.radius_m);
   k += options.table_gap_m;
   geometry::TriangleMesh mesh;
   mesh.vertices.resize(4, 3);
@@ -215,6 +218,7 @@ util::Result<Frame> RenderSyntheticFrame(const ObjectSet& objects, const Synthet
   for (const auto& [id, object] : objects) {
     if (id != object.obj_id || id < 1) return util::InvalidArgument("object ids must be >= 1 and match their keys");
     PV_RETURN_IF_ERROR(geometry::ValidateMesh(ObjectMesh(object)));
+    if (object.faces.rows() == 0) return util::InvalidArgument("object " + std::to_string(id) + " has no faces");
   }
   geometry::CameraIntrinsics camera;
   camera.fx = options.fx;
@@ -276,7 +280,7 @@ util::Result<Frame> RenderSyntheticFrame(const ObjectSet& objects, const Synthet
     }
     if (!visible) continue;
     if (options.table) {
-      util::Result<geometry::TriangleMesh> table = TableMesh(options, camera, placed, objects);
+      util::Result<geometry::TriangleMesh> table = TableMesh(options, camera, placed);
       if (!table.ok()) return table.status();
       PV_RETURN_IF_ERROR(scene->Draw(*table, geometry::Rigid3d(), 0, kTableColor));
     }

@@ -61,7 +61,8 @@ double AccuracyBelow(std::span<const double> errors, double threshold);
 //   AUC = 100 · (max·m − Σ_{k<m} d_(k)) / (max·n),  and 0 when m = 0.
 // Missed detections are passed as +∞ (a NaN counts as +∞) and still count in n. A distance of
 // exactly max_threshold_m stays finite. The reference keeps the accuracies in float32; here they
-// are double, so results differ by about 1e-7 relative. O(n log n).
+// are double, so results differ by about 1e-7 relative. 0 for no distances or a non-positive
+// max_threshold_m. O(n log n).
 double YcbVideoAuc(std::span<const double> distances_m, double max_threshold_m = 0.1);
 
 }  // namespace posevote::eval

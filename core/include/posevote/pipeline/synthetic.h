@@ -73,16 +73,19 @@ struct SyntheticSceneOptions {
 //   rotation uniform on SO(3) (Shoemake's uniform unit quaternion); center depth Z uniform in
 //   [min_depth_m, max_depth_m]; the center's pixel uniform over the pixels where the object's
 //   projected bounding disc (radius f·r/√(Z² − r²), r = ObjectModel::radius, f = max(fx, fy),
-//   enlarged by 10% for off-axis stretch) lies inside the image; rejected while the disc overlaps
-//   an earlier one by more than max_disc_overlap or the bounding spheres intersect.
-//   cam_from_obj.translation = p − R·center, p the sampled center position.
-// Then every object is rendered with its colour (a fixed palette by id) and label = obj_id,
-// the table behind them; a frame in which some object shows less than min_visible_fraction of
-// its own silhouette, or is cut by the image border, is drawn again. The result has rgb (RGB),
-// depth, camera, frame_id "synthetic_<seed>", label_map and ground_truth (one entry per drawn
-// object, in id order).
-// Errors: kInvalidArgument for invalid options or an empty object set; kDegenerate when no
-// valid placement is found within the attempt budget (objects too large for the view).
+//   enlarged by 10% for off-axis stretch) lies inside the image. A try is rejected when the disc
+//   overlaps an earlier one by more than max_disc_overlap, when the bounding spheres intersect
+//   (so objects never interpenetrate), or when a vertex projects outside the image (so no
+//   silhouette is cut by the border). cam_from_obj.translation = p − R·center, p the sampled
+//   center position.
+// Then every object is rendered with its colour (a fixed palette by id) and label = obj_id, and
+// the table behind them. When some object shows less than min_visible_fraction of its own
+// silhouette, all objects are placed again. The result has rgb (RGB), depth, camera,
+// frame_id "synthetic_<seed>", label_map and ground_truth (one entry per drawn object, in id
+// order).
+// Errors: kInvalidArgument for invalid options, an empty object set or an object without faces;
+// kDegenerate when no valid placement is found within the attempt budget (objects too large
+// for the view).
 util::Result<Frame> RenderSyntheticFrame(const ObjectSet& objects, const SyntheticSceneOptions& options,
                                          std::uint64_t seed);
 
