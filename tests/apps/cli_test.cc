@@ -14,14 +14,14 @@
 
 namespace {
 
-struct Run {
+struct CliRun {
   int exit_code = -1;
   std::string output;  // stdout and stderr together
 };
 
-Run Posevote(const std::string& args) {
+CliRun Posevote(const std::string& args) {
   const std::string command = std::string(POSEVOTE_EXE) + " " + args + " 2>&1";
-  Run run;
+  CliRun run;
   FILE* pipe = popen(command.c_str(), "r");
   if (pipe == nullptr) return run;
   std::array<char, 4096> buffer{};
@@ -37,13 +37,13 @@ std::string Config(const std::string& name) { return std::string(POSEVOTE_SOURCE
 bool Contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 TEST(Cli, ShippedOracleConfigChecks) {
-  const Run r = Posevote("check-config " + Config("oracle.yaml"));
+  const CliRun r = Posevote("check-config " + Config("oracle.yaml"));
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Contains(r.output, "ok (predictor predictor/oracle, voter voter/wvwv, solver solver/kabsch)")) << r.output;
 }
 
 TEST(Cli, VoterSwapIsOneOverride) {
-  const Run r = Posevote("check-config " + Config("oracle.yaml") +
+  const CliRun r = Posevote("check-config " + Config("oracle.yaml") +
                          " --set voter.type=voter/meanshift --set voter.params.bandwidth_m=0.05");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Contains(r.output, "voter voter/meanshift")) << r.output;
@@ -51,7 +51,7 @@ TEST(Cli, VoterSwapIsOneOverride) {
 
 TEST(Cli, AllErrorsOfAFileAreReportedWithPositions) {
   const std::string file = Data("bad_keys.yaml");
-  const Run r = Posevote("check-config " + file);
+  const CliRun r = Posevote("check-config " + file);
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, file + ":2:26: error: preprocess.num_points:")) << r.output;
   EXPECT_TRUE(Contains(r.output, file + ":2:31: error: preprocess.sed:")) << r.output;
@@ -61,7 +61,7 @@ TEST(Cli, AllErrorsOfAFileAreReportedWithPositions) {
 }
 
 TEST(Cli, CompositionNamesBothStages) {
-  const Run r = Posevote("check-config " + Data("directions_to_meanshift.yaml"));
+  const CliRun r = Posevote("check-config " + Data("directions_to_meanshift.yaml"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "'voter/meanshift' (voter) needs 'offset_magnitude', which 'predictor/oracle' "
                                  "(predictor) does not provide"))
@@ -69,40 +69,40 @@ TEST(Cli, CompositionNamesBothStages) {
 }
 
 TEST(Cli, DuplicateKeyIsAnError) {
-  const Run r = Posevote("check-config " + Data("duplicate.yaml"));
+  const CliRun r = Posevote("check-config " + Data("duplicate.yaml"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, Data("duplicate.yaml") + ":4:1: error:")) << r.output;
   EXPECT_TRUE(Contains(r.output, "voter")) << r.output;
 }
 
 TEST(Cli, MissingFileIsNamed) {
-  const Run r = Posevote("check-config /nonexistent/pipeline.yaml");
+  const CliRun r = Posevote("check-config /nonexistent/pipeline.yaml");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "/nonexistent/pipeline.yaml")) << r.output;
 }
 
 TEST(Cli, BadOverrideIsReported) {
-  const Run r = Posevote("check-config " + Config("oracle.yaml") + " --set voter.params.top_k=0.5");
+  const CliRun r = Posevote("check-config " + Config("oracle.yaml") + " --set voter.params.top_k=0.5");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "--set:1:")) << r.output;
   EXPECT_TRUE(Contains(r.output, "voter.params.top_k")) << r.output;
 }
 
 TEST(Cli, DumpConfigFillsDefaultsAndReadsBack) {
-  const Run first = Posevote("dump-config " + Config("oracle.yaml"));
+  const CliRun first = Posevote("dump-config " + Config("oracle.yaml"));
   ASSERT_EQ(first.exit_code, 0) << first.output;
   EXPECT_TRUE(Contains(first.output, "bandwidth_m") || Contains(first.output, "robust")) << first.output;
   EXPECT_TRUE(Contains(first.output, "magnitude_noise")) << first.output;
   const auto path = std::filesystem::temp_directory_path() / "posevote_cli_dump.yaml";
   std::ofstream(path) << first.output;
-  const Run second = Posevote("dump-config " + path.string());
+  const CliRun second = Posevote("dump-config " + path.string());
   ASSERT_EQ(second.exit_code, 0) << second.output;
   EXPECT_EQ(first.output, second.output);
   std::filesystem::remove(path);
 }
 
 TEST(Cli, PluginsListsKeysLibrariesAndParams) {
-  const Run r = Posevote("plugins --params");
+  const CliRun r = Posevote("plugins --params");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   for (const char* key : {"predictor/oracle", "voter/wvwv", "voter/meanshift", "voter/ransac", "solver/kabsch",
                           "refiner/ceres", "refiner/icp"}) {
@@ -110,7 +110,7 @@ TEST(Cli, PluginsListsKeysLibrariesAndParams) {
   }
   EXPECT_TRUE(Contains(r.output, "libposevote_voting.so")) << r.output;
   EXPECT_TRUE(Contains(r.output, "angular_noise_deg")) << r.output;
-  const Run json = Posevote("plugins --json --kind voter");
+  const CliRun json = Posevote("plugins --json --kind voter");
   ASSERT_EQ(json.exit_code, 0) << json.output;
   const auto parsed = nlohmann::json::parse(json.output);
   ASSERT_TRUE(parsed.is_array());
@@ -119,7 +119,7 @@ TEST(Cli, PluginsListsKeysLibrariesAndParams) {
 
 #ifdef POSEVOTE_WITH_TORCH
 TEST(Cli, DoctorReportsOpenBlasAndAllCores) {
-  const Run r = Posevote("doctor --json --matmul-size 256");
+  const CliRun r = Posevote("doctor --json --matmul-size 256");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto doc = nlohmann::json::parse(r.output);
   EXPECT_TRUE(Contains(doc["blas"]["library"].get<std::string>(), "openblas")) << r.output;
@@ -131,7 +131,7 @@ TEST(Cli, DoctorReportsOpenBlasAndAllCores) {
 #endif
 
 TEST(Cli, UnknownCommandIsAUsageError) {
-  const Run r = Posevote("frobnicate");
+  const CliRun r = Posevote("frobnicate");
   EXPECT_EQ(r.exit_code, 2) << r.output;
 }
 
