@@ -1,0 +1,59 @@
+// Input checks and result shaping shared by the voters of this family.
+//
+// A vote i of field f is usable when its point p_i and offset o_i are finite and its weight
+// c_i is finite and > 0 (missing weights count as 1); line voters (wvwv, ransac) also need
+// o_i ≠ 0 for a direction. Unusable votes are skipped, never propagated: a NaN offset costs
+// one vote, not the keypoint. A field without usable votes gets a kDegenerate field_status
+// and a zero position; when no field of an object gets a position the whole Vote() fails with
+// kDegenerate. Thread-safety: free functions without state.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "posevote/pipeline/types.h"
+#include "posevote/util/status.h"
+
+namespace posevote::voting {
+
+// Finiteness tests that vectorise (std::isfinite does not): x − x is 0 only for finite x.
+inline bool IsFiniteValue(double x) { return x - x == 0.0; }
+inline bool IsFiniteValue(float x) { return x - x == 0.0f; }
+
+// Whether vote `i` of a field is usable (see the file comment). `weights` may be null (all 1).
+// Written in float and without branches, so that loops over it vectorise; it is exact: a finite
+// float's square cannot overflow a double, so "finite offset, not all zero" is "0 < ‖o‖² < ∞".
+inline bool IsUsableVote(const float* points, const float* offsets, const float* weights, int i, bool need_direction) {
+  const float* p = points + 3 * i;
+  const float* o = offsets + 3 * i;
+  const float c = weights == nullptr ? 1.0f : weights[i];
+  const bool finite = IsFiniteValue(p[0]) & IsFiniteValue(p[1]) & IsFiniteValue(p[2]) & IsFiniteValue(o[0]) &
+                      IsFiniteValue(o[1]) & IsFiniteValue(o[2]) & IsFiniteValue(c);
+  const bool direction = (o[0] != 0.0f) | (o[1] != 0.0f) | (o[2] != 0.0f);
+  return finite & (c > 0.0f) & (direction | !need_direction);
+}
+
+// Shapes and emptiness: kInvalidArgument when there are no fields, an offsets[f] is not M × 3
+// or weights are neither empty nor F vectors of M; kDegenerate when M == 0. `voter` names
+// the plugin in the messages.
+util::Status CheckVoteInput(const pipeline::VoteInput& input, std::string_view voter);
+
+// The confidences of field f, or nullptr when the input has none (all 1).
+const float* FieldWeights(const pipeline::VoteInput& input, int field);
+
+// F rows of zero positions, all fields OK, 0 inliers, condition +inf (no system yet);
+// covariances and condition sized F
+// only when the voter reports them.
+pipeline::Keypoints MakeKeypoints(int num_fields, bool with_covariance, bool with_condition);
+
+// The end of every Vote(): the keypoints when at least one field has a position (`voted`),
+// else kDegenerate naming each field's problem.
+util::Result<pipeline::Keypoints> FinishVote(pipeline::Keypoints keypoints, const std::vector<bool>& voted,
+                                             std::string_view voter, int obj_id);
+
+// "field f: " + message, the prefix of every per-field Status.
+std::string FieldMessage(int field, std::string_view message);
+
+}  // namespace posevote::voting

@@ -1,0 +1,156 @@
+#include "voting/wvwv.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <functional>
+#include <utility>
+
+#include "posevote/plugin/plugin.h"
+#include "voting/vote_input.h"
+
+namespace posevote::voting {
+
+bool ParseRobustLoss(const std::string& word, RobustLoss* loss) {
+  if (word == "none") {
+    *loss = RobustLoss::kNone;
+  } else if (word == "huber") {
+    *loss = RobustLoss::kHuber;
+  } else if (word == "cauchy") {
+    *loss = RobustLoss::kCauchy;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+util::Status WvwvOptions::Validate() const {
+  RobustLoss loss;
+  if (top_k < 0) return util::InvalidArgument("voter/wvwv: top_k must be >= 0, got " + std::to_string(top_k));
+  if (!ParseRobustLoss(robust.loss, &loss)) {
+    return util::InvalidArgument("voter/wvwv: robust.loss must be none, huber or cauchy, got '" + robust.loss + "'");
+  }
+  if (!(robust.scale_m > 0.0) || !std::isfinite(robust.scale_m)) {
+    return util::InvalidArgument("voter/wvwv: robust.scale_m must be a positive length (m)");
+  }
+  if (robust.iterations < 1) return util::InvalidArgument("voter/wvwv: robust.iterations must be >= 1");
+  return util::Status::Ok();
+}
+
+config::OptionsSchema<WvwvOptions> WvwvSchema() {
+  config::OptionsSchema<WvwvRobustOptions> robust;
+  robust.Add("loss", &WvwvRobustOptions::loss)
+      .Choices({"none", "huber", "cauchy"})
+      .Help("robust loss on the point-to-line distance; none = plain weighted least squares");
+  robust.Add("scale_m", &WvwvRobustOptions::scale_m)
+      .Unit("m")
+      .Min(1e-9)
+      .Help("scale s of the loss: distances above s are down-weighted");
+  robust.Add("iterations", &WvwvRobustOptions::iterations)
+      .Range(1, 1000)
+      .Help("IRLS reweightings at most (one pass over the votes each); stops early when converged");
+  config::OptionsSchema<WvwvOptions> schema;
+  schema.Add("top_k", &WvwvOptions::top_k)
+      .Min(0)
+      .Help("votes kept per keypoint, most confident first (80 in the DFTr code); 0 = all");
+  schema.AddNested("robust", &WvwvOptions::robust, robust)
+      .Help("iteratively reweighted least squares against outlier vectors");
+  return schema;
+}
+
+WvwvVoter::WvwvVoter(const WvwvOptions& options) : options_(options), options_status_(options.Validate()) {
+  if (options_status_.ok()) {
+    PV_CHECK(ParseRobustLoss(options_.robust.loss, &robust_.loss));
+    robust_.scale_m = options_.robust.scale_m;
+    robust_.iterations = options_.robust.iterations;
+  }
+}
+
+std::vector<std::string> WvwvVoter::Requires() const { return {std::string(plugin::capability::kOffsets)}; }
+
+std::vector<std::string> WvwvVoter::Provides() const {
+  return {std::string(plugin::capability::kKeypoints), std::string(plugin::capability::kKeypointCovariance)};
+}
+
+util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& input) const {
+  PV_RETURN_IF_ERROR(options_status_);
+  PV_RETURN_IF_ERROR(CheckVoteInput(input, "voter/wvwv"));
+  const int num_points = input.num_points();
+  const int num_fields = input.num_fields();
+  pipeline::Keypoints keypoints = MakeKeypoints(num_fields, /*with_covariance=*/true, /*with_condition=*/true);
+  std::vector<bool> voted(num_fields, false);
+  const Eigen::Vector3d origin = FiniteCentroid(input.points.data(), num_points);
+  const auto store = [&](const LineSolution& solution, int f) {
+    if (solution.count == 0) {
+      keypoints.field_status[f] = util::Degenerate(FieldMessage(f, solution.status.message()));
+      return;
+    }
+    StoreLineSolution(solution, f, keypoints);
+    voted[f] = true;
+  };
+  if (options_.top_k == 0 || num_points <= options_.top_k) {
+    const std::vector<LineSolution> solutions =
+        VoteAllLines(input.points, input.offsets, input.weights, origin, robust_);
+    for (int f = 0; f < num_fields; ++f) store(solutions[f], f);
+    return FinishVote(std::move(keypoints), voted, "voter/wvwv", input.obj_id);
+  }
+  // Top-k in two passes per field: a branch-free pass writes each vote's confidence, or −1 when
+  // it is unusable; then a bounded min-heap of 64-bit keys (weight bits, then the inverted index:
+  // a larger key is more confident, ties go to the lower index; positive floats order like
+  // their bits) keeps the best k. Its front is the least confident vote kept, so most votes are
+  // turned away by one float comparison. O(M + insertions·log k); scratch sized once per call.
+  std::vector<float> confidence(num_points);
+  std::vector<std::uint64_t> heap;
+  heap.reserve(options_.top_k);
+  std::vector<int> chosen(options_.top_k);
+  const auto key_of = [](float weight, int index) {
+    return (std::uint64_t{std::bit_cast<std::uint32_t>(weight)} << 32) |
+           (0xFFFFFFFFu - static_cast<std::uint32_t>(index));
+  };
+  const std::greater<std::uint64_t> min_heap;
+  for (int f = 0; f < num_fields; ++f) {
+    LineField field;
+    field.points = input.points.data();
+    field.offsets = input.offsets[f].data();
+    field.weights = FieldWeights(input, f);
+    for (int d = 0; d < 3; ++d) field.origin[d] = origin(d);
+    const float* p = field.points;
+    const float* o = field.offsets;
+    const float* w = field.weights;
+    if (w != nullptr) {
+      for (int i = 0; i < num_points; ++i) {
+        confidence[i] = IsUsableVote(p, o, w, i, /*need_direction=*/true) ? w[i] : -1.0f;
+      }
+    } else {
+      for (int i = 0; i < num_points; ++i) {
+        confidence[i] = IsUsableVote(p, o, nullptr, i, /*need_direction=*/true) ? 1.0f : -1.0f;
+      }
+    }
+    heap.clear();
+    float threshold = -0.5f;  // accept every usable vote until the heap is full
+    for (int i = 0; i < num_points; ++i) {
+      if (!(confidence[i] > threshold)) continue;
+      const std::uint64_t key = key_of(confidence[i], i);
+      if (static_cast<int>(heap.size()) < options_.top_k) {
+        heap.push_back(key);
+        std::push_heap(heap.begin(), heap.end(), min_heap);
+      } else {
+        std::pop_heap(heap.begin(), heap.end(), min_heap);
+        heap.back() = key;
+        std::push_heap(heap.begin(), heap.end(), min_heap);
+      }
+      if (static_cast<int>(heap.size()) == options_.top_k) {
+        threshold = std::bit_cast<float>(static_cast<std::uint32_t>(heap.front() >> 32));
+      }
+    }
+    const int n = static_cast<int>(heap.size());
+    for (int k = 0; k < n; ++k) chosen[k] = static_cast<int>(0xFFFFFFFFu - static_cast<std::uint32_t>(heap[k]));
+    // Sum in index order, so that the result does not depend on the heap's layout.
+    std::sort(chosen.begin(), chosen.begin() + n);
+    store(VoteLines(field, chosen.data(), n, robust_), f);
+  }
+  return FinishVote(std::move(keypoints), voted, "voter/wvwv", input.obj_id);
+}
+
+}  // namespace posevote::voting

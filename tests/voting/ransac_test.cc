@@ -1,0 +1,102 @@
+// voter/ransac: determinism, robustness, the refit and its fallbacks.
+#include "voting/ransac.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <string>
+
+#include "voting/synthetic_votes.h"
+#include "voting/wvwv.h"
+#include "voting_test_util.h"
+
+namespace posevote::voting {
+namespace {
+
+using testing::MeanFieldError;
+
+SyntheticVotes OutlierVotes(std::uint32_t seed) {
+  SyntheticVoteOptions options;
+  options.num_points = 1000;
+  options.angular_noise_deg = 1.0;
+  options.outlier_fraction = 0.3;
+  options.with_confidences = true;
+  options.seed = seed;
+  return MakeSyntheticVotes(options);
+}
+
+TEST(RansacTest, IsDeterministicForASeed) {
+  const SyntheticVotes votes = OutlierVotes(51);
+  auto a = RansacVoter(RansacOptions{}).Vote(votes.input);
+  auto b = RansacVoter(RansacOptions{}).Vote(votes.input);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->positions, b->positions);
+  EXPECT_EQ(a->inlier_counts, b->inlier_counts);
+}
+
+// 30 % random directions and 1° noise: the consensus set is the inliers, and the refit over
+// them is as good as plain WVWV on the inliers alone would be (a few mm for these distances).
+TEST(RansacTest, ResistsOutliers) {
+  for (std::uint32_t seed : {52u, 53u, 54u}) {
+    const SyntheticVotes votes = OutlierVotes(seed);
+    for (int rng_seed : {0, 7}) {
+      RansacOptions options;
+      options.seed = rng_seed;
+      auto result = RansacVoter(options).Vote(votes.input);
+      ASSERT_TRUE(result.ok());
+      EXPECT_LT(MeanFieldError(*result, votes.keypoints), 2e-3) << "seed " << seed;
+      for (int f = 0; f < 9; ++f) {
+        const int outliers = static_cast<int>(std::count(votes.outlier[f].begin(), votes.outlier[f].end(), true));
+        EXPECT_GT(result->inlier_counts[f], (1000 - outliers) / 2) << "field " << f;
+        EXPECT_TRUE(result->field_status[f].ok());
+      }
+    }
+  }
+}
+
+// With exact votes and no outliers every vote is an inlier of the first hypothesis, so the refit
+// is the WVWV solve of all votes (the same code), up to summation order.
+TEST(RansacTest, RefitIsTheWvwvSolveOfTheInliers) {
+  SyntheticVoteOptions options;
+  options.num_points = 500;
+  options.with_confidences = true;
+  options.seed = 55;
+  const SyntheticVotes votes = MakeSyntheticVotes(options);
+  auto ransac = RansacVoter(RansacOptions{}).Vote(votes.input);
+  WvwvOptions all;
+  all.top_k = 0;
+  auto wvwv = WvwvVoter(all).Vote(votes.input);
+  ASSERT_TRUE(ransac.ok() && wvwv.ok());
+  for (int f = 0; f < 9; ++f) {
+    EXPECT_EQ(ransac->inlier_counts[f], 500);
+    EXPECT_LT((ransac->positions.row(f) - wvwv->positions.row(f)).norm(), 1e-9);
+    EXPECT_NEAR(ransac->spread_m[f], wvwv->spread_m[f], 1e-9);
+    EXPECT_LT((ransac->covariances[f] - wvwv->covariances[f]).norm(), 1e-12);
+  }
+}
+
+TEST(RansacTest, ParallelLinesFallBackWithAStatus) {
+  SyntheticVoteOptions options;
+  options.num_points = 50;
+  options.num_fields = 1;
+  options.seed = 56;
+  SyntheticVotes votes = MakeSyntheticVotes(options);
+  for (Eigen::Index i = 0; i < 50; ++i) votes.input.offsets[0].row(i) = Eigen::RowVector3f(0.1f, 0, 0);
+  auto result = RansacVoter(RansacOptions{}).Vote(votes.input);
+  ASSERT_TRUE(result.ok());
+  EXPECT_EQ(result->field_status[0].code(), util::StatusCode::kDegenerate);
+  EXPECT_NE(result->field_status[0].message().find("hypothesis"), std::string::npos);
+  EXPECT_TRUE(testing::NoNaN(*result));
+}
+
+TEST(RansacTest, InvalidOptionsAreReportedByVote) {
+  RansacOptions options;
+  options.inlier_cos = 1.5;
+  const SyntheticVotes votes = OutlierVotes(57);
+  auto result = RansacVoter(options).Vote(votes.input);
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), util::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace posevote::voting
