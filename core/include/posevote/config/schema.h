@@ -193,8 +193,8 @@ class OptionsSchema {
     spec.type = detail::ParamTypeOf<T>::value;
     const Options defaults{};
     spec.default_value = detail::ToNode(defaults.*member);
-    if (spec.type == ParamType::kComponent && (defaults.*member).type.empty()) {
-      spec.default_value = ConfigNode::Null();
+    if constexpr (std::is_same_v<T, ComponentConfig>) {
+      if ((defaults.*member).type.empty()) spec.default_value = ConfigNode::Null();
     }
     ParamSpec& added = schema_->Add(std::move(spec));
     readers_.push_back([name, member](const ConfigNode& resolved, Options& out) {

@@ -126,6 +126,7 @@ struct ObjectModel {
   int obj_id = 0;
   std::string name;
   Points3f vertices;               // model surface points (object frame, metres)
+  Points3f normals;                // V × 3 unit vertex normals (object frame); may be empty
   Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> faces;  // triangles (may be empty)
   Points3d keypoints;              // K × 3 keypoints (object frame, metres), without the center
   Eigen::Vector3d center = Eigen::Vector3d::Zero();  // bounding-box center (object frame)

@@ -1,0 +1,97 @@
+// RegisterSolverPlugins into a fresh registry, and creation through the registry.
+#include "solvers/register.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "posevote/pipeline/interfaces.h"
+#include "solvers/ceres_refiner.h"
+#include "solvers/icp_refiner.h"
+#include "solvers/kabsch.h"
+
+namespace posevote::solvers {
+namespace {
+
+bool Contains(const std::vector<std::string>& words, std::string_view word) {
+  return std::find(words.begin(), words.end(), word) != words.end();
+}
+
+TEST(RegisterSolverPluginsTest, RegistersTheThreeKeys) {
+  plugin::Registry registry;
+  ASSERT_TRUE(RegisterSolverPlugins(registry).ok());
+  EXPECT_EQ(registry.Keys(), (std::vector<std::string>{"refiner/ceres", "refiner/icp", "solver/kabsch"}));
+  for (const plugin::PluginInfo* info : registry.List()) {
+    EXPECT_FALSE(info->description.empty()) << info->key;
+    for (const config::ParamSpec& spec : info->schema->specs()) {
+      EXPECT_FALSE(spec.help.empty()) << info->key << "." << spec.name;
+      EXPECT_FALSE(spec.default_value.is_null()) << info->key << "." << spec.name;
+      const bool numeric = spec.type == config::ParamType::kInt || spec.type == config::ParamType::kFloat;
+      EXPECT_EQ(numeric, spec.min.has_value()) << info->key << "." << spec.name << " needs a range";
+    }
+  }
+  const auto again = RegisterSolverPlugins(registry);
+  EXPECT_EQ(again.code(), util::StatusCode::kAlreadyExists);
+}
+
+TEST(RegisterSolverPluginsTest, CreatesFromDefaults) {
+  plugin::Registry registry;
+  ASSERT_TRUE(RegisterSolverPlugins(registry).ok());
+
+  auto solver = registry.Create<pipeline::PoseSolver>("solver/kabsch", KabschSchema().DefaultsNode());
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  EXPECT_EQ((*solver)->key(), "solver/kabsch");
+  EXPECT_TRUE(Contains((*solver)->Requires(), plugin::capability::kKeypoints));
+  EXPECT_TRUE(Contains((*solver)->Provides(), plugin::capability::kPose));
+
+  Points3d model(4, 3);
+  model << 0, 0, 0, 0.1, 0, 0, 0, 0.1, 0, 0, 0, 0.1;
+  pipeline::Keypoints keypoints;
+  keypoints.positions = model.rowwise() + Eigen::RowVector3d(0.01, 0.02, 0.5);
+  const auto pose = (*solver)->Solve(model, keypoints);
+  ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+  EXPECT_LT((pose->translation - Eigen::Vector3d(0.01, 0.02, 0.5)).norm(), 1e-12);
+
+  for (const char* key : {"refiner/ceres", "refiner/icp"}) {
+    const plugin::PluginInfo* info = registry.Find(key);
+    ASSERT_NE(info, nullptr);
+    config::ConfigNode defaults = config::ConfigNode::Map();
+    for (const config::ParamSpec& spec : info->schema->specs()) defaults.Set(spec.name, spec.default_value);
+    auto refiner = registry.Create<pipeline::PoseRefiner>(key, defaults);
+    ASSERT_TRUE(refiner.ok()) << refiner.status().ToString();
+    EXPECT_TRUE(Contains((*refiner)->Provides(), plugin::capability::kPose)) << key;
+  }
+  EXPECT_FALSE(registry.Create<pipeline::PoseRefiner>("solver/kabsch", KabschSchema().DefaultsNode()).ok());
+}
+
+TEST(RegisterSolverPluginsTest, ParamsReachTheOptions) {
+  plugin::Registry registry;
+  ASSERT_TRUE(RegisterSolverPlugins(registry).ok());
+  config::ConfigNode params = KabschSchema().DefaultsNode();
+  params.Set("weighting", config::ConfigNode::Scalar("spread", {}, /*quoted=*/true));
+  auto solver = registry.Create<pipeline::PoseSolver>("solver/kabsch", params);
+  ASSERT_TRUE(solver.ok());
+  Points3d model(4, 3);
+  model << 0, 0, 0, 0.1, 0, 0, 0, 0.1, 0, 0, 0, 0.1;
+  pipeline::Keypoints keypoints;
+  keypoints.positions = model;
+  // Spread weighting without spreads is a precondition failure, which shows the param arrived.
+  EXPECT_EQ((*solver)->Solve(model, keypoints).status().code(), util::StatusCode::kFailedPrecondition);
+
+  const KabschOptions read = KabschSchema().Read(params);
+  EXPECT_EQ(read.weighting, "spread");
+  config::ConfigNode icp = IcpRefinerSchema().DefaultsNode();
+  icp.Set("method", config::ConfigNode::Scalar("point_to_plane", {}, true));
+  icp.Set("max_iterations", config::ConfigNode::Scalar("40"));
+  const IcpRefinerOptions icp_read = IcpRefinerSchema().Read(icp);
+  EXPECT_EQ(icp_read.method, "point_to_plane");
+  EXPECT_EQ(icp_read.max_iterations, 40);
+  const CeresRefinerOptions ceres_defaults = CeresRefinerSchema().Read(CeresRefinerSchema().DefaultsNode());
+  EXPECT_EQ(ceres_defaults.loss, "huber");
+  EXPECT_DOUBLE_EQ(ceres_defaults.scale_m, 0.005);
+  EXPECT_EQ(ceres_defaults.outer_iterations, 3);
+  EXPECT_EQ(ceres_defaults.num_threads, 1);
+}
+
+}  // namespace
+}  // namespace posevote::solvers
