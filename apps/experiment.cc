@@ -106,8 +106,8 @@ ScoreSummary Summarise(const std::vector<ObjectScore>& scores) {
   if (out.trials > 0) {
     out.accuracy = static_cast<double>(correct) / out.trials;
     out.vote_ms_mean = vote_sum / out.trials;
-    out.add_s_auc = 100.0 * eval::YcbVideoAuc(add_s_m);
-    out.add_or_adds_auc = 100.0 * eval::YcbVideoAuc(add_m);
+    out.add_s_auc = eval::YcbVideoAuc(add_s_m);
+    out.add_or_adds_auc = eval::YcbVideoAuc(add_m);
   }
   return out;
 }

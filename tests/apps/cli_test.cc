@@ -130,6 +130,50 @@ TEST(Cli, DoctorReportsOpenBlasAndAllCores) {
 }
 #endif
 
+TEST(Cli, VoteBenchWritesOneRowPerCombination) {
+  const auto out = std::filesystem::temp_directory_path() / "posevote_cli_vote_bench";
+  std::filesystem::remove_all(out);
+  const std::string json = (out / "rows.json").string();
+  const CliRun r = Posevote("vote-bench --config " + Config("oracle.yaml") +
+                            " --voters wvwv,voter/ransac --noise-deg 0,5 --outliers 0,0.3 --points 300 --frames 1 "
+                            "--out " + out.string() + " --json " + json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(json);
+  const auto doc = nlohmann::json::parse(in);
+  ASSERT_EQ(doc["rows"].size(), 2u * 2u * 2u) << doc.dump(1);
+  for (const auto& row : doc["rows"]) {
+    EXPECT_EQ(row["points"].get<int>(), 300);
+    EXPECT_EQ(row["failures"].get<int>(), 0);
+    // Zero noise and no outliers: every voter recovers the keypoints (float storage of the votes
+    // limits this to micrometres).
+    if (row["noise_deg"].get<double>() == 0.0 && row["outliers"].get<double>() == 0.0) {
+      EXPECT_LT(row["kp_err_mean_mm"].get<double>(), 0.01) << row.dump();
+    }
+  }
+  EXPECT_TRUE(std::filesystem::exists(out / "vote_bench.csv"));
+  EXPECT_TRUE(std::filesystem::exists(out / "error_vs_outliers.png"));
+  EXPECT_TRUE(Contains(r.output, "voter/ransac")) << r.output;
+  std::filesystem::remove_all(out);
+}
+
+TEST(Cli, VoteBenchRejectsUnknownVoters) {
+  const CliRun r = Posevote("vote-bench --config " + Config("oracle.yaml") + " --voters wvwv,frobnicate --frames 1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "unknown plugin 'voter/frobnicate'")) << r.output;
+}
+
+TEST(Cli, DemoRunsTheVoterSwapAndWritesOverlays) {
+  const auto out = std::filesystem::temp_directory_path() / "posevote_cli_demo";
+  std::filesystem::remove_all(out);
+  const CliRun r = Posevote("demo --frames 1 --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "predictor/oracle")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "MeanShift / WVWV voting time")) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(out / "frame1000000_wvwv.png"));
+  EXPECT_TRUE(std::filesystem::exists(out / "frame1000000_meanshift.png"));
+  std::filesystem::remove_all(out);
+}
+
 TEST(Cli, UnknownCommandIsAUsageError) {
   const CliRun r = Posevote("frobnicate");
   EXPECT_EQ(r.exit_code, 2) << r.output;

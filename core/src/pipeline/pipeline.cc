@@ -5,6 +5,7 @@
 #include <map>
 
 #include "posevote/geometry/depth.h"
+#include "posevote/pipeline/mask_filter.h"
 #include "posevote/util/strings.h"
 #include "posevote/util/timer.h"
 
@@ -191,6 +192,19 @@ util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Obs
     return util::Internal("predictor '" + predictor_->key() + "' returned " +
                           std::to_string(result.prediction.num_points()) + " labels for " +
                           std::to_string(observation.points.rows()) + " points");
+  }
+
+  if (options_.mask_filter.enabled && result.prediction.has_center) {
+    // The center votes use the pipeline's own voter (DFTr votes centers with WVWV, FFB6D with
+    // MeanShift, each the voter of its pipeline).
+    watch.Restart();
+    std::map<int, double> radius_m;
+    for (const auto& [obj_id, model] : objects) radius_m[obj_id] = model.radius;
+    auto filtered = FilterMaskByCenters(result.prediction, observation.points, radius_m,
+                                        options_.mask_filter.radius_factor, *voter_);
+    if (!filtered.ok()) return filtered.status();
+    result.prediction.labels = std::move(filtered.value().labels);
+    result.timings.Add("mask_filter", watch.ElapsedMs());
   }
 
   double vote_ms = 0, solve_ms = 0, refine_ms = 0;

@@ -3,6 +3,8 @@
 //   Frame ─preprocess→ Observation ─predictor→ FieldPrediction ─(mask filter)→ per object
 //   VoteInput ─voter→ Keypoints ─solver→ pose ─(refiner)→ PoseEstimate
 //
+// The mask filter (pipeline/mask_filter.h), when enabled and the prediction has a center field,
+// votes each class's center with the pipeline's voter and relabels points by it.
 // Compose() resolves each stage's plugin through the registry and checks, before the first
 // frame, that each stage can feed the next (a voter that needs offset magnitudes behind a
 // predictor that gives only directions is refused, naming both stages). A composed Pipeline is
