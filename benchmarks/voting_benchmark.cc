@@ -3,11 +3,16 @@
 //
 // Input: one synthetic object (voting/synthetic_votes.h) with F = 9 fields (8 keypoints and the
 // center), M points in a 0.2 m box, 5° angular noise, 10 % outlier directions and confidences;
-// the same input for every voter. Times are per object (all 9 fields).
+// the same input for every voter. Times are per object (all 9 fields). An optional second
+// argument `simd` caps the instruction set of the hand-vectorised loops (voting/cpu.h:
+// 0 baseline, 1 AVX2+FMA, 2 AVX-512; default the best the CPU has). MeanShift runs on all
+// hardware threads (its default), so compare its wall ("Time") column.
 //
 //   build/bin/voting_benchmark --benchmark_min_time=0.2
 #include <benchmark/benchmark.h>
 
+#include <cctype>
+#include <initializer_list>
 #include <string>
 #include <utility>
 #include <vector>
@@ -17,6 +22,7 @@
 #include "posevote/plugin/registry.h"
 #include "posevote/util/check.h"
 #include "posevote/util/strings.h"
+#include "voting/cpu.h"
 #include "voting/register.h"
 #include "voting/synthetic_votes.h"
 
@@ -53,6 +59,7 @@ config::ConfigNode Params(const std::string& key, const std::vector<std::pair<st
 
 void BM_Voter(benchmark::State& state, const std::string& key,
               const std::vector<std::pair<std::string, std::string>>& overrides) {
+  LimitSimdLevel(state.range(1) >= 0 ? static_cast<SimdLevel>(state.range(1)) : SimdLevel::kAvx512);
   auto voter = VotingRegistry().Create<pipeline::Voter>(key, Params(key, overrides));
   PV_CHECK_MSG(voter.ok(), voter.status().ToString());
   SyntheticVoteOptions options;
@@ -70,37 +77,50 @@ void BM_Voter(benchmark::State& state, const std::string& key,
   }
   state.counters["M"] = static_cast<double>(options.num_points);
   state.counters["fields"] = kFields;
+  state.counters["simd"] = static_cast<double>(ActiveSimdLevel());
   state.counters["votes/s"] = benchmark::Counter(static_cast<double>(options.num_points) * kFields,
                                                  benchmark::Counter::kIsIterationInvariantRate);
+  LimitSimdLevel(SimdLevel::kAvx512);
+}
+
+// M ∈ sizes, with the default instruction set.
+void Sizes(benchmark::internal::Benchmark* b, std::initializer_list<int> sizes) {
+  for (int m : sizes) b->Args({m, -1});
+  b->ArgNames({"M", "simd"});
 }
 
 BENCHMARK_CAPTURE(BM_Voter, wvwv_all, std::string("voter/wvwv"), {{"top_k", "0"}})
-    ->Arg(2000)
-    ->Arg(12800)
+    ->ArgsProduct({{2000, 12800}, {2, 1, 0}})
+    ->ArgNames({"M", "simd"})
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Voter, wvwv_top80, std::string("voter/wvwv"), {})
-    ->Arg(2000)
-    ->Arg(12800)
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      Sizes(b, {2000, 12800});
+    })
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Voter, wvwv_cauchy_all, std::string("voter/wvwv"), {{"top_k", "0"}, {"robust.loss", "cauchy"}})
-    ->Arg(2000)
-    ->Arg(12800)
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      Sizes(b, {2000, 12800});
+    })
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Voter, wvwv_huber_all, std::string("voter/wvwv"), {{"top_k", "0"}, {"robust.loss", "huber"}})
-    ->Arg(2000)
+    ->Apply([](benchmark::internal::Benchmark* b) { Sizes(b, {2000}); })
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_Voter, meanshift_blurring, std::string("voter/meanshift"), {})
-    ->Arg(500)
-    ->Arg(2000)
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      Sizes(b, {500, 2000});
+    })
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Voter, meanshift_classic_h008, std::string("voter/meanshift"),
                   {{"variant", "classic"}, {"bandwidth_m", "0.08"}})
-    ->Arg(500)
-    ->Arg(2000)
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      Sizes(b, {500, 2000});
+    })
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_Voter, ransac, std::string("voter/ransac"), {})
-    ->Arg(2000)
-    ->Arg(12800)
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      Sizes(b, {2000, 12800});
+    })
     ->Unit(benchmark::kMicrosecond);
 
 }  // namespace

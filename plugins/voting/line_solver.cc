@@ -143,18 +143,18 @@ inline void DeinterleaveRows(const float* rows, Float4& x, Float4& y, Float4& z)
   __builtin_memcpy(&r0, rows, sizeof(r0));
   __builtin_memcpy(&r1, rows + 4, sizeof(r1));
   __builtin_memcpy(&r2, rows + 8, sizeof(r2));
-  x = __builtin_shuffle(__builtin_shuffle(r0, r1, Int4{0, 3, 6, 6}), r2, Int4{0, 1, 2, 5});
-  y = __builtin_shuffle(__builtin_shuffle(r0, r1, Int4{1, 4, 7, 7}), r2, Int4{0, 1, 2, 6});
-  z = __builtin_shuffle(__builtin_shuffle(r0, r1, Int4{2, 5, 5, 5}), r2, Int4{0, 1, 4, 7});
+  x = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 0, 3, 6, 6), r2, 0, 1, 2, 5);
+  y = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 1, 4, 7, 7), r2, 0, 1, 2, 6);
+  z = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 2, 5, 5, 5), r2, 0, 1, 4, 7);
 }
 inline void DeinterleaveRows(const float* rows, Float8& x, Float8& y, Float8& z) {
   Float8 r0, r1, r2;  // x0 y0 z0 x1 y1 z1 x2 y2 | z2 x3 y3 z3 x4 y4 z4 x5 | y5 z5 x6 y6 z6 x7 y7 z7
   __builtin_memcpy(&r0, rows, sizeof(r0));
   __builtin_memcpy(&r1, rows + 8, sizeof(r1));
   __builtin_memcpy(&r2, rows + 16, sizeof(r2));
-  x = __builtin_shuffle(__builtin_shuffle(r0, r1, Int8{0, 3, 6, 9, 12, 15, 0, 0}), r2, Int8{0, 1, 2, 3, 4, 5, 10, 13});
-  y = __builtin_shuffle(__builtin_shuffle(r0, r1, Int8{1, 4, 7, 10, 13, 0, 0, 0}), r2, Int8{0, 1, 2, 3, 4, 8, 11, 14});
-  z = __builtin_shuffle(__builtin_shuffle(r0, r1, Int8{2, 5, 8, 11, 14, 0, 0, 0}), r2, Int8{0, 1, 2, 3, 4, 9, 12, 15});
+  x = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 0, 3, 6, 9, 12, 15, 0, 0), r2, 0, 1, 2, 3, 4, 5, 10, 13);
+  y = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 1, 4, 7, 10, 13, 0, 0, 0), r2, 0, 1, 2, 3, 4, 8, 11, 14);
+  z = __builtin_shufflevector(__builtin_shufflevector(r0, r1, 2, 5, 8, 11, 14, 0, 0, 0), r2, 0, 1, 2, 3, 4, 9, 12, 15);
 }
 
 // The instruction-set traits. Float → double is the one step written with intrinsics: GCC 12
@@ -457,6 +457,16 @@ AccumulateFn PickLoss(RobustLoss loss, SimdLevel level) {
 
 }  // namespace
 
+LineField MakeLineField(const float* points, const float* offsets, const float* weights,
+                        const Eigen::Vector3d& origin) {
+  LineField field;
+  field.points = points;
+  field.offsets = offsets;
+  field.weights = weights;
+  for (int d = 0; d < 3; ++d) field.origin[d] = origin(d);
+  return field;
+}
+
 Eigen::Vector3d FiniteCentroid(const float* points, int num_points) {
   double sum[3] = {0, 0, 0};
   int finite = 0;
@@ -618,11 +628,7 @@ std::vector<LineSolution> VoteAllLines(const Points3f& points, const std::vector
   if (robust.loss != RobustLoss::kNone) {
     for (int f = 0; f < num_fields; ++f) {
       if (solutions[f].count < 2) continue;
-      LineField field;
-      field.points = points.data();
-      field.offsets = sweeps[f].offsets;
-      field.weights = sweeps[f].weights;
-      for (int d = 0; d < 3; ++d) field.origin[d] = o[d];
+      const LineField field = MakeLineField(points.data(), sweeps[f].offsets, sweeps[f].weights, origin);
       solutions[f].inliers = CountLineInliers(field, nullptr, num_points, solutions[f].centred, robust.scale_m);
     }
   }

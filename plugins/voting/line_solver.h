@@ -62,6 +62,9 @@ struct LineField {
   double origin[3] = {0, 0, 0};    // accumulation origin (camera frame, m)
 };
 
+// The field's arrays of M points (row-major M × 3) about `origin`; `weights` may be null.
+LineField MakeLineField(const float* points, const float* offsets, const float* weights, const Eigen::Vector3d& origin);
+
 // The centroid of the finite rows of an M × 3 row-major array (zero when none is finite).
 Eigen::Vector3d FiniteCentroid(const float* points, int num_points);
 

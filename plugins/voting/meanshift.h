@@ -30,16 +30,22 @@
 // votes A_j. No covariance and no condition number. field_status is kDegenerate for a single
 // usable vote (position = that vote) and for none (position 0).
 //
-// Exactness: the O(n²) definition above, evaluated in full; there is no cutoff or subsampling.
-// The kernel runs in single precision on coordinates relative to the votes' centroid with
-// double accumulation (meanshift_kernel.h), which keeps positions within ~1e-8 m of a double
-// evaluation; neighbour counts and all positions are double. A classic mode whose weights all
-// underflow in single precision is redone in double; one with no support at all stays put.
+// Exactness: the O(n²) definition above, evaluated in full; there is no kernel cutoff and no
+// subsampling, so there is no approximation option to turn on. The kernel runs in single
+// precision on coordinates relative to the votes' centroid, with double accumulation
+// (meanshift_kernel.h), which keeps positions within ~1e-8 m of a double evaluation (the tests
+// hold it to 1e-6 m); neighbour counts and the mode state are double. Modes whose single-
+// precision coordinates are identical are evaluated once and weighted by their number — the
+// kernel could not tell them apart anyway, so this reorders float additions and nothing else.
+// Blurring MeanShift collapses every cluster onto one such point within a few iterations, after
+// which an iteration costs (clusters + stragglers)² instead of n². A classic mode whose weights
+// all underflow in single precision is redone in double; one with no support at all stays put.
 //
-// Threads: each iteration's n rows are split over `threads` OpenMP threads (0 = all hardware
-// threads), passed as an explicit num_threads because a process with LibTorch may have set the
-// OpenMP default to 1. Thread-safety: Vote() is const, scratch lives on the stack of the call.
-// Complexity per field: O(iterations · n²) time, O(n) memory.
+// Threads: each iteration's rows are split over `threads` OpenMP threads (0 = all hardware
+// threads) once an iteration has at least 2^17 kernel pairs, passed as an explicit num_threads
+// because a process with LibTorch may have set the OpenMP default to 1. Thread-safety: Vote() is
+// const, scratch lives on the stack of the call. Complexity per field: O(iterations · n²) time
+// at worst (see above for the usual case), O(n) memory.
 #pragma once
 
 #include <string>

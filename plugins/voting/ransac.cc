@@ -45,22 +45,18 @@ bool PairHypothesis(const Lines& lines, int i, int j, double h[3]) {
   return true;
 }
 
-// Votes with cos∠(p − h, v) > cos_min: (p − h)·v > 0 and ((p − h)·v)² > cos_min²‖p − h‖².
-int CountInliers(const Lines& lines, const double h[3], double cos_min) {
-  const double* px = lines.p[0].data();
-  const double* py = lines.p[1].data();
-  const double* pz = lines.p[2].data();
-  const double* vx = lines.v[0].data();
-  const double* vy = lines.v[1].data();
-  const double* vz = lines.v[2].data();
-  const double hx = h[0], hy = h[1], hz = h[2], c2 = cos_min * cos_min;
+// Vote k supports hypothesis h when cos∠(p_k − h, v_k) > cos_min, i.e. (p − h)·v > 0 and
+// ((p − h)·v)² > cos_min²‖p − h‖² (no square root, no division).
+inline bool Supports(const Lines& lines, int k, const double h[3], double cos_min2) {
+  const double dx = lines.p[0][k] - h[0], dy = lines.p[1][k] - h[1], dz = lines.p[2][k] - h[2];
+  const double dot = dx * lines.v[0][k] + dy * lines.v[1][k] + dz * lines.v[2][k];
+  return (dot > 0.0) & (dot * dot > cos_min2 * (dx * dx + dy * dy + dz * dz));
+}
+
+int CountInliers(const Lines& lines, const double h[3], double cos_min2) {
   int count = 0;
 #pragma omp simd reduction(+ : count)
-  for (int k = 0; k < lines.n; ++k) {
-    const double dx = px[k] - hx, dy = py[k] - hy, dz = pz[k] - hz;
-    const double dot = dx * vx[k] + dy * vy[k] + dz * vz[k];
-    count += (dot > 0.0 && dot * dot > c2 * (dx * dx + dy * dy + dz * dz)) ? 1 : 0;
-  }
+  for (int k = 0; k < lines.n; ++k) count += Supports(lines, k, h, cos_min2) ? 1 : 0;
   return count;
 }
 
@@ -113,13 +109,10 @@ util::Result<pipeline::Keypoints> RansacVoter::Vote(const pipeline::VoteInput& i
   Lines lines(num_points);
   std::vector<int> inliers(num_points);
   const RobustSettings plain;
+  const double cos_min2 = options_.inlier_cos * options_.inlier_cos;
 
   for (int f = 0; f < num_fields; ++f) {
-    LineField field;
-    field.points = points;
-    field.offsets = input.offsets[f].data();
-    field.weights = FieldWeights(input, f);
-    for (int d = 0; d < 3; ++d) field.origin[d] = origin(d);
+    const LineField field = MakeLineField(points, input.offsets[f].data(), FieldWeights(input, f), origin);
     lines.n = 0;
     for (int i = 0; i < num_points; ++i) {
       if (!IsUsableVote(points, field.offsets, field.weights, i, /*need_direction=*/true)) continue;
@@ -152,7 +145,7 @@ util::Result<pipeline::Keypoints> RansacVoter::Vote(const pipeline::VoteInput& i
           ++drawn;
           double h[3];
           if (!PairHypothesis(lines, i, j, h)) continue;
-          const int count = CountInliers(lines, h, options_.inlier_cos);
+          const int count = CountInliers(lines, h, cos_min2);
           if (count > best_count) {
             best_count = count;
             for (int d = 0; d < 3; ++d) best[d] = h[d];
@@ -168,15 +161,8 @@ util::Result<pipeline::Keypoints> RansacVoter::Vote(const pipeline::VoteInput& i
     LineSolution solution;
     if (best_count >= 2) {
       int n = 0;
-      const double cos2 = options_.inlier_cos * options_.inlier_cos;
       for (int k = 0; k < lines.n; ++k) {
-        double dot = 0, d2 = 0;
-        for (int d = 0; d < 3; ++d) {
-          const double e = lines.p[d][k] - best[d];
-          dot += e * lines.v[d][k];
-          d2 += e * e;
-        }
-        if (dot > 0.0 && dot * dot > cos2 * d2) inliers[n++] = lines.index[k];
+        if (Supports(lines, k, best, cos_min2)) inliers[n++] = lines.index[k];
       }
       solution = VoteLines(field, inliers.data(), n, plain);
       solution.inliers = best_count;

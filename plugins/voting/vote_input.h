@@ -20,19 +20,18 @@ namespace posevote::voting {
 
 // Finiteness tests that vectorise (std::isfinite does not): x − x is 0 only for finite x.
 inline bool IsFiniteValue(double x) { return x - x == 0.0; }
-inline bool IsFiniteValue(float x) { return x - x == 0.0f; }
 
 // Whether vote `i` of a field is usable (see the file comment). `weights` may be null (all 1).
-// Written in float and without branches, so that loops over it vectorise; it is exact: a finite
-// float's square cannot overflow a double, so "finite offset, not all zero" is "0 < ‖o‖² < ∞".
+// Exact and cheap: seven finite floats never overflow a double sum, so the sum is finite exactly
+// when all of them are; a finite float's square cannot overflow either, so "finite offset, not
+// all zero" is "0 < ‖o‖² < ∞".
 inline bool IsUsableVote(const float* points, const float* offsets, const float* weights, int i, bool need_direction) {
   const float* p = points + 3 * i;
   const float* o = offsets + 3 * i;
   const float c = weights == nullptr ? 1.0f : weights[i];
-  const bool finite = IsFiniteValue(p[0]) & IsFiniteValue(p[1]) & IsFiniteValue(p[2]) & IsFiniteValue(o[0]) &
-                      IsFiniteValue(o[1]) & IsFiniteValue(o[2]) & IsFiniteValue(c);
-  const bool direction = (o[0] != 0.0f) | (o[1] != 0.0f) | (o[2] != 0.0f);
-  return finite & (c > 0.0f) & (direction | !need_direction);
+  const double all = double{p[0]} + p[1] + p[2] + o[0] + o[1] + o[2] + c;
+  const bool direction = o[0] != 0.0f || o[1] != 0.0f || o[2] != 0.0f;
+  return IsFiniteValue(all) && c > 0.0f && (direction || !need_direction);
 }
 
 // Shapes and emptiness: kInvalidArgument when there are no fields, an offsets[f] is not M × 3

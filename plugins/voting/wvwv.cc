@@ -110,11 +110,7 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
   };
   const std::greater<std::uint64_t> min_heap;
   for (int f = 0; f < num_fields; ++f) {
-    LineField field;
-    field.points = input.points.data();
-    field.offsets = input.offsets[f].data();
-    field.weights = FieldWeights(input, f);
-    for (int d = 0; d < 3; ++d) field.origin[d] = origin(d);
+    const LineField field = MakeLineField(input.points.data(), input.offsets[f].data(), FieldWeights(input, f), origin);
     const float* p = field.points;
     const float* o = field.offsets;
     const float* w = field.weights;

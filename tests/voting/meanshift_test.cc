@@ -81,13 +81,8 @@ MeanShiftOptions Variant(const char* variant, double bandwidth_m) {
 // Noisy votes with outliers, so that modes wander for many iterations and outliers form small
 // clusters of their own. 1e-6 m: the voter's kernel is single precision (~1e-8 m per update).
 TEST(MeanShiftTest, EqualsTheQuadraticReferenceBothVariants) {
-  SyntheticVoteOptions options;
-  options.num_points = 180;
-  options.num_fields = 3;
-  options.angular_noise_deg = 8.0;
+  SyntheticVoteOptions options = testing::SceneOptions(180, 3, 8.0, 0.2, 41);
   options.magnitude_noise = 0.1;
-  options.outlier_fraction = 0.2;
-  options.seed = 41;
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   for (const auto& [variant, h] : {std::pair{"blurring", 0.04}, std::pair{"classic", 0.08}}) {
     const bool blurring = std::string(variant) == "blurring";
@@ -102,12 +97,7 @@ TEST(MeanShiftTest, EqualsTheQuadraticReferenceBothVariants) {
 }
 
 TEST(MeanShiftTest, IterationCapMatchesTheReference) {
-  SyntheticVoteOptions options;
-  options.num_points = 120;
-  options.num_fields = 2;
-  options.angular_noise_deg = 10.0;
-  options.outlier_fraction = 0.3;
-  options.seed = 42;
+  const SyntheticVoteOptions options = testing::SceneOptions(120, 2, 10.0, 0.3, 42);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   for (const char* variant : {"blurring", "classic"}) {
     for (int cap : {1, 2, 5}) {
@@ -156,12 +146,7 @@ TEST(MeanShiftTest, TiesGoToTheFirstIndex) {
 
 // Thread count changes only which thread computes a row, never the arithmetic.
 TEST(MeanShiftTest, ThreadCountDoesNotChangeTheResult) {
-  SyntheticVoteOptions options;
-  options.num_points = 1500;
-  options.num_fields = 2;
-  options.angular_noise_deg = 5.0;
-  options.outlier_fraction = 0.1;
-  options.seed = 43;
+  const SyntheticVoteOptions options = testing::SceneOptions(1500, 2, 5.0, 0.1, 43);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   for (const char* variant : {"blurring", "classic"}) {
     MeanShiftOptions one = Variant(variant, 0.04), two = one;
@@ -176,12 +161,7 @@ TEST(MeanShiftTest, ThreadCountDoesNotChangeTheResult) {
 }
 
 TEST(MeanShiftTest, ConfidencesDoNotWeightTheVotes) {
-  SyntheticVoteOptions options;
-  options.num_points = 300;
-  options.num_fields = 2;
-  options.angular_noise_deg = 5.0;
-  options.with_confidences = true;
-  options.seed = 44;
+  const SyntheticVoteOptions options = testing::SceneOptions(300, 2, 5.0, 0.0, 44, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   pipeline::VoteInput unweighted = votes.input;
   unweighted.weights.clear();
@@ -192,11 +172,7 @@ TEST(MeanShiftTest, ConfidencesDoNotWeightTheVotes) {
 }
 
 TEST(MeanShiftTest, SpreadIsTheRmsDistanceOfTheInliers) {
-  SyntheticVoteOptions options;
-  options.num_points = 200;
-  options.num_fields = 1;
-  options.angular_noise_deg = 5.0;
-  options.seed = 45;
+  const SyntheticVoteOptions options = testing::SceneOptions(200, 1, 5.0, 0.0, 45);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   auto result = MeanShiftVoter(MeanShiftOptions{}).Vote(votes.input);
   ASSERT_TRUE(result.ok());
@@ -211,8 +187,7 @@ TEST(MeanShiftTest, SpreadIsTheRmsDistanceOfTheInliers) {
 }
 
 TEST(MeanShiftTest, NeedsOffsetMagnitudes) {
-  SyntheticVoteOptions options;
-  options.num_points = 10;
+  const SyntheticVoteOptions options = testing::SceneOptions(10, 9, 0.0, 0.0, 0);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   pipeline::VoteInput directions = votes.input;
   directions.offsets_have_magnitude = false;
@@ -222,8 +197,7 @@ TEST(MeanShiftTest, NeedsOffsetMagnitudes) {
 }
 
 TEST(MeanShiftTest, InvalidOptionsAreReportedByVote) {
-  SyntheticVoteOptions options;
-  options.num_points = 10;
+  const SyntheticVoteOptions options = testing::SceneOptions(10, 9, 0.0, 0.0, 0);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   MeanShiftOptions bad;
   bad.variant = "gaussian";

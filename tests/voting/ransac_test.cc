@@ -16,12 +16,7 @@ namespace {
 using testing::MeanFieldError;
 
 SyntheticVotes OutlierVotes(std::uint32_t seed) {
-  SyntheticVoteOptions options;
-  options.num_points = 1000;
-  options.angular_noise_deg = 1.0;
-  options.outlier_fraction = 0.3;
-  options.with_confidences = true;
-  options.seed = seed;
+  const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 1.0, 0.3, seed, /*with_confidences=*/true);
   return MakeSyntheticVotes(options);
 }
 
@@ -57,10 +52,7 @@ TEST(RansacTest, ResistsOutliers) {
 // With exact votes and no outliers every vote is an inlier of the first hypothesis, so the refit
 // is the WVWV solve of all votes (the same code), up to summation order.
 TEST(RansacTest, RefitIsTheWvwvSolveOfTheInliers) {
-  SyntheticVoteOptions options;
-  options.num_points = 500;
-  options.with_confidences = true;
-  options.seed = 55;
+  const SyntheticVoteOptions options = testing::SceneOptions(500, 9, 0.0, 0.0, 55, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   auto ransac = RansacVoter(RansacOptions{}).Vote(votes.input);
   WvwvOptions all;
@@ -76,10 +68,7 @@ TEST(RansacTest, RefitIsTheWvwvSolveOfTheInliers) {
 }
 
 TEST(RansacTest, ParallelLinesFallBackWithAStatus) {
-  SyntheticVoteOptions options;
-  options.num_points = 50;
-  options.num_fields = 1;
-  options.seed = 56;
+  const SyntheticVoteOptions options = testing::SceneOptions(50, 1, 0.0, 0.0, 56);
   SyntheticVotes votes = MakeSyntheticVotes(options);
   for (Eigen::Index i = 0; i < 50; ++i) votes.input.offsets[0].row(i) = Eigen::RowVector3f(0.1f, 0, 0);
   auto result = RansacVoter(RansacOptions{}).Vote(votes.input);

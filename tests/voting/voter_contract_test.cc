@@ -26,21 +26,15 @@ class VoterContractTest : public ::testing::TestWithParam<VoterCase> {
   std::unique_ptr<pipeline::Voter> voter_ = GetParam().make();
 };
 
-SyntheticVoteOptions Exact(int num_points, std::uint32_t seed) {
-  SyntheticVoteOptions options;
-  options.num_points = num_points;
-  options.num_fields = 9;
-  options.seed = seed;
-  return options;
+SyntheticVoteOptions Exact(int num_points, std::uint32_t seed, bool with_confidences = false) {
+  return testing::SceneOptions(num_points, 9, 0.0, 0.0, seed, with_confidences);
 }
 
 // Without noise every vote passes through (or lands on) its keypoint, so every voter must
 // return it up to float rounding of the inputs (offsets and points are float: ~1e-8 m).
 TEST_P(VoterContractTest, ZeroNoiseRecoversEveryKeypoint) {
   for (bool confidences : {false, true}) {
-    SyntheticVoteOptions options = Exact(400, 11);
-    options.with_confidences = confidences;
-    const SyntheticVotes votes = MakeSyntheticVotes(options);
+    const SyntheticVotes votes = MakeSyntheticVotes(Exact(400, 11, confidences));
     auto result = voter_->Vote(votes.input);
     ASSERT_TRUE(result.ok()) << result.status().ToString();
     for (int f = 0; f < 9; ++f) {
@@ -78,8 +72,7 @@ TEST_P(VoterContractTest, SinglePointGivesAStatusNotANaN) {
 }
 
 TEST_P(VoterContractTest, ZeroWeightsFailWithAMessage) {
-  SyntheticVoteOptions options = Exact(100, 14);
-  options.with_confidences = true;
+  const SyntheticVoteOptions options = Exact(100, 14, /*with_confidences=*/true);
   SyntheticVotes votes = MakeSyntheticVotes(options);
   for (Eigen::VectorXf& w : votes.input.weights) w.setZero();
   auto result = voter_->Vote(votes.input);
@@ -89,8 +82,7 @@ TEST_P(VoterContractTest, ZeroWeightsFailWithAMessage) {
 }
 
 TEST_P(VoterContractTest, OneFieldWithoutUsableVotesIsReportedPerField) {
-  SyntheticVoteOptions options = Exact(100, 15);
-  options.with_confidences = true;
+  const SyntheticVoteOptions options = Exact(100, 15, /*with_confidences=*/true);
   SyntheticVotes votes = MakeSyntheticVotes(options);
   votes.input.weights[3].setZero();
   auto result = voter_->Vote(votes.input);
@@ -104,11 +96,7 @@ TEST_P(VoterContractTest, OneFieldWithoutUsableVotesIsReportedPerField) {
 // NaN/inf in offsets or points, zero weights and zero offsets (line voters) each cost one vote:
 // the result equals that of the input without those votes (up to summation order).
 TEST_P(VoterContractTest, UnusableVotesAreSkipped) {
-  SyntheticVoteOptions options = Exact(300, 16);
-  options.with_confidences = true;
-  options.angular_noise_deg = 3.0;
-  options.outlier_fraction = 0.1;
-  SyntheticVotes votes = MakeSyntheticVotes(options);
+  SyntheticVotes votes = MakeSyntheticVotes(testing::SceneOptions(300, 9, 3.0, 0.1, 16, true));
   const float nan = std::numeric_limits<float>::quiet_NaN();
   const float inf = std::numeric_limits<float>::infinity();
   std::vector<int> keep;
@@ -168,8 +156,7 @@ TEST_P(VoterContractTest, EmptyObjectFailsWithAMessage) {
 }
 
 TEST_P(VoterContractTest, MismatchedSizesAreInvalidArguments) {
-  SyntheticVoteOptions options = Exact(20, 19);
-  options.with_confidences = true;
+  const SyntheticVoteOptions options = Exact(20, 19, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   pipeline::VoteInput short_offsets = votes.input;
   short_offsets.offsets[2].conservativeResize(19, 3);
@@ -188,11 +175,7 @@ TEST_P(VoterContractTest, MismatchedSizesAreInvalidArguments) {
 }
 
 TEST_P(VoterContractTest, ConcurrentVotesAgree) {
-  SyntheticVoteOptions options = Exact(300, 20);
-  options.angular_noise_deg = 5.0;
-  options.outlier_fraction = 0.2;
-  options.with_confidences = true;
-  const SyntheticVotes votes = MakeSyntheticVotes(options);
+  const SyntheticVotes votes = MakeSyntheticVotes(testing::SceneOptions(300, 9, 5.0, 0.2, 20, true));
   auto alone = voter_->Vote(votes.input);
   ASSERT_TRUE(alone.ok());
   pipeline::Keypoints results[2];
@@ -209,11 +192,7 @@ TEST_P(VoterContractTest, ConcurrentVotesAgree) {
 // the 1e-6 m it promises against a double evaluation).
 TEST_P(VoterContractTest, EverySimdLevelAgrees) {
   const double tolerance = GetParam().line_voter ? 1e-9 : 1e-6;
-  SyntheticVoteOptions options = Exact(500, 21);
-  options.angular_noise_deg = 5.0;
-  options.outlier_fraction = 0.2;
-  options.with_confidences = true;
-  const SyntheticVotes votes = MakeSyntheticVotes(options);
+  const SyntheticVotes votes = MakeSyntheticVotes(testing::SceneOptions(500, 9, 5.0, 0.2, 21, true));
   auto best = voter_->Vote(votes.input);
   ASSERT_TRUE(best.ok());
   for (int level = 0; level <= static_cast<int>(SupportedSimdLevel()); ++level) {

@@ -8,6 +8,18 @@
 
 namespace posevote::voting::testing {
 
+SyntheticVoteOptions SceneOptions(int num_points, int num_fields, double angular_noise_deg, double outlier_fraction,
+                                  std::uint32_t seed, bool with_confidences) {
+  SyntheticVoteOptions options;
+  options.num_points = num_points;
+  options.num_fields = num_fields;
+  options.angular_noise_deg = angular_noise_deg;
+  options.outlier_fraction = outlier_fraction;
+  options.seed = seed;
+  options.with_confidences = with_confidences;
+  return options;
+}
+
 std::vector<VoterCase> AllVoterCases() {
   std::vector<VoterCase> cases;
   cases.push_back({"wvwv_default", [] { return std::make_unique<WvwvVoter>(WvwvOptions{}); }, true});

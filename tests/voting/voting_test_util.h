@@ -2,6 +2,7 @@
 // against the synthetic truth (voting/synthetic_votes.h).
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -9,6 +10,7 @@
 
 #include "posevote/pipeline/interfaces.h"
 #include "posevote/pipeline/types.h"
+#include "voting/synthetic_votes.h"
 
 namespace posevote::voting::testing {
 
@@ -18,6 +20,10 @@ struct VoterCase {
   std::function<std::unique_ptr<pipeline::Voter>()> make;
   bool line_voter = true;  // votes with lines (wvwv, ransac), not points (meanshift)
 };
+
+// A synthetic object in one call; the other SyntheticVoteOptions keep their defaults.
+SyntheticVoteOptions SceneOptions(int num_points, int num_fields, double angular_noise_deg, double outlier_fraction,
+                                  std::uint32_t seed, bool with_confidences = false);
 
 // wvwv (defaults, top_k 0, cauchy), meanshift (blurring, classic h = 0.08), ransac.
 std::vector<VoterCase> AllVoterCases();

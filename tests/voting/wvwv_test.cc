@@ -76,13 +76,8 @@ std::vector<int> TopKRows(const pipeline::VoteInput& input, int field, int k) {
 }
 
 SyntheticVotes NoisyVotes(int num_points, std::uint32_t seed) {
-  SyntheticVoteOptions options;
-  options.num_points = num_points;
-  options.angular_noise_deg = 5.0;
+  SyntheticVoteOptions options = testing::SceneOptions(num_points, 9, 5.0, 0.1, seed, /*with_confidences=*/true);
   options.magnitude_noise = 0.05;
-  options.outlier_fraction = 0.1;
-  options.with_confidences = true;
-  options.seed = seed;
   return MakeSyntheticVotes(options);
 }
 
@@ -114,11 +109,7 @@ TEST(WvwvTest, MatchesAnIndependentSolve) {
 // All lines parallel: A has rank 2 and lstsq's answer is the solution of least norm, the point
 // of the common line direction closest to the camera origin (x·v = 0).
 TEST(WvwvTest, RankDeficientGivesTheMinimumNormSolution) {
-  SyntheticVoteOptions options;
-  options.num_points = 300;
-  options.num_fields = 2;
-  options.with_confidences = true;
-  options.seed = 32;
+  const SyntheticVoteOptions options = testing::SceneOptions(300, 2, 0.0, 0.0, 32, /*with_confidences=*/true);
   SyntheticVotes votes = MakeSyntheticVotes(options);
   const Eigen::Vector3f direction = Eigen::Vector3f(0.3f, -0.2f, 0.9f).normalized();
   for (Points3f& offsets : votes.input.offsets) {
@@ -144,11 +135,7 @@ TEST(WvwvTest, RankDeficientGivesTheMinimumNormSolution) {
 // The top_k most confident votes decide: exact votes with high confidence beat outliers with
 // low confidence completely.
 TEST(WvwvTest, TopKKeepsTheMostConfidentVotes) {
-  SyntheticVoteOptions options;
-  options.num_points = 1000;
-  options.outlier_fraction = 0.5;
-  options.with_confidences = true;
-  options.seed = 33;
+  const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 0.0, 0.5, 33, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   auto result = WvwvVoter(WvwvOptions{}).Vote(votes.input);
   ASSERT_TRUE(result.ok());
@@ -200,11 +187,8 @@ TEST(WvwvTest, AngularNoiseErrorAgainstMeanShift) {
   WvwvOptions wvwv;
   wvwv.top_k = 0;  // every vote, like MeanShift
   for (const double keypoint_box_m : {0.0, 0.2}) {
-    SyntheticVoteOptions options;
-    options.num_points = 400;
-    options.angular_noise_deg = 5.0;
+    SyntheticVoteOptions options = testing::SceneOptions(400, 9, 5.0, 0.0, 1000);
     options.keypoint_box_size_m = keypoint_box_m;
-    options.seed = 1000;
     const double wvwv_error = MeanError(WvwvVoter(wvwv), options, 24);
     const double meanshift_error = MeanError(MeanShiftVoter(MeanShiftOptions{}), options, 24);
     const double ratio = wvwv_error / meanshift_error;
@@ -220,11 +204,7 @@ TEST(WvwvTest, AngularNoiseErrorAgainstMeanShift) {
 // of plain least squares. Averaged over 12 objects; the gap is large (≈ 10× here), so the
 // factor 2 leaves a wide margin.
 TEST(WvwvTest, RobustOptionAtLeastHalvesTheErrorWithOutliers) {
-  SyntheticVoteOptions options;
-  options.num_points = 1000;
-  options.angular_noise_deg = 5.0;
-  options.outlier_fraction = 0.3;
-  options.seed = 2000;
+  const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 5.0, 0.3, 2000);
   WvwvOptions plain;
   plain.top_k = 0;
   const double plain_error = MeanError(WvwvVoter(plain), options, 12);
@@ -241,10 +221,7 @@ TEST(WvwvTest, RobustOptionAtLeastHalvesTheErrorWithOutliers) {
 }
 
 TEST(WvwvTest, RobustInliersAreVotesWithinTheScale) {
-  SyntheticVoteOptions options;
-  options.num_points = 1000;
-  options.outlier_fraction = 0.3;
-  options.seed = 35;
+  const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 0.0, 0.3, 35);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   WvwvOptions robust;
   robust.top_k = 0;
