@@ -95,39 +95,25 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
     for (int f = 0; f < num_fields; ++f) store(solutions[f], f);
     return FinishVote(std::move(keypoints), voted, "voter/wvwv", input.obj_id);
   }
-  // Top-k in two passes per field: a branch-free pass writes each vote's confidence, or −1 when
-  // it is unusable; then a bounded min-heap of 64-bit keys (weight bits, then the inverted index:
-  // a larger key is more confident, ties go to the lower index; positive floats order like
-  // their bits) keeps the best k. Its front is the least confident vote kept, so most votes are
-  // turned away by one float comparison. O(M + insertions·log k); scratch sized once per call.
-  std::vector<float> confidence(num_points);
+  // Top-k by a bounded min-heap of 64-bit keys (weight bits, then the inverted index: a larger
+  // key is more confident, ties go to the lower index; positive floats order like their bits).
+  // Its front is the least confident vote kept, so once it is full most votes are turned away by
+  // one float comparison, before their usability is even checked. Without confidences the first
+  // top_k usable votes are the answer. O(M + insertions·log k); the heap is sized once per call.
   std::vector<std::uint64_t> heap;
   heap.reserve(options_.top_k);
   std::vector<int> chosen(options_.top_k);
-  const auto key_of = [](float weight, int index) {
-    return (std::uint64_t{std::bit_cast<std::uint32_t>(weight)} << 32) |
-           (0xFFFFFFFFu - static_cast<std::uint32_t>(index));
-  };
   const std::greater<std::uint64_t> min_heap;
   for (int f = 0; f < num_fields; ++f) {
     const LineField field = MakeLineField(input.points.data(), input.offsets[f].data(), FieldWeights(input, f), origin);
-    const float* p = field.points;
-    const float* o = field.offsets;
-    const float* w = field.weights;
-    if (w != nullptr) {
-      for (int i = 0; i < num_points; ++i) {
-        confidence[i] = IsUsableVote(p, o, w, i, /*need_direction=*/true) ? w[i] : -1.0f;
-      }
-    } else {
-      for (int i = 0; i < num_points; ++i) {
-        confidence[i] = IsUsableVote(p, o, nullptr, i, /*need_direction=*/true) ? 1.0f : -1.0f;
-      }
-    }
     heap.clear();
-    float threshold = -0.5f;  // accept every usable vote until the heap is full
+    float threshold = 0.0f;  // usable weights are > 0; any of them is taken until the heap is full
     for (int i = 0; i < num_points; ++i) {
-      if (!(confidence[i] > threshold)) continue;
-      const std::uint64_t key = key_of(confidence[i], i);
+      const float weight = field.weights == nullptr ? 1.0f : field.weights[i];
+      if (!(weight > threshold)) continue;  // also turns away NaN
+      if (!IsUsableVote(field.points, field.offsets, field.weights, i, /*need_direction=*/true)) continue;
+      const std::uint64_t key =
+          (std::uint64_t{std::bit_cast<std::uint32_t>(weight)} << 32) | (0xFFFFFFFFu - static_cast<std::uint32_t>(i));
       if (static_cast<int>(heap.size()) < options_.top_k) {
         heap.push_back(key);
         std::push_heap(heap.begin(), heap.end(), min_heap);
@@ -137,6 +123,7 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
         std::push_heap(heap.begin(), heap.end(), min_heap);
       }
       if (static_cast<int>(heap.size()) == options_.top_k) {
+        if (field.weights == nullptr) break;
         threshold = std::bit_cast<float>(static_cast<std::uint32_t>(heap.front() >> 32));
       }
     }
