@@ -277,9 +277,7 @@ util::Result<pipeline::RefineResult> CeresRefiner::Refine(const pipeline::Refine
   return result;
 }
 
-std::vector<std::string> CeresRefiner::Requires() const {
-  return {std::string(plugin::capability::kPose), std::string(plugin::capability::kKeypoints)};
-}
+std::vector<std::string> CeresRefiner::Requires() const { return {std::string(plugin::capability::kPose)}; }
 std::vector<std::string> CeresRefiner::Provides() const { return {std::string(plugin::capability::kPose)}; }
 
 }  // namespace posevote::solvers

@@ -22,8 +22,11 @@
 //                   does not fix the in-plane motion); much larger weights let pairs that are
 //                   still wrong in the first outer iteration drag the pose along the surface.
 // Each residual goes through the robust loss ρ (Huber or Cauchy with scale `scale_m`, or
-// none). Ceres' trust-region Levenberg–Marquardt with a dense QR solve (6 unknowns), one
-// thread unless num_threads says otherwise, so results are deterministic.
+// none). Jacobians are analytic (residuals.h). Ceres' trust-region Levenberg–Marquardt with a
+// dense QR solve (6 unknowns), one thread unless num_threads says otherwise, so results are
+// deterministic. Cost: O(F + N log V) per Ceres iteration and outer iteration, plus the
+// model's normals and kd-tree once per call (O(V log V); O(V k log V) when the normals have
+// to be estimated).
 //   S. Agarwal, K. Mierle et al., Ceres Solver, http://ceres-solver.org (2.1).
 //   Y. Chen, G. Medioni, "Object modelling by registration of multiple range images", 1992
 //   (point-to-plane).

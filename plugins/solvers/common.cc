@@ -1,6 +1,8 @@
 #include "solvers/common.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
 
 #include "posevote/util/strings.h"
@@ -49,7 +51,7 @@ std::vector<int> EvenSubsample(int total, int max_count) {
   const int count = (max_count <= 0 || total <= max_count) ? total : max_count;
   std::vector<int> indices(static_cast<std::size_t>(std::max(count, 0)));
   for (int i = 0; i < count; ++i) {
-    indices[static_cast<std::size_t>(i)] = static_cast<int>(static_cast<long long>(i) * total / count);
+    indices[static_cast<std::size_t>(i)] = static_cast<int>(static_cast<std::int64_t>(i) * total / count);
   }
   return indices;
 }

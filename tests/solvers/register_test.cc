@@ -9,6 +9,7 @@
 #include "solvers/ceres_refiner.h"
 #include "solvers/icp_refiner.h"
 #include "solvers/kabsch.h"
+#include "synthetic.h"
 
 namespace posevote::solvers {
 namespace {
@@ -91,6 +92,57 @@ TEST(RegisterSolverPluginsTest, ParamsReachTheOptions) {
   EXPECT_DOUBLE_EQ(ceres_defaults.scale_m, 0.005);
   EXPECT_EQ(ceres_defaults.outer_iterations, 3);
   EXPECT_EQ(ceres_defaults.num_threads, 1);
+}
+
+// One instance of each plugin serves several threads at once (const methods, no mutable
+// state) and, being deterministic, gives each thread exactly the serial result.
+TEST(RegisterSolverPluginsTest, InstancesServeConcurrentCalls) {
+  plugin::Registry registry;
+  ASSERT_TRUE(RegisterSolverPlugins(registry).ok());
+  std::mt19937 rng(51);
+  pipeline::ObjectModel model = testing::BoxModel(0.005f, rng);
+  const Points3d fields = model.FieldPoints(true);
+  const geometry::Rigid3d truth = testing::ObliquePose(rng);
+  pipeline::Keypoints keypoints = testing::ExactKeypoints(fields, truth);
+  testing::AddNoise(keypoints, 0.002, rng);
+  pipeline::VoteInput votes;
+  votes.points = testing::SampleSurface(model, truth, 2000, /*visible_only=*/true, rng);
+
+  auto solver = registry.Create<pipeline::PoseSolver>("solver/kabsch", KabschSchema().DefaultsNode());
+  config::ConfigNode ceres_params = CeresRefinerSchema().DefaultsNode();
+  ceres_params.Set("point_to_plane", config::ConfigNode::Scalar("true"));
+  auto ceres = registry.Create<pipeline::PoseRefiner>("refiner/ceres", ceres_params);
+  auto icp = registry.Create<pipeline::PoseRefiner>("refiner/icp", IcpRefinerSchema().DefaultsNode());
+  ASSERT_TRUE(solver.ok() && ceres.ok() && icp.ok());
+
+  auto run = [&]() -> std::vector<geometry::Rigid3d> {
+    const auto fit = (*solver)->Solve(fields, keypoints);
+    if (!fit.ok()) return {};
+    std::mt19937 perturb_rng(52);
+    pipeline::RefineInput input;
+    input.cam_from_obj = testing::Perturb(*fit, 0.02, 0.003, perturb_rng);
+    input.model_points = &fields;
+    input.keypoints = &keypoints;
+    input.votes = &votes;
+    input.model = &model;
+    const auto by_ceres = (*ceres)->Refine(input);
+    const auto by_icp = (*icp)->Refine(input);
+    if (!by_ceres.ok() || !by_icp.ok()) return {};
+    return {*fit, by_ceres->cam_from_obj, by_icp->cam_from_obj};
+  };
+  const std::vector<geometry::Rigid3d> serial = run();
+  ASSERT_EQ(serial.size(), 3u);
+  std::vector<std::vector<geometry::Rigid3d>> concurrent(4);
+  std::vector<std::thread> threads;
+  for (auto& out : concurrent) threads.emplace_back([&run, &out] { out = run(); });
+  for (std::thread& t : threads) t.join();
+  for (const auto& out : concurrent) {
+    ASSERT_EQ(out.size(), 3u);
+    for (std::size_t i = 0; i < 3; ++i) {
+      EXPECT_EQ(out[i].rotation, serial[i].rotation) << "result " << i;
+      EXPECT_EQ(out[i].translation, serial[i].translation) << "result " << i;
+    }
+  }
 }
 
 }  // namespace

@@ -151,7 +151,8 @@ inline pipeline::ObjectModel LShapeModel(float cell_m, std::mt19937& rng) {
 
 // `count` points sampled uniformly by area on the triangles of `model` posed by
 // `cam_from_obj`, returned in the camera frame. With `visible_only`, only on the triangles
-// that face the camera (back-face culling: exact visibility for a convex model).
+// that face the camera (back-face culling: exact visibility for a convex model). Empty when
+// no triangle qualifies (e.g. the camera inside the model).
 inline Points3f SampleSurface(const pipeline::ObjectModel& model, const geometry::Rigid3d& cam_from_obj, int count,
                               bool visible_only, std::mt19937& rng) {
   std::vector<int> visible;
@@ -165,6 +166,7 @@ inline Points3f SampleSurface(const pipeline::ObjectModel& model, const geometry
     visible.push_back(static_cast<int>(f));
     areas.push_back(0.5 * n.norm());
   }
+  if (visible.empty()) return Points3f(0, 3);
   std::discrete_distribution<int> pick(areas.begin(), areas.end());
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   Points3f points(count, 3);
