@@ -21,7 +21,7 @@
 namespace posevote::solvers {
 namespace {
 
-constexpr double kDegree = M_PI / 180.0;
+using testing::kDegree;
 
 const plugin::Registry& SolverRegistry() {
   static const plugin::Registry registry = [] {
@@ -50,25 +50,14 @@ std::unique_ptr<Interface> Create(const std::string& key,
 // keypoints + center) voted with 2 mm noise, 3000 visible surface points, and an initial
 // pose 2° and 5 mm off the Kabsch fit to those keypoints (from the fit itself a keypoint-only
 // refinement would have nothing to do).
-struct Scene {
-  pipeline::ObjectModel model;
-  Points3d fields;
-  geometry::Rigid3d truth;
-  pipeline::Keypoints keypoints;
-  pipeline::VoteInput votes;
+struct Scene : testing::BoxScene {
   geometry::Rigid3d initial;
 };
 
 Scene MakeScene(int num_fields) {
   std::mt19937 rng(7);
-  Scene s;
-  s.model = testing::BoxModel(0.004f, rng);
-  s.model.keypoints = testing::RandomPoints(num_fields - 1, {0.06, 0.04, 0.025}, rng);
-  s.fields = s.model.FieldPoints(true);
-  s.truth = testing::ObliquePose(rng);
-  s.keypoints = testing::ExactKeypoints(s.fields, s.truth);
+  Scene s{testing::MakeBoxScene(0.004f, num_fields - 1, /*oblique=*/true, 3000, rng), {}};
   testing::AddNoise(s.keypoints, 0.002, rng);
-  s.votes.points = testing::SampleSurface(s.model, s.truth, 3000, /*visible_only=*/true, rng);
   auto fit = FitRigid(s.fields, s.keypoints.positions, Eigen::VectorXd::Ones(num_fields));
   PV_CHECK(fit.ok());
   s.initial = testing::Perturb(*fit, 2 * kDegree, 0.005, rng);
@@ -79,7 +68,7 @@ Scene MakeScene(int num_fields) {
 void BM_Solve(benchmark::State& state, const std::string& key) {
   const Scene s = MakeScene(static_cast<int>(state.range(0)));
   const auto solver = Create<pipeline::PoseSolver>(key, {});
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     auto pose = solver->Solve(s.fields, s.keypoints);
     PV_CHECK(pose.ok());
     benchmark::DoNotOptimize(pose);
@@ -105,7 +94,7 @@ void BM_Refine(benchmark::State& state, const std::string& key,
   input.model = &s.model;
   int iterations = 0;
   double error_m = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     auto refined = refiner->Refine(input);
     PV_CHECK_MSG(refined.ok(), refined.status().ToString());
     iterations = refined->iterations;

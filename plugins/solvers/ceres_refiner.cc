@@ -42,13 +42,15 @@ struct KeypointResidual {
   Eigen::Matrix3d sqrt_information;
 };
 
-// A new robust loss of the configured kind, scaled by `weight` (nullptr for none with weight 1).
-ceres::LossFunction* MakeLoss(const std::string& kind, double scale_m, double weight) {
-  ceres::LossFunction* loss = nullptr;
-  if (kind == "huber") loss = new ceres::HuberLoss(scale_m);
-  if (kind == "cauchy") loss = new ceres::CauchyLoss(scale_m);
+// A robust loss of the configured kind, scaled by `weight` (null for none with weight 1). The
+// caller owns it (the problems are built with DO_NOT_TAKE_OWNERSHIP for losses) and keeps it
+// alive while a problem uses it.
+std::unique_ptr<ceres::LossFunction> MakeLoss(const std::string& kind, double scale_m, double weight) {
+  std::unique_ptr<ceres::LossFunction> loss;
+  if (kind == "huber") loss = std::make_unique<ceres::HuberLoss>(scale_m);
+  if (kind == "cauchy") loss = std::make_unique<ceres::CauchyLoss>(scale_m);
   if (weight == 1.0) return loss;
-  return new ceres::ScaledLoss(loss, weight, ceres::TAKE_OWNERSHIP);
+  return std::make_unique<ceres::ScaledLoss>(loss.release(), weight, ceres::TAKE_OWNERSHIP);
 }
 
 // The keypoint residuals of the usable fields, whitened as the header describes.
@@ -213,17 +215,18 @@ util::Result<pipeline::RefineResult> CeresRefiner::Refine(const pipeline::Refine
   int num_plane_residuals = 0;
   int outer = 0;
   const int num_outer = options_.point_to_plane ? options_.outer_iterations : 1;
+  const std::unique_ptr<ceres::LossFunction> keypoint_loss = MakeLoss(options_.loss, options_.scale_m, 1.0);
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   while (outer < num_outer) {
     ++outer;
-    ceres::Problem problem;
+    std::unique_ptr<ceres::LossFunction> plane_loss;  // declared before the problem, so it outlives it
+    ceres::Problem problem(problem_options);
     problem.AddParameterBlock(rotation.coeffs().data(), 4, new ceres::EigenQuaternionManifold);
     problem.AddParameterBlock(translation.data(), 3);
-    if (num_keypoints > 0) {
-      ceres::LossFunction* loss = MakeLoss(options_.loss, options_.scale_m, 1.0);
-      for (const KeypointResidual& r : keypoint_residuals) {
-        problem.AddResidualBlock(new KeypointCost(r.model, r.observed, r.sqrt_information), loss,
-                                 rotation.coeffs().data(), translation.data());
-      }
+    for (const KeypointResidual& r : keypoint_residuals) {
+      problem.AddResidualBlock(new KeypointCost(r.model, r.observed, r.sqrt_information), keypoint_loss.get(),
+                               rotation.coeffs().data(), translation.data());
     }
     if (options_.point_to_plane) {
       const Eigen::Matrix3d object_from_cam = rotation.toRotationMatrix().transpose();
@@ -250,9 +253,9 @@ util::Result<pipeline::RefineResult> CeresRefiner::Refine(const pipeline::Refine
       if (!pairs.empty()) {
         const double weight =
             options_.point_to_plane_weight * std::max(num_keypoints, 1) / static_cast<double>(pairs.size());
-        ceres::LossFunction* loss = MakeLoss(options_.loss, options_.scale_m, weight);
+        plane_loss = MakeLoss(options_.loss, options_.scale_m, weight);
         for (const Pair& pair : pairs) {
-          problem.AddResidualBlock(new PointToPlaneCost(pair.observed, pair.vertex, pair.normal), loss,
+          problem.AddResidualBlock(new PointToPlaneCost(pair.observed, pair.vertex, pair.normal), plane_loss.get(),
                                    rotation.coeffs().data(), translation.data());
         }
       }

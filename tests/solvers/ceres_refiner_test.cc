@@ -16,29 +16,13 @@ using testing::Perturb;
 using testing::RotationError;
 using testing::TranslationError;
 
-constexpr double kDegree = M_PI / 180.0;
+using testing::kDegree;
+using Scene = testing::BoxScene;
 
-struct Scene {
-  pipeline::ObjectModel model;
-  Points3d fields;
-  geometry::Rigid3d truth;
-  pipeline::Keypoints keypoints;
-  pipeline::VoteInput votes;
-};
-
-// A box seen from the camera: exact keypoints (8 + center) and 3000 visible surface points.
+// 8 keypoints + center, exact, and 3000 visible surface points of a box with 5 mm cells.
 // Oblique views show three faces, so the surface alone fixes all six degrees of freedom (a
 // face-on box would leave the in-plane motion to the keypoints).
-Scene BoxScene(std::mt19937& rng, bool oblique = false) {
-  Scene s;
-  s.model = testing::BoxModel(0.005f, rng);
-  s.fields = s.model.FieldPoints(true);
-  s.truth = oblique ? testing::ObliquePose(rng) : testing::RandomPose(rng);
-  s.keypoints = testing::ExactKeypoints(s.fields, s.truth);
-  s.votes.obj_id = s.model.obj_id;
-  s.votes.points = testing::SampleSurface(s.model, s.truth, 3000, /*visible_only=*/true, rng);
-  return s;
-}
+Scene BoxScene(std::mt19937& rng, bool oblique = false) { return testing::MakeBoxScene(0.005f, 8, oblique, 3000, rng); }
 
 pipeline::RefineInput KeypointInput(const Scene& s, const geometry::Rigid3d& initial) {
   pipeline::RefineInput input;

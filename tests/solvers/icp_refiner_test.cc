@@ -16,7 +16,7 @@ using testing::Perturb;
 using testing::RotationError;
 using testing::TranslationError;
 
-constexpr double kDegree = M_PI / 180.0;
+using testing::kDegree;
 
 struct Scene {
   pipeline::ObjectModel model;

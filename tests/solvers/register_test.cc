@@ -100,13 +100,10 @@ TEST(RegisterSolverPluginsTest, InstancesServeConcurrentCalls) {
   plugin::Registry registry;
   ASSERT_TRUE(RegisterSolverPlugins(registry).ok());
   std::mt19937 rng(51);
-  pipeline::ObjectModel model = testing::BoxModel(0.005f, rng);
-  const Points3d fields = model.FieldPoints(true);
-  const geometry::Rigid3d truth = testing::ObliquePose(rng);
-  pipeline::Keypoints keypoints = testing::ExactKeypoints(fields, truth);
-  testing::AddNoise(keypoints, 0.002, rng);
-  pipeline::VoteInput votes;
-  votes.points = testing::SampleSurface(model, truth, 2000, /*visible_only=*/true, rng);
+  testing::BoxScene scene = testing::MakeBoxScene(0.005f, 8, /*oblique=*/true, 2000, rng);
+  testing::AddNoise(scene.keypoints, 0.002, rng);
+  const Points3d& fields = scene.fields;
+  const pipeline::Keypoints& keypoints = scene.keypoints;
 
   auto solver = registry.Create<pipeline::PoseSolver>("solver/kabsch", KabschSchema().DefaultsNode());
   config::ConfigNode ceres_params = CeresRefinerSchema().DefaultsNode();
@@ -123,8 +120,8 @@ TEST(RegisterSolverPluginsTest, InstancesServeConcurrentCalls) {
     input.cam_from_obj = testing::Perturb(*fit, 0.02, 0.003, perturb_rng);
     input.model_points = &fields;
     input.keypoints = &keypoints;
-    input.votes = &votes;
-    input.model = &model;
+    input.votes = &scene.votes;
+    input.model = &scene.model;
     const auto by_ceres = (*ceres)->Refine(input);
     const auto by_icp = (*icp)->Refine(input);
     if (!by_ceres.ok() || !by_icp.ok()) return {};

@@ -17,6 +17,8 @@
 
 namespace posevote::solvers::testing {
 
+inline constexpr double kDegree = M_PI / 180.0;
+
 inline Eigen::Vector3d RandomUnitVector(std::mt19937& rng) {
   std::normal_distribution<double> normal(0.0, 1.0);
   Eigen::Vector3d v;
@@ -199,6 +201,33 @@ inline void AddNoise(pipeline::Keypoints& keypoints, double sigma_m, std::mt1993
   for (Eigen::Index i = 0; i < keypoints.positions.rows(); ++i) {
     keypoints.positions.row(i) += Eigen::RowVector3d(noise(rng), noise(rng), noise(rng));
   }
+}
+
+// A box (BoxModel) in front of the camera with its fields (keypoints + center), exact voted
+// keypoints, and visible surface points as the object's votes.
+struct BoxScene {
+  pipeline::ObjectModel model;
+  Points3d fields;
+  geometry::Rigid3d truth;
+  pipeline::Keypoints keypoints;
+  pipeline::VoteInput votes;
+};
+
+// The BoxScene of a box with cells of about `cell_m` and `num_keypoints` random keypoints
+// inside it, seen from a random (or, with `oblique`, a three-faces-in-view) pose, with
+// `num_points` visible surface points.
+inline BoxScene MakeBoxScene(float cell_m, int num_keypoints, bool oblique, int num_points, std::mt19937& rng) {
+  BoxScene s;
+  s.model = BoxModel(cell_m, rng);
+  if (num_keypoints != s.model.keypoints.rows()) {
+    s.model.keypoints = RandomPoints(num_keypoints, {0.06, 0.04, 0.025}, rng).rowwise() + s.model.center.transpose();
+  }
+  s.fields = s.model.FieldPoints(true);
+  s.truth = oblique ? ObliquePose(rng) : RandomPose(rng);
+  s.keypoints = ExactKeypoints(s.fields, s.truth);
+  s.votes.obj_id = s.model.obj_id;
+  s.votes.points = SampleSurface(s.model, s.truth, num_points, /*visible_only=*/true, rng);
+  return s;
 }
 
 }  // namespace posevote::solvers::testing
