@@ -46,4 +46,14 @@ std::optional<pipeline::LoadedConfig> LoadConfigOrReport(const std::string& path
   return loaded;
 }
 
+std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& path,
+                                                            const std::vector<std::string>& overrides) {
+  auto loaded = LoadConfigOrReport(path, overrides);
+  if (!loaded) return nullptr;
+  util::Diagnostics diagnostics;
+  auto composed = pipeline::Pipeline::Compose(loaded->options, Plugins().registry, diagnostics);
+  PrintDiagnostics(diagnostics, std::cerr);
+  return composed;
+}
+
 }  // namespace posevote::apps

@@ -3,11 +3,13 @@
 #pragma once
 
 #include <iosfwd>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "posevote/pipeline/config.h"
+#include "posevote/pipeline/pipeline.h"
 #include "posevote/plugin/loader.h"
 #include "posevote/plugin/registry.h"
 #include "posevote/util/diagnostics.h"
@@ -34,6 +36,11 @@ bool LoadDefaultPlugins(const std::vector<std::string>& extra_folders = {});
 // Loads and validates a pipeline config; prints all diagnostics to stderr.
 std::optional<pipeline::LoadedConfig> LoadConfigOrReport(const std::string& path,
                                                          const std::vector<std::string>& overrides);
+
+// LoadConfigOrReport, then Pipeline::Compose with the process's registry; nullptr (diagnostics
+// printed) when either fails.
+std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& path,
+                                                            const std::vector<std::string>& overrides);
 
 void PrintDiagnostics(const util::Diagnostics& diagnostics, std::ostream& os);
 

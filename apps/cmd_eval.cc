@@ -2,9 +2,14 @@
 // per-object table and totals on the terminal, a JSON file with every figure, and a PNG of the
 // accuracy–threshold curve behind the YCB-Video AUC (docs/metrics.md).
 //
-// The estimates come from --results today. Issue #7 adds `--config FILE`: run the pipeline over
-// the split and score what it returns. Both feed ScoreAndReport, so that mode adds a source of
-// results and changes no flag.
+// The estimates come from one of two sources, both scored by ScoreAndReport:
+//   --results FILE.csv   a BOP'19 results CSV (any method's; bop_toolkit's format);
+//   --config FILE        posevote runs that pipeline end to end over the split (progress bar),
+//                        writes its estimates as a BOP'19 CSV (OUT/posevote-CONFIG_DATASET-SPLIT.csv,
+//                        the file name bop_toolkit's scripts parse; or --csv FILE), scores them,
+//                        and reports the per-stage time (preprocess, predict, mask_filter, vote,
+//                        solve, refine) mean and p95 over the frames.
+#include <cctype>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -20,6 +25,8 @@
 #include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/results.h"
+#include "posevote/pipeline/dataset.h"
+#include "posevote/util/progress.h"
 
 namespace posevote::apps {
 
@@ -29,6 +36,11 @@ struct Args {
   std::string dataset;
   std::string split = "test";
   std::string results;
+  std::string config;                  // --config: run this pipeline instead of reading --results
+  std::vector<std::string> overrides;  // --set, with --config
+  std::string csv;                     // --config: where the estimates go (default under --out)
+  int max_frames = 0;                  // --config: at most N images (0 = all)
+  int keypoints = 8;                   // --config: keypoints per object without a keypoints file
   std::string json;
   std::string out = "posevote-eval";
   std::string models_dir;  // empty: models_eval when it has models_info.json, else models
@@ -134,8 +146,10 @@ nlohmann::json ReportJson(const Args& args, const std::string& models_dir, const
 // Scores `results`, prints the table and writes the JSON and the PNG. Shared by every source of
 // results (a CSV now; the pipeline run of `--config` later).
 int ScoreAndReport(const Args& args, const io::BopDataset& dataset, const std::string& models_dir,
-                   const std::vector<io::BopResult>& results) {
+                   const std::vector<io::BopResult>& results, const nlohmann::json& run_info = nullptr,
+                   const std::vector<std::pair<int, int>>& images = {}) {
   eval::EvaluationOptions options;
+  options.images = images;
   options.targets_file = args.targets;
   options.symmetric_obj_ids = args.symmetric;
   options.vsd = !args.no_vsd;
@@ -200,7 +214,9 @@ int ScoreAndReport(const Args& args, const io::BopDataset& dataset, const std::s
   const std::string json_path = args.json.empty() ? args.out + "/eval.json" : args.json;
   {
     std::ofstream json_file(json_path);
-    json_file << ReportJson(args, models_dir, options, report, add_s_curve, add_or_adds_curve).dump(2) << "\n";
+    nlohmann::json j = ReportJson(args, models_dir, options, report, add_s_curve, add_or_adds_curve);
+    if (!run_info.is_null()) j["run"] = run_info;
+    json_file << j.dump(2) << "\n";
     if (!json_file.good()) {
       std::cerr << "error: " << json_path << ": cannot be written\n";
       return kExitFailure;
@@ -225,9 +241,91 @@ int ScoreAndReport(const Args& args, const io::BopDataset& dataset, const std::s
   return kExitOk;
 }
 
+// Letters and digits only: bop_toolkit splits a results file name METHOD_DATASET-SPLIT.csv at
+// '_' and '-'.
+std::string FileNameWord(const std::string& text) {
+  std::string word;
+  for (char c : text) {
+    if (std::isalnum(static_cast<unsigned char>(c))) word += c;
+  }
+  return word.empty() ? "x" : word;
+}
+
+// --config: the pipeline over every image of the split → BOP'19 results, written as CSV, with
+// the per-stage times in `run_info`.
+util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, const io::BopDataset& dataset,
+                                                              nlohmann::json& run_info,
+                                                              std::vector<std::pair<int, int>>& scored_images) {
+  namespace fs = std::filesystem;
+  auto pipeline = ComposePipelineOrReport(args.config, args.overrides);
+  if (pipeline == nullptr) return util::InvalidArgument(args.config + ": the pipeline cannot be composed (see above)");
+  auto objects = pipeline::LoadObjectModels(fs::path(args.dataset) / "models", args.keypoints);
+  if (!objects.ok()) return objects.status();
+  auto images = SplitImages(dataset, args.max_frames);
+  if (!images.ok()) return images.status();
+  if (args.max_frames > 0) scored_images = images.value();  // score only what ran
+  std::vector<io::BopResult> results;
+  StageTimes stage_times;
+  int failed_frames = 0;
+  util::ProgressBar bar(static_cast<std::int64_t>(images.value().size()), "eval " + args.split, std::cerr);
+  for (std::size_t i = 0; i < images.value().size(); ++i) {
+    const auto [scene_id, im_id] = images.value()[i];
+    io::BopFrameOptions frame_options;
+    frame_options.masks_visib = true;  // predictor/oracle reads the label map; a network does not
+    auto bop_frame = dataset.LoadFrame(scene_id, im_id, frame_options);
+    if (!bop_frame.ok()) return bop_frame.status();
+    auto run = RunExperimentFrame(*pipeline, {}, pipeline::ToFrame(bop_frame.value()), objects.value());
+    if (!run.ok()) {
+      // A frame the pipeline refuses (no object found, say) has no estimates: its instances
+      // count as misses, as in bop_toolkit.
+      ++failed_frames;
+    } else {
+      stage_times.Add(run.value().stages_ms);
+      for (const pipeline::PoseEstimate& p : run.value().poses[0]) {
+        if (!p.status.ok()) continue;
+        io::BopResult r;
+        r.scene_id = scene_id;
+        r.im_id = im_id;
+        r.obj_id = p.obj_id;
+        r.score = p.score;
+        r.cam_from_obj = p.cam_from_obj;
+        r.time_s = run.value().total_ms / 1000.0;
+        results.push_back(r);
+      }
+    }
+    bar.Update(static_cast<std::int64_t>(i + 1));
+  }
+  bar.Finish();
+  const std::string csv = !args.csv.empty() ? args.csv
+                                             : (fs::path(args.out) / ("posevote-" + FileNameWord(fs::path(args.config).stem().string()) + "_" +
+                                                                      FileNameWord(fs::path(args.dataset).filename().string()) + "-" +
+                                                                      FileNameWord(args.split) + ".csv"))
+                                                   .string();
+  std::error_code ec;
+  if (fs::path(csv).has_parent_path()) fs::create_directories(fs::path(csv).parent_path(), ec);
+  PV_RETURN_IF_ERROR(io::WriteBopResults(csv, results));
+  nlohmann::json stages = nlohmann::json::object();
+  for (const StageTimes::Stat& s : stage_times.Stats()) {
+    stages[s.stage] = {{"mean", s.mean_ms}, {"p95", s.p95_ms}, {"frames", s.frames}};
+  }
+  run_info = {{"config", args.config},   {"overrides", args.overrides}, {"csv", csv},
+              {"frames", images.value().size()}, {"failed_frames", failed_frames}, {"estimates", results.size()},
+              {"stage_ms", stages}};
+  std::cout << "eval: ran " << args.config << " over " << images.value().size() << " images of " << args.dataset << "/"
+            << args.split << " (" << failed_frames << " refused by the pipeline): " << results.size()
+            << " estimates written to " << csv << "\n"
+            << "per-stage time (ms): " << stage_times.Line() << "\n\n";
+  return results;
+}
+
 int RunEval(const Args& args) {
-  if (args.results.empty()) {
-    std::cerr << "error: eval: --results FILE.csv is required\n";
+  if (args.results.empty() == args.config.empty()) {
+    std::cerr << "error: eval: give either --results FILE.csv (score a results file) or --config FILE (run a "
+                 "pipeline over the split and score it)\n";
+    return kExitUsage;
+  }
+  if (args.config.empty() && (!args.overrides.empty() || !args.csv.empty() || args.max_frames != 0)) {
+    std::cerr << "error: eval: --set, --csv and --max-frames belong to --config\n";
     return kExitUsage;
   }
   std::string models_dir = args.models_dir;
@@ -244,6 +342,16 @@ int RunEval(const Args& args) {
     std::cerr << "error: " << dataset.status().message() << "\n";
     return kExitFailure;
   }
+  if (!args.config.empty()) {
+    nlohmann::json run_info;
+    std::vector<std::pair<int, int>> scored_images;
+    auto results = RunPipelineOverSplit(args, dataset.value(), run_info, scored_images);
+    if (!results.ok()) {
+      std::cerr << "error: " << results.status().message() << "\n";
+      return results.status().code() == util::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+    }
+    return ScoreAndReport(args, dataset.value(), models_dir, results.value(), run_info, scored_images);
+  }
   auto results = io::ReadBopResults(args.results);
   if (!results.ok()) {
     std::cerr << "error: " << results.status().message() << "\n";
@@ -257,10 +365,19 @@ int RunEval(const Args& args) {
 void AddEvalCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<Args>();
   CLI::App* cmd =
-      app.add_subcommand("eval", "score BOP'19 results against a BOP dataset split (ADD(-S) AUC, VSD/MSSD/MSPD AR)");
+      app.add_subcommand("eval", "score a pipeline (--config) or BOP'19 results (--results) on a BOP dataset split (ADD(-S) AUC, VSD/MSSD/MSPD AR)");
   cmd->add_option("--dataset", args->dataset, "BOP dataset root")->required();
   cmd->add_option("--split", args->split, "split folder under the root")->capture_default_str();
   cmd->add_option("--results", args->results, "BOP'19 results CSV (scene_id,im_id,obj_id,score,R,t,time)");
+  cmd->add_option("--config", args->config, "run this pipeline config over the split and score its estimates")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--set", args->overrides, "with --config: override a config value (repeatable)")->take_all();
+  cmd->add_option("--csv", args->csv, "with --config: the BOP'19 CSV to write (default OUT/posevote-CONFIG_DATASET-SPLIT.csv)");
+  cmd->add_option("--max-frames", args->max_frames, "with --config: at most N images of the split (0 = all)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--keypoints", args->keypoints, "with --config: keypoints per object without a keypoints file")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
   cmd->add_option("--json", args->json, "JSON output file (default OUT/eval.json)");
   cmd->add_option("--out", args->out, "output folder (JSON, accuracy_threshold.png)")->capture_default_str();
   cmd->add_option("--models-dir", args->models_dir, "models folder (default models_eval when present, else models)");

@@ -57,15 +57,6 @@ struct Args {
   std::vector<std::string> overrides;
 };
 
-std::unique_ptr<pipeline::Pipeline> ComposeOrReport(const std::string& config, std::vector<std::string> overrides) {
-  auto loaded = LoadConfigOrReport(config, overrides);
-  if (!loaded) return nullptr;
-  util::Diagnostics diagnostics;
-  auto composed = pipeline::Pipeline::Compose(loaded->options, Plugins().registry, diagnostics);
-  PrintDiagnostics(diagnostics, std::cerr);
-  return composed;
-}
-
 json PoseJson(const pipeline::PoseEstimate& p, const pipeline::ObjectSet& objects) {
   json j;
   j["obj_id"] = p.obj_id;
@@ -140,7 +131,7 @@ util::Result<pipeline::Frame> ReadFrame(const Args& args) {
 }
 
 int RunFrame(const Args& args) {
-  auto pipeline = ComposeOrReport(args.config, args.overrides);
+  auto pipeline = ComposePipelineOrReport(args.config, args.overrides);
   if (pipeline == nullptr) return kExitUsage;
   auto frame = ReadFrame(args);
   if (!frame.ok()) {
@@ -195,12 +186,6 @@ int RunFrame(const Args& args) {
 
 // --- a dataset split ------------------------------------------------------------------------
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5)];
-}
-
 json SummaryJson(const ScoreSummary& s) {
   return {{"instances", s.trials},
           {"failures", s.failures},
@@ -219,13 +204,13 @@ int RunDataset(const Args& args) {
     std::vector<ObjectScore> scores;
   };
   std::vector<Run> runs;
-  runs.push_back({"", ComposeOrReport(args.config, args.overrides), {}});
+  runs.push_back({"", ComposePipelineOrReport(args.config, args.overrides), {}});
   if (runs[0].pipeline == nullptr) return kExitUsage;
   runs[0].voter = runs[0].pipeline->options().voter.type;
   if (!args.compare_voter.empty()) {
     std::vector<std::string> overrides = args.overrides;
     overrides.push_back("voter={type: " + args.compare_voter + "}");
-    runs.push_back({args.compare_voter, ComposeOrReport(args.config, overrides), {}});
+    runs.push_back({args.compare_voter, ComposePipelineOrReport(args.config, overrides), {}});
     if (runs[1].pipeline == nullptr) return kExitUsage;
   }
   io::BopDatasetOptions options;
@@ -240,25 +225,18 @@ int RunDataset(const Args& args) {
     std::cerr << "error: " << objects.status().message() << "\n";
     return kExitFailure;
   }
-  std::vector<std::pair<int, int>> images;
-  for (int scene : dataset.value().scene_ids()) {
-    auto ids = dataset.value().ImageIds(scene);
-    if (!ids.ok()) {
-      std::cerr << "error: " << ids.status().message() << "\n";
-      return kExitFailure;
-    }
-    for (int im : ids.value()) images.emplace_back(scene, im);
-  }
-  if (args.max_frames > 0 && images.size() > static_cast<std::size_t>(args.max_frames)) images.resize(args.max_frames);
-  if (images.empty()) {
-    std::cerr << "error: " << dataset.value().split_path().string() << ": the split has no images\n";
+  auto listed = SplitImages(dataset.value(), args.max_frames);
+  if (!listed.ok()) {
+    std::cerr << "error: " << listed.status().message() << "\n";
     return kExitFailure;
   }
+  const std::vector<std::pair<int, int>>& images = listed.value();
   if (!args.out.empty()) fs::create_directories(args.out);
+  std::vector<const pipeline::Pipeline*> revoters;
+  for (std::size_t r = 1; r < runs.size(); ++r) revoters.push_back(runs[r].pipeline.get());
 
-  std::map<std::string, std::vector<double>> stage_ms;  // of the first pipeline
+  StageTimes stage_times;  // of the first pipeline
   json frames_json = json::array();
-  std::vector<std::string> stage_order;
   util::ProgressBar bar(static_cast<std::int64_t>(images.size()), "run " + args.split, std::cerr);
   for (std::size_t i = 0; i < images.size(); ++i) {
     io::BopFrameOptions frame_options;
@@ -269,35 +247,15 @@ int RunDataset(const Args& args) {
       return kExitFailure;
     }
     const pipeline::Frame frame = pipeline::ToFrame(bop_frame.value());
-    const pipeline::Pipeline& first = *runs[0].pipeline;
-    util::Stopwatch watch;
-    auto observation = first.Preprocess(frame);
-    const double preprocess_ms = watch.ElapsedMs();
-    if (!observation.ok()) {
-      std::cerr << "\nerror: frame " << frame.frame_id << ": " << observation.status().ToString() << "\n";
+    auto run = RunExperimentFrame(*runs[0].pipeline, revoters, frame, objects.value());
+    if (!run.ok()) {
+      std::cerr << "\nerror: " << run.status().ToString() << "\n";
       return kExitFailure;
     }
-    auto result = first.RunObservation(frame, observation.value(), objects.value());
-    if (!result.ok()) {
-      std::cerr << "\nerror: frame " << frame.frame_id << ": " << result.status().ToString() << "\n";
-      return kExitFailure;
-    }
-    const bool has_center = result.value().prediction.has_center;
-    std::vector<std::pair<std::string, double>> stages = {{"preprocess", preprocess_ms}};
-    stages.insert(stages.end(), result.value().timings.stages_ms.begin(), result.value().timings.stages_ms.end());
-    for (const auto& [stage, ms] : stages) {
-      if (stage_ms.count(stage) == 0) stage_order.push_back(stage);
-      stage_ms[stage].push_back(ms);
-    }
+    stage_times.Add(run.value().stages_ms);
+    const bool has_center = run.value().has_center;
     for (std::size_t r = 0; r < runs.size(); ++r) {
-      std::vector<pipeline::PoseEstimate> poses = result.value().poses;
-      if (r > 0) {  // the same (mask-filtered) fields, voted and solved by the second pipeline
-        poses.clear();
-        for (const auto& votes : pipeline::SplitByObject(result.value().prediction, observation.value().points)) {
-          auto model = objects.value().find(votes.obj_id);
-          if (model != objects.value().end()) poses.push_back(runs[r].pipeline->EstimatePose(votes, model->second, has_center));
-        }
-      }
+      const std::vector<pipeline::PoseEstimate>& poses = run.value().poses[r];
       if (r == 0) {
         json poses_json = json::array();
         for (const auto& p : poses) poses_json.push_back(PoseJson(p, objects.value()));
@@ -352,16 +310,9 @@ int RunDataset(const Args& args) {
   std::cout << FormatTable({"voter", "object", "instances", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm",
                             "vote ms"},
                            rows);
-  std::cout << "\nper-stage time (" << runs[0].voter << ", ms): ";
+  std::cout << "\nper-stage time (" << runs[0].voter << ", ms): " << stage_times.Line() << "\n";
   json stages = json::object();
-  for (const std::string& stage : stage_order) {
-    const std::vector<double>& v = stage_ms[stage];
-    double mean = 0;
-    for (double x : v) mean += x / static_cast<double>(v.size());
-    stages[stage] = {{"mean", mean}, {"p95", Percentile(v, 0.95)}};
-    std::cout << stage << " " << Fixed(mean, 2) << " (p95 " << Fixed(Percentile(v, 0.95), 2) << ")  ";
-  }
-  std::cout << "\n";
+  for (const StageTimes::Stat& st : stage_times.Stats()) stages[st.stage] = {{"mean", st.mean_ms}, {"p95", st.p95_ms}};
   j["stage_ms"] = stages;
   j["results"] = frames_json;  // the first voter's poses per image
   if (!args.json_path.empty() && !WriteJson(j, args.json_path)) return kExitFailure;

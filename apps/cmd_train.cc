@@ -43,9 +43,9 @@ util::Result<double> ValidationAuc(const pipeline::Pipeline& pipeline, const nn:
   for (std::size_t i = 0; i < frames.size(); ++i) {
     auto frame = frames.LoadFrame(i);
     if (!frame.ok()) return frame.status();
-    auto result = pipeline.Run(frame.value(), frames.objects());
+    auto run = RunExperimentFrame(pipeline, {}, frame.value(), frames.objects());
     const std::vector<ObjectScore> frame_scores =
-        ScoreFrame(result.ok() ? result.value().poses : std::vector<pipeline::PoseEstimate>{}, frame.value(),
+        ScoreFrame(run.ok() ? run.value().poses[0] : std::vector<pipeline::PoseEstimate>{}, frame.value(),
                    frames.objects(), true);
     scores.insert(scores.end(), frame_scores.begin(), frame_scores.end());
   }

@@ -76,11 +76,7 @@ int RunVoteBench(const Args& args) {
     const std::string key = VoterKey(name);
     std::vector<std::string> overrides = args.overrides;
     if (key != base->options.voter.type) overrides.push_back("voter={type: " + key + "}");
-    auto loaded = LoadConfigOrReport(args.config, overrides);
-    if (!loaded) return kExitUsage;
-    util::Diagnostics diagnostics;
-    auto composed = pipeline::Pipeline::Compose(loaded->options, ctx.registry, diagnostics);
-    PrintDiagnostics(diagnostics, std::cerr);
+    auto composed = ComposePipelineOrReport(args.config, overrides);
     if (composed == nullptr) return kExitUsage;
     voter_keys.push_back(key);
     pipelines.push_back(std::move(composed));

@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "posevote/eval/metrics.h"
+#include "posevote/util/timer.h"
 
 namespace posevote::apps {
 
@@ -38,6 +39,85 @@ bool Project(const geometry::CameraIntrinsics& k, const Eigen::Vector3d& x, cv::
   return true;
 }
 }  // namespace
+
+util::Result<std::vector<std::pair<int, int>>> SplitImages(const io::BopDataset& dataset, int max_frames) {
+  std::vector<std::pair<int, int>> images;
+  for (int scene : dataset.scene_ids()) {
+    auto ids = dataset.ImageIds(scene);
+    if (!ids.ok()) return ids.status();
+    for (int im : ids.value()) images.emplace_back(scene, im);
+  }
+  if (max_frames > 0 && images.size() > static_cast<std::size_t>(max_frames)) images.resize(max_frames);
+  if (images.empty()) return util::NotFound(dataset.split_path().string() + ": the split has no images");
+  return images;
+}
+
+util::Result<FrameRun> RunExperimentFrame(const pipeline::Pipeline& first,
+                                          const std::vector<const pipeline::Pipeline*>& revoters,
+                                          const pipeline::Frame& frame, const pipeline::ObjectSet& objects) {
+  util::Stopwatch watch;
+  auto observation = first.Preprocess(frame);
+  const double preprocess_ms = watch.ElapsedMs();
+  if (!observation.ok()) {
+    return util::Status(observation.status().code(), "frame " + frame.frame_id + ": " + observation.status().message());
+  }
+  auto result = first.RunObservation(frame, observation.value(), objects);
+  if (!result.ok()) return util::Status(result.status().code(), "frame " + frame.frame_id + ": " + result.status().message());
+  FrameRun run;
+  run.total_ms = watch.ElapsedMs();
+  run.has_center = result.value().prediction.has_center;
+  run.stages_ms.emplace_back("preprocess", preprocess_ms);
+  run.stages_ms.insert(run.stages_ms.end(), result.value().timings.stages_ms.begin(),
+                       result.value().timings.stages_ms.end());
+  run.poses.push_back(result.value().poses);
+  if (!revoters.empty()) {
+    const std::vector<pipeline::VoteInput> votes =
+        pipeline::SplitByObject(result.value().prediction, observation.value().points);
+    for (const pipeline::Pipeline* revoter : revoters) {
+      std::vector<pipeline::PoseEstimate>& poses = run.poses.emplace_back();
+      for (const pipeline::VoteInput& object_votes : votes) {
+        auto model = objects.find(object_votes.obj_id);
+        if (model != objects.end()) poses.push_back(revoter->EstimatePose(object_votes, model->second, run.has_center));
+      }
+    }
+  }
+  return run;
+}
+
+void StageTimes::Add(const std::vector<std::pair<std::string, double>>& stages_ms) {
+  for (const auto& [stage, ms] : stages_ms) {
+    if (ms_.count(stage) == 0) order_.push_back(stage);
+    ms_[stage].push_back(ms);
+  }
+}
+
+std::vector<StageTimes::Stat> StageTimes::Stats() const {
+  std::vector<Stat> stats;
+  for (const std::string& stage : order_) {
+    const std::vector<double>& v = ms_.at(stage);
+    Stat s;
+    s.stage = stage;
+    s.frames = static_cast<int>(v.size());
+    s.mean_ms = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+    s.p95_ms = Percentile(v, 0.95);
+    stats.push_back(s);
+  }
+  return stats;
+}
+
+std::string StageTimes::Line() const {
+  std::string line;
+  for (const Stat& s : Stats()) {
+    line += s.stage + " " + Fixed(s.mean_ms, 2) + " (p95 " + Fixed(s.p95_ms, 2) + ")  ";
+  }
+  return line;
+}
+
+double Percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  return values[static_cast<std::size_t>(q * static_cast<double>(values.size() - 1) + 0.5)];
+}
 
 std::string Fixed(double value, int decimals) {
   if (!std::isfinite(value)) return "-";

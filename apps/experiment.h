@@ -1,16 +1,62 @@
-// Scoring and reporting shared by `vote-bench` and `demo`: per-object errors against ground
-// truth, aggregation over trials, and the table/CSV/JSON/PNG outputs.
+// Experiments shared by `run --dataset`, `eval --config`, `train` (validation), `vote-bench` and
+// `demo`: the frames of a split, one frame through a pipeline (and re-voted by others), per-stage
+// timings, per-object errors against ground truth, aggregation, and the table/PNG outputs.
 #pragma once
 
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core/mat.hpp>
 
+#include "posevote/io/bop.h"
+#include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/types.h"
+#include "posevote/util/status.h"
 
 namespace posevote::apps {
+
+// The images (scene_id, im_id) of `dataset`'s split, scene by scene in id order, at most
+// `max_frames` of them (0: all). Errors: those of BopDataset::ImageIds; kNotFound (naming the
+// split folder) when there is no image.
+util::Result<std::vector<std::pair<int, int>>> SplitImages(const io::BopDataset& dataset, int max_frames);
+
+// One frame of an experiment: `first` runs the whole frame (preprocess, predict, mask filter,
+// vote, solve); each of `revoters` votes and solves the *same* mask-filtered fields of `first`
+// (pipeline::SplitByObject → EstimatePose), so voters are compared on identical network output
+// (the paper's voting ablation from one forward pass).
+struct FrameRun {
+  std::vector<std::vector<pipeline::PoseEstimate>> poses;  // [0] first's, [i] revoters[i − 1]'s
+  bool has_center = false;                                 // the fields include the center
+  std::vector<std::pair<std::string, double>> stages_ms;   // first's: "preprocess", then Run's stages
+  double total_ms = 0;                                     // first's wall time, preprocessing included
+};
+// Errors: the frame's preprocessing or pipeline failure, prefixed with the frame id.
+util::Result<FrameRun> RunExperimentFrame(const pipeline::Pipeline& first,
+                                          const std::vector<const pipeline::Pipeline*>& revoters,
+                                          const pipeline::Frame& frame, const pipeline::ObjectSet& objects);
+
+// Per-stage times over many frames: mean and 95th percentile (nearest rank) of each stage, in
+// the order the stages first appeared.
+class StageTimes {
+ public:
+  void Add(const std::vector<std::pair<std::string, double>>& stages_ms);
+  struct Stat {
+    std::string stage;
+    double mean_ms = 0, p95_ms = 0;
+    int frames = 0;
+  };
+  std::vector<Stat> Stats() const;
+  std::string Line() const;  // "preprocess 5.22 (p95 6.46)  predict 176.43 (p95 338.27)  …"
+
+ private:
+  std::vector<std::string> order_;
+  std::map<std::string, std::vector<double>> ms_;
+};
+
+// The q-quantile (0–1) of `values` by nearest rank; 0 for none.
+double Percentile(std::vector<double> values, double q);
 
 // One object's result in one trial.
 struct ObjectScore {

@@ -1,5 +1,6 @@
 #include "heads/keypoint_offsets.h"
 
+#include <cmath>
 #include <stdexcept>
 
 #include "heads/register.h"
@@ -11,8 +12,9 @@ namespace tnn = torch::nn;
 
 namespace {
 
-// Conv1d+BN+ReLU for each width, then a linear Conv1d to `out` (pt_utils.Seq ... .conv1d(out)).
-tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& widths, std::int64_t out) {
+// Conv1d+BN+ReLU for each width, then a linear Conv1d to `out` (pt_utils.Seq ... .conv1d(out)),
+// whose kaiming-normal weights are scaled by `final_gain` (1 = pt_utils' init).
+tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& widths, std::int64_t out, double final_gain) {
   tnn::Sequential seq;
   std::int64_t channels = in_channels;
   torch::NoGradGuard no_grad;
@@ -26,6 +28,7 @@ tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& width
   }
   tnn::Conv1d last(tnn::Conv1dOptions(channels, out, 1));
   tnn::init::kaiming_normal_(last->weight);
+  last->weight.mul_(final_gain);
   last->bias.zero_();
   seq->push_back(last);
   return seq;
@@ -43,6 +46,10 @@ util::Status KeypointOffsetsOptions::Validate() const {
                                    std::to_string(widths[i]));
     }
   }
+  if (!(final_init_gain >= 0.0) || !std::isfinite(final_init_gain)) {
+    return util::InvalidArgument("head/keypoint_offsets: final_init_gain must be finite and >= 0, got " +
+                                 std::to_string(final_init_gain));
+  }
   return util::Status::Ok();
 }
 
@@ -54,18 +61,23 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
   schema.Add("widths", &KeypointOffsetsOptions::widths)
       .Min(1)
       .Help("Conv1d+BN+ReLU widths of each head's trunk before its linear 1x1 (1024, 512, 128)");
+  schema.Add("final_init_gain", &KeypointOffsetsOptions::final_init_gain)
+      .Range(0, 10)
+      .Help("scale of the kaiming-normal init of each head's final 1x1 conv: 1 = the reference's pt_utils init "
+            "(offsets start near 2 m), 0.01 starts offsets near 0 m and logits near uniform and trains "
+            "several times faster from scratch (docs/training.md)");
   return schema;
 }
 
 KeypointOffsetsModuleImpl::KeypointOffsetsModuleImpl(std::int64_t in_channels, std::int64_t num_classes,
                                                      const KeypointOffsetsOptions& options)
     : keypoints_(options.keypoints) {
-  seg_ = register_module("rgbd_seg_layer", MakeHead(in_channels, options.widths, num_classes));
-  kp_ = register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_));
-  if (options.center) ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3));
+  seg_ = register_module("rgbd_seg_layer", MakeHead(in_channels, options.widths, num_classes, options.final_init_gain));
+  kp_ = register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_, options.final_init_gain));
+  if (options.center) ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3, options.final_init_gain));
   if (options.confidence) {
-    kp_score_ = register_module("kp_ofst_score_layer", MakeHead(in_channels, options.widths, keypoints_));
-    if (options.center) ctr_score_ = register_module("ctr_ofst_score_layer", MakeHead(in_channels, options.widths, 1));
+    kp_score_ = register_module("kp_ofst_score_layer", MakeHead(in_channels, options.widths, keypoints_, options.final_init_gain));
+    if (options.center) ctr_score_ = register_module("ctr_ofst_score_layer", MakeHead(in_channels, options.widths, 1, options.final_init_gain));
   }
 }
 

@@ -34,6 +34,7 @@ struct KeypointOffsetsOptions {
   bool center = true;                          // predict the center offset (the K+1-th field)
   bool confidence = true;                      // predict sigmoid confidences
   std::vector<int> widths = {1024, 512, 128};  // Conv1d+BN+ReLU widths of every head's trunk
+  double final_init_gain = 0.01;               // × the kaiming init of each final 1×1 conv (1 = pt_utils)
   util::Status Validate() const;               // kInvalidArgument naming the first bad value
 };
 

@@ -373,6 +373,75 @@ TEST(Cli, RunScoresADatasetSplitAndComparesVoters) {
   std::filesystem::remove_all(overlays);
 }
 
+TEST(Cli, EvalRunsAPipelineOverASplitAndScoresItLikeItsCsv) {
+  const auto data = RunDataset();
+  const auto out = std::filesystem::temp_directory_path() / "posevote_cli_eval_config";
+  std::filesystem::remove_all(out);
+  const std::string oracle = " --set predictor.params.angular_noise_deg=0 --set predictor.params.outlier_fraction=0"
+                             " --set predictor.params.magnitude_noise=0";
+  const CliRun r = Posevote("eval --config " + Config("oracle.yaml") + " --dataset " + data.string() + " --split test" +
+                            oracle + " --no-vsd --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "per-stage time (ms): preprocess")) << r.output;
+  // The BOP'19 CSV, named as bop_toolkit's scripts parse it (METHOD_DATASET-SPLIT.csv).
+  const auto csv = out / "posevote-oracle_posevoteclirundata-test.csv";
+  ASSERT_TRUE(std::filesystem::exists(csv)) << r.output;
+  auto results = io::ReadBopResults(csv);
+  ASSERT_TRUE(results.ok()) << results.status().message();
+  // Every estimate against the ground truth, read independently from the dataset's files.
+  const nlohmann::json gt = ReadJson(data / "test" / "000000" / "scene_gt.json");
+  ASSERT_FALSE(results.value().empty());
+  for (const io::BopResult& e : results.value()) {
+    EXPECT_EQ(e.scene_id, 0);
+    EXPECT_GT(e.time_s, 0.0);
+    bool matched = false;
+    for (const auto& g : gt[std::to_string(e.im_id)]) {
+      if (g["obj_id"].get<int>() != e.obj_id) continue;
+      matched = true;
+      for (int a = 0; a < 3; ++a) {
+        EXPECT_NEAR(1e3 * e.cam_from_obj.translation[a], g["cam_t_m2c"][a].get<double>(), 3.0) << e.im_id << " " << e.obj_id;
+      }
+    }
+    EXPECT_TRUE(matched) << e.im_id << " " << e.obj_id;
+  }
+  const nlohmann::json j = ReadJson(out / "eval.json");
+  for (const char* stage : {"preprocess", "predict", "vote", "solve"}) {
+    ASSERT_TRUE(j["run"]["stage_ms"].contains(stage)) << j["run"].dump();
+    EXPECT_GE(j["run"]["stage_ms"][stage]["p95"].get<double>(), 0.0);
+    EXPECT_EQ(j["run"]["stage_ms"][stage]["frames"].get<int>(), 2);
+  }
+  EXPECT_EQ(j["run"]["estimates"].get<std::size_t>(), results.value().size());
+  EXPECT_EQ(j["counts"]["images"].get<int>(), 2);
+  // Scoring the written CSV with --results gives the same figures: one scoring path.
+  const auto rescored = out / "rescored.json";
+  const CliRun again = Posevote("eval --results " + csv.string() + " --dataset " + data.string() + " --no-vsd --json " +
+                                rescored.string() + " --out " + out.string());
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  const nlohmann::json k = ReadJson(rescored);
+  EXPECT_EQ(k["totals"]["add_s_auc_all"], j["totals"]["add_s_auc_all"]);
+  EXPECT_EQ(k["totals"]["ar"], j["totals"]["ar"]);
+  EXPECT_GT(j["totals"]["add_s_auc_all"].get<double>(), 50.0);
+  // --max-frames scores only the images that ran.
+  const CliRun one = Posevote("eval --config " + Config("oracle.yaml") + " --dataset " + data.string() + oracle +
+                              " --max-frames 1 --no-vsd --out " + out.string());
+  ASSERT_EQ(one.exit_code, 0) << one.output;
+  EXPECT_EQ(ReadJson(out / "eval.json")["counts"]["images"].get<int>(), 1);
+  std::filesystem::remove_all(out);
+}
+
+TEST(Cli, EvalNeedsExactlyOneSourceOfEstimates) {
+  const auto data = RunDataset();
+  CliRun r = Posevote("eval --dataset " + data.string() + " --config " + Config("oracle.yaml") + " --results x.csv");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "either --results")) << r.output;
+  r = Posevote("eval --dataset " + data.string() + " --results x.csv --set voter.params.top_k=3");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "belong to --config")) << r.output;
+  r = Posevote("eval --dataset " + data.string() + " --config " + Config("oracle.yaml") + " --set voter.params.nope=1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "nope")) << r.output;
+}
+
 TEST(Cli, RunNamesWhatIsMissingOrInconsistent) {
   const auto data = RunDataset();
   const CliRun none = Posevote("run --config " + Config("oracle.yaml"));

@@ -474,6 +474,41 @@ TEST(KeypointOffsetsHead, GradientsReachEveryParameter) {
   }
 }
 
+TEST(KeypointOffsetsHead, FinalInitGainScalesEveryFinalConvAndOnlyIt) {
+  // The same seed with gain 1 (pt_utils' kaiming init) and gain 0.01: every final 1×1 conv's
+  // weights are the gain times the reference's, every other parameter is identical.
+  heads::KeypointOffsetsOptions reference;
+  reference.keypoints = 2;
+  reference.widths = {8, 4};
+  reference.final_init_gain = 1.0;
+  heads::KeypointOffsetsOptions small = reference;
+  small.final_init_gain = 0.01;
+  torch::manual_seed(3);
+  heads::KeypointOffsetsHead a(reference);
+  ASSERT_TRUE(a.Bind(6, 3).ok());
+  torch::manual_seed(3);
+  heads::KeypointOffsetsHead b(small);
+  ASSERT_TRUE(b.Bind(6, 3).ok());
+  const auto pa = a.module()->named_parameters(), pb = b.module()->named_parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  int scaled = 0;
+  for (const auto& item : pa) {
+    const at::Tensor& x = item.value();
+    const at::Tensor& y = pb[item.key()];
+    const bool final_weight = item.key().find(".6.weight") != std::string::npos;  // widths {8, 4}: layers 0–5, final 6
+    if (final_weight) {
+      ++scaled;
+      EXPECT_TRUE(at::allclose(y, 0.01 * x, 1e-6, 1e-9)) << item.key();
+    } else {
+      EXPECT_TRUE(at::equal(x, y)) << item.key();
+    }
+  }
+  EXPECT_EQ(scaled, 5);  // seg, kp, ctr, kp score, ctr score
+  heads::KeypointOffsetsOptions bad = reference;
+  bad.final_init_gain = -1;
+  EXPECT_EQ(heads::KeypointOffsetsHead(bad).Bind(6, 3).code(), util::StatusCode::kInvalidArgument);
+}
+
 // --- through the real plugin loader -------------------------------------------------------------
 
 config::ConfigNode ResolvedParams(const plugin::PluginInfo& info, const std::string& yaml) {

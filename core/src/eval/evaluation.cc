@@ -216,6 +216,11 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
     }
   }
 
+  if (!options.images.empty()) {  // score only these images (a partial run)
+    const std::set<std::pair<int, int>> keep(options.images.begin(), options.images.end());
+    for (auto it = targets.begin(); it != targets.end();) it = keep.count(it->first) > 0 ? std::next(it) : targets.erase(it);
+  }
+
   // Objects: meshes, symmetry sets, diameters.
   std::set<int> symmetric_ids(options.symmetric_obj_ids.begin(), options.symmetric_obj_ids.end());
   std::map<int, ObjectData> objects;

@@ -40,6 +40,7 @@
 #include <map>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "posevote/eval/bop_errors.h"
@@ -62,6 +63,9 @@ struct EvaluationOptions {
   double max_sym_disc_step = 0.01;  // continuous-symmetry discretisation (SymmetryTransformations)
   double auc_max_threshold_m = 0.1;
   int num_threads = 0;  // 0: std::thread::hardware_concurrency()
+  // When not empty, only the targets of these images (scene_id, im_id) are scored (a run over
+  // part of a split); estimates for other images count as not scored.
+  std::vector<std::pair<int, int>> images;
 };
 
 // One valid GT instance.
