@@ -5,4 +5,5 @@ posevote_add_plugin_library(NAME fusion ENTRY entry.cc
     register.cc
     dftr.cc
     densefusion.cc
+    ffb6d.cc
   LIBS posevote_nn)
