@@ -6,4 +6,6 @@ posevote_add_plugin_library(NAME backbones ENTRY entry.cc
     register.cc
     resnet34_psp.cc
     randla.cc
+    pointnet2.cc
+    pointnet2_grouping.cc
   LIBS posevote_nn)

@@ -13,5 +13,6 @@ util::Status RegisterBackbonePlugins(plugin::Registry& registry);
 // The single entries (defined in resnet34_psp.cc and randla.cc).
 plugin::PluginInfo ResNet34PspInfo();
 plugin::PluginInfo RandlaInfo();
+plugin::PluginInfo PointNet2Info();  // pointnet2.cc
 
 }  // namespace posevote::backbones
