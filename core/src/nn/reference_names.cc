@@ -1,5 +1,10 @@
 // The reference (DFTr / FFB6D / PVN3D) state_dict names → ours (docs/network.md has the table).
 //
+// One reference name can mean two of our tensors: DFTr's FFB6D.__init__ reuses FFB6D's list names
+// (ds_fuse_r2p_pre_layers.0 is the DFTr wrapper's rgb_pre at ds3; in FFB6D it is the r2p_pre of
+// the fusion module at ds0). ReferenceNameMap gives the DFTr meaning (the table below);
+// ReferenceNameCandidates gives every meaning, and the import takes the one the network has.
+//
 // Our names are <role>.<component's own names>; the components name their modules after the
 // reference's own submodules (PSPNet: feats.*, psp.*, up_1.*, final.*; RandLA-Net: fc0.*,
 // dilated_res_blocks.*, decoder_blocks.*; DFTr.py inside the block; DenseFusion's conv2_rgb, ...),
@@ -11,6 +16,7 @@
 #include <array>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "posevote/nn/network.h"
 
@@ -21,6 +27,8 @@ namespace {
 enum class Inner {
   kKeep,      // the rest of the name is the same on both sides
   kUnwrapBn,  // a pt_utils Conv (conv + BatchNorm wrapper): "bn.bn.x" → "bn.x"
+  kUnwrapAllBn,  // pt_utils wrappers anywhere in the rest (PointNet++'s SharedMLP layers):
+                 // every "bn.bn." → "bn."
   kSeq,       // a pt_utils.Seq of Conv1d wrappers: "i.conv.x" → "3i.x", "i.bn.bn.x" → "3i+1.x"
               // (our heads are flat Sequentials of Conv1d, BatchNorm1d, ReLU triples)
 };
@@ -32,6 +40,7 @@ struct Rule {
 };
 constexpr Inner kKeep = Inner::kKeep;
 constexpr Inner kUnwrapBn = Inner::kUnwrapBn;
+constexpr Inner kUnwrapAllBn = Inner::kUnwrapAllBn;
 constexpr Inner kSeq = Inner::kSeq;
 
 // Longest match wins; listed longest-first within each family for readability.
@@ -56,6 +65,8 @@ constexpr std::array kRules = {
     Rule{"rndla_ds_stages.", "point_backbone.dilated_res_blocks.", kKeep},
     Rule{"rndla_up_stages.", "point_backbone.decoder_blocks.", kKeep},
     Rule{"rndla.", "point_backbone.", kKeep},
+    // PVN3D's PointNet++ (pvn3d.py: self.pointnet2 = Pointnet2MSG): SA_modules / FP_modules as ours.
+    Rule{"pointnet2.", "point_backbone.", kUnwrapAllBn},
     // ---- DFTr blocks: the only used list entries are ds index 3 and up index 0 (anchors §1.3) ----
     Rule{"ds_fuse_r2p_pre_layers.0.", "fusion.ds3.rgb_pre.", kUnwrapBn},
     Rule{"ds_fuse_p2r_pre_layers.0.", "fusion.ds3.point_pre.", kUnwrapBn},
@@ -74,7 +85,34 @@ constexpr std::array kRules = {
     Rule{"ctr_ofst_layer.", "head.ctr_ofst_layer.", kSeq},
     Rule{"kp_ofst_score_layer.", "head.kp_ofst_score_layer.", kSeq},
     Rule{"ctr_ofst_score_layer.", "head.ctr_ofst_score_layer.", kSeq},
+    // PVN3D (pvn3d.py): DenseFusion as rgbd_feat, the heads as SEG_layer / KpOf_layer / CtrOf_layer.
+    Rule{"rgbd_feat.", "final_fusion.", kKeep},
+    Rule{"SEG_layer.", "head.rgbd_seg_layer.", kSeq},
+    Rule{"KpOf_layer.", "head.kp_ofst_layer.", kSeq},
+    Rule{"CtrOf_layer.", "head.ctr_ofst_layer.", kSeq},
 };
+
+// FFB6D's fusion modules (ffb6d.py): {ds,up}_fuse_{r2p,p2r}_{pre,fuse}_layers.<i>.rest →
+// fusion.{ds,up}<i>.{r2p,p2r}_{pre,fuse}.rest with the pt_utils "bn.bn." → "bn."; "" otherwise.
+std::string Ffb6dFusionName(const std::string& name) {
+  for (const char* part : {"ds", "up"}) {
+    for (const char* direction : {"r2p", "p2r"}) {
+      for (const char* layer : {"pre", "fuse"}) {
+        const std::string from = std::string(part) + "_fuse_" + direction + "_" + layer + "_layers.";
+        if (!name.starts_with(from)) continue;
+        const std::size_t dot = name.find('.', from.size());
+        if (dot == std::string::npos || dot == from.size() || dot - from.size() > 2) return "";
+        const std::string index = name.substr(from.size(), dot - from.size());
+        if (index.find_first_not_of("0123456789") != std::string::npos) return "";
+        std::string rest = name.substr(dot + 1);
+        if (rest.starts_with("bn.bn.")) rest.erase(0, 3);
+        if (rest.empty()) return "";
+        return "fusion." + std::string(part) + index + "." + direction + "_" + layer + "." + rest;
+      }
+    }
+  }
+  return "";
+}
 
 }  // namespace
 
@@ -86,6 +124,12 @@ std::string ReferenceNameMap(const std::string& reference_name) {
   if (best == nullptr) return "";
   std::string rest = reference_name.substr(best->from.size());
   if (best->inner == Inner::kUnwrapBn && rest.starts_with("bn.bn.")) rest.erase(0, 3);
+  if (best->inner == Inner::kUnwrapAllBn) {
+    if (rest.starts_with("bn.bn.")) rest.erase(0, 3);
+    for (std::size_t at = rest.find(".bn.bn."); at != std::string::npos; at = rest.find(".bn.bn.", at + 1)) {
+      rest.erase(at + 1, 3);
+    }
+  }
   if (best->inner == Inner::kSeq) {
     const std::size_t dot = rest.find('.');
     if (dot == std::string::npos || dot == 0) return "";
@@ -105,6 +149,15 @@ std::string ReferenceNameMap(const std::string& reference_name) {
   }
   if (rest.empty()) return "";
   return std::string(best->to) + rest;
+}
+
+std::vector<std::string> ReferenceNameCandidates(const std::string& reference_name) {
+  std::vector<std::string> out;
+  if (std::string dftr = ReferenceNameMap(reference_name); !dftr.empty()) out.push_back(std::move(dftr));
+  if (std::string ffb6d = Ffb6dFusionName(reference_name); !ffb6d.empty() && (out.empty() || out[0] != ffb6d)) {
+    out.push_back(std::move(ffb6d));
+  }
+  return out;
 }
 
 }  // namespace posevote::nn

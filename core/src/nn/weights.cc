@@ -240,10 +240,18 @@ util::Result<Network::ImportReport> Network::ImportReferenceStateDict(const std:
   for (const auto& [raw_name, t] : entries) {
     std::string name = raw_name;
     if (name.starts_with("module.")) name = name.substr(7);  // DataParallel
-    const std::string mapped = ReferenceNameMap(name);
-    if (mapped.empty()) {
+    const std::vector<std::string> candidates = ReferenceNameCandidates(name);
+    if (candidates.empty()) {
       report.unexpected.push_back(raw_name);
       continue;
+    }
+    // The first meaning this network has (DFTr's and FFB6D's fusion lists share names).
+    std::string mapped = candidates.front();
+    for (const std::string& c : candidates) {
+      if (ours.count(c)) {
+        mapped = c;
+        break;
+      }
     }
     auto it = ours.find(mapped);
     if (it == ours.end()) {

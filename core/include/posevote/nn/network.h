@@ -180,9 +180,14 @@ class Network {
   StageTimingHook timing_hook_;
 };
 
-// The documented mapping (docs/network.md) from a reference (DFTr / FFB6D) state_dict name to
-// ours; "" when the name has no counterpart. Exposed for the docs and tests.
+// The documented mapping (docs/network.md) from a reference (DFTr / FFB6D / PVN3D) state_dict name
+// to ours; "" when the name has no counterpart. Exposed for the docs and tests.
 std::string ReferenceNameMap(const std::string& reference_name);
+// Every meaning of a reference name, ReferenceNameMap's first: the FFB6D fusion lists
+// ({ds,up}_fuse_{r2p,p2r}_{pre,fuse}_layers.<i>) name fusion.<ds|up><i>.<r2p|p2r>_<pre|fuse> in an
+// FFB6D network and DFTr's wrapper at ds3/up0 in a DFTr one. Empty when there is none. The import
+// uses the first candidate this network has.
+std::vector<std::string> ReferenceNameCandidates(const std::string& reference_name);
 
 // The registry predictor/learned creates its components from: the one set with
 // SetComponentRegistry, else (first use) a process-wide registry filled by a plugin::Loader from
