@@ -1,10 +1,11 @@
 // Forward time of nn::Network per stage and in total, for configs/dftr-tiny.yaml and
-// configs/dftr.yaml (random weights: the time does not depend on them), eval mode, no grad, on
-// one seeded synthetic frame preprocessed by the config's own pipeline. Counters: per-stage
-// milliseconds (mean over the iterations), parameters, and the process's peak resident memory
-// (VmHWM, MiB) after the run; run the full config alone to read its peak:
-//   build/bin/network_benchmark --benchmark_filter=tiny
-//   build/bin/network_benchmark --benchmark_filter=full
+// configs/dftr.yaml, and the same for configs/ffb6d(-tiny).yaml and configs/pvn3d(-tiny).yaml
+// (random weights: the time does not depend on them), eval mode, no grad, on one seeded
+// synthetic frame preprocessed by the config's own pipeline. Counters: per-stage milliseconds
+// (mean over the iterations), parameters, and the process's peak resident memory (VmHWM, MiB)
+// after the run; run each full config alone to read its peak:
+//   build/bin/network_benchmark --benchmark_filter=tiny        (all three tiny configs)
+//   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full$' for DFTr alone)
 // Threads: all hardware threads (nn::ConfigureTorchRuntime), as predictor/learned uses.
 #include <benchmark/benchmark.h>
 #include <torch/torch.h>
@@ -99,6 +100,11 @@ void BM_Forward(benchmark::State& state, const std::string& config_name) {
 
 BENCHMARK_CAPTURE(BM_Forward, tiny, std::string("dftr-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, full, std::string("dftr.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
+// [FFB6D] and [PVN3D] (issue 6): the same forward for the README's three-network table.
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny, std::string("ffb6d-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_full, std::string("ffb6d.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny, std::string("pvn3d-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_full, std::string("pvn3d.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 }  // namespace posevote
