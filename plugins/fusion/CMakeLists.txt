@@ -1,5 +1,6 @@
 # libposevote_fusion.so (only with POSEVOTE_WITH_TORCH): fusion/dftr, fusion/densefusion,
-# fusion/concat. Two torch TUs (dftr.cc, densefusion.cc); register.cc and entry.cc are torch-free.
+# fusion/concat, fusion/ffb6d. Three torch TUs (dftr.cc, densefusion.cc, ffb6d.cc); register.cc and
+# entry.cc are torch-free.
 posevote_add_plugin_library(NAME fusion ENTRY entry.cc
   SOURCES
     register.cc

@@ -523,7 +523,7 @@ TEST(Randla, BindRefusesTooFewPointsAndTooNarrowWidths) {
 TEST(BackbonePlugins, RegisterBothKeysWithDocumentedParams) {
   plugin::Registry registry;
   ASSERT_TRUE(RegisterBackbonePlugins(registry).ok());
-  EXPECT_EQ(registry.Keys("backbone"), (std::vector<std::string>{"backbone/randla", "backbone/resnet34_psp"}));
+  EXPECT_EQ(registry.Keys("backbone"), (std::vector<std::string>{"backbone/pointnet2", "backbone/randla", "backbone/resnet34_psp"}));
   for (const plugin::PluginInfo* info : registry.List()) {
     EXPECT_FALSE(info->description.empty());
     for (const config::ParamSpec& spec : info->schema->specs()) EXPECT_FALSE(spec.help.empty()) << spec.name;

@@ -182,6 +182,25 @@ TEST(TinyNetworks, StagesHaveTheScaledLayout) {
     EXPECT_EQ(c.image_height, 120);
     EXPECT_EQ(c.num_points, 2048);
     EXPECT_EQ(c.num_classes, 7);
+    // Image strides of anchors §1.2; points: RandLA's ratio-4 levels (FFB6D) or the configured
+    // set abstraction centres 512/256/128/32 (PVN3D-tiny).
+    const std::vector<int> stride = {4, 8, 8, 8, 4, 2, 2, 1};
+    const bool ffb6d = name.starts_with("ffb6d");
+    const std::vector<int> points = ffb6d ? std::vector<int>{512, 128, 32, 8, 32, 128, 512, 2048}
+                                          : std::vector<int>{512, 256, 128, 32, 128, 256, 512, 2048};
+    const auto tensors = net->NamedTensors();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      const auto& st = net->stages()[i];
+      EXPECT_EQ(st.rgb.image_height, 120 / stride[i]) << name << " " << names[i];
+      EXPECT_EQ(st.rgb.image_width, 160 / stride[i]) << name << " " << names[i];
+      EXPECT_EQ(st.point.num_points, points[i]) << name << " " << names[i];
+      EXPECT_EQ(st.fusion_key, ffb6d && i < 7 ? "fusion/ffb6d" : "") << name << " " << names[i];
+      if (ffb6d && i < 7) {  // the fusion layers follow the width-scaled stage channels
+        const int cr = st.rgb.image_channels, cp = st.point.point_channels;
+        EXPECT_EQ(tensors.at("fusion." + names[i] + ".p2r_fuse.conv.weight").sizes(), (c10::IntArrayRef{cr, 2 * cr, 1, 1}));
+        EXPECT_EQ(tensors.at("fusion." + names[i] + ".r2p_pre.conv.weight").sizes(), (c10::IntArrayRef{cp, cr, 1, 1}));
+      }
+    }
     EXPECT_LE(net->num_parameters() * 4, 20'000'000) << name;
   }
 }

@@ -491,7 +491,7 @@ TEST(PluginLibraries, RegistryCreatesTheFusionAndHeadPluginsFromTheBuiltLibrarie
   const std::string folder = POSEVOTE_BUILD_PLUGIN_DIR;
   ASSERT_TRUE(loader.LoadLibrary(folder + "/libposevote_fusion.so", registry).ok());
   ASSERT_TRUE(loader.LoadLibrary(folder + "/libposevote_heads.so", registry).ok());
-  EXPECT_EQ(registry.Keys("fusion"), (std::vector<std::string>{"fusion/concat", "fusion/densefusion", "fusion/dftr"}));
+  EXPECT_EQ(registry.Keys("fusion"), (std::vector<std::string>{"fusion/concat", "fusion/densefusion", "fusion/dftr", "fusion/ffb6d"}));
   EXPECT_EQ(registry.Keys("head"), (std::vector<std::string>{"head/keypoint_offsets"}));
 
   const plugin::PluginInfo* dftr_info = registry.Find("fusion/dftr");
