@@ -18,7 +18,7 @@ preprocess:
 predictor:
   type: predictor/learned
   params:
-    weights: ""               # untrained; `posevote train configs/pvn3d-tiny.yaml` trains it
+    weights: ""               # untrained; `posevote train --config configs/pvn3d-tiny.yaml --dataset DIR --out RUN` trains it
     image_height: 120
     image_width: 160
     num_points: 2048
