@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "posevote/nn/input.h"
+#include "posevote/nn/loss.h"
 #include "posevote/nn/network.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
@@ -296,6 +297,41 @@ TEST(TinyNetworks, SaveLoadRoundTripsExactly) {
     EXPECT_TRUE(at::equal(a->Forward(s.input).offsets, b->Forward(s.input).offsets)) << name;
     std::filesystem::remove(path);
   }
+}
+
+TEST(TinyNetworks, TrainingLossWithoutConfidencesIsTheReferenceL1) {
+  // FFB6D/PVN3D have no confidence heads: ComputeLoss then uses their of_l1_loss,
+  // Σ_i∈F Σ_d |o − o*| / (|F| + 1e-3) per field, checked here against a loop.
+  const Sample& s = TinySample("ffb6d-tiny.yaml");
+  ASSERT_TRUE(s.ok);
+  auto net = MakeNet(NetConfig("ffb6d-tiny.yaml"), 3);
+  ASSERT_NE(net, nullptr);
+  net->train();
+  const auto out = net->Forward(s.input);
+  ASSERT_FALSE(out.confidences.defined());
+  torch::manual_seed(6);
+  nn::LossTargets targets;
+  const int64_t n = out.offsets.size(2), fields = out.offsets.size(1);
+  targets.labels = torch::randint(0, 7, {1, n}, torch::kLong);
+  targets.offsets = torch::randn_like(out.offsets) * 0.05;
+  const pipeline::LossOptions options;
+  const nn::LossTerms terms = nn::ComputeLoss(out, targets, options);
+  const at::Tensor o = out.offsets.detach(), t = targets.offsets;
+  double foreground = 0, kp = 0, ctr = 0;
+  for (int64_t i = 0; i < n; ++i) foreground += targets.labels[0][i].item<int64_t>() > 0 ? 1 : 0;
+  const at::Tensor diff = (o - t).abs().sum(3)[0];  // F×N
+  for (int64_t f = 0; f < fields; ++f) {
+    double sum = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      if (targets.labels[0][i].item<int64_t>() > 0) sum += diff[f][i].item<double>();
+    }
+    (f + 1 < fields ? kp : ctr) += sum / (foreground + 1e-3);
+  }
+  EXPECT_NEAR(terms.kp.item<double>(), kp, 1e-4 * kp);
+  EXPECT_NEAR(terms.ctr.item<double>(), ctr, 1e-4 * ctr);
+  terms.total.backward();
+  const auto params = net->module()->named_parameters();
+  EXPECT_TRUE(params["head.kp_ofst_layer.0.weight"].grad().defined());
 }
 
 TEST(Ffb6dNetwork, WithoutFusionIndicesTheForwardNamesTheMissingIndices) {

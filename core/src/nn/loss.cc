@@ -20,13 +20,17 @@ at::Tensor FocalLoss(const at::Tensor& logits, const at::Tensor& labels, double 
 at::Tensor ConfidenceOffsetLoss(const at::Tensor& offsets, const at::Tensor& confidences,
                                 const at::Tensor& target_offsets, const at::Tensor& labels, double log_weight) {
   PV_CHECK_MSG(offsets.dim() == 4 && offsets.size(3) == 3 && offsets.sizes() == target_offsets.sizes() &&
-                   confidences.dim() == 3 && confidences.size(0) == offsets.size(0) &&
-                   confidences.size(1) == offsets.size(1) && confidences.size(2) == offsets.size(2) &&
+                   (!confidences.defined() ||
+                    (confidences.dim() == 3 && confidences.size(0) == offsets.size(0) &&
+                     confidences.size(1) == offsets.size(1) && confidences.size(2) == offsets.size(2))) &&
                    labels.dim() == 2 && labels.size(0) == offsets.size(0) && labels.size(1) == offsets.size(2),
-               "ConfidenceOffsetLoss: offsets B×F×N×3, confidences B×F×N, labels B×N expected");
+               "ConfidenceOffsetLoss: offsets B×F×N×3, confidences B×F×N (or none), labels B×N expected");
   const at::Tensor w = (labels > 0).to(offsets.scalar_type()).unsqueeze(1).unsqueeze(3);  // B×1×N×1
-  const at::Tensor c = confidences.clamp(1e-7, 1.0 - 1e-7).unsqueeze(3);                // B×F×N×1
-  const at::Tensor per_coord = c * (offsets - target_offsets).abs() - log_weight * torch::log(c);  // B×F×N×3
+  at::Tensor per_coord = (offsets - target_offsets).abs();                                // B×F×N×3
+  if (confidences.defined()) {
+    const at::Tensor c = confidences.clamp(1e-7, 1.0 - 1e-7).unsqueeze(3);  // B×F×N×1
+    per_coord = c * per_coord - log_weight * torch::log(c);
+  }
   const at::Tensor summed = (w * per_coord).sum({2, 3});                                  // B×F
   const at::Tensor count = w.sum({2, 3});                                                 // B×1
   return summed / (count + 1e-3);
