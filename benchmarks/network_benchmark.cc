@@ -5,7 +5,7 @@
 // (mean over the iterations), parameters, and the process's peak resident memory (VmHWM, MiB)
 // after the run; run each full config alone to read its peak:
 //   build/bin/network_benchmark --benchmark_filter=tiny        (all three tiny configs)
-//   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full$' for DFTr alone)
+//   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full/' for DFTr alone)
 // Threads: all hardware threads (nn::ConfigureTorchRuntime), as predictor/learned uses.
 #include <benchmark/benchmark.h>
 #include <torch/torch.h>
