@@ -27,10 +27,11 @@
 // network's, naming the first differing component, and a tensor set that differs (missing,
 // unexpected, or shape-mismatched names are listed).
 //
-// Reference import (ImportReferenceStateDict): a PyTorch state_dict saved by the DFTr / FFB6D
-// code (`torch.save(model.state_dict())`, or a dict holding it under "model_state"/"state_dict")
-// is renamed by the table in docs/network.md (ReferenceNameMap) and copied in; every missing,
-// unexpected or shape-mismatched tensor is reported by name.
+// Reference import (ImportReferenceStateDict): a PyTorch state_dict saved by the DFTr / FFB6D /
+// PVN3D code (`torch.save(model.state_dict())`, or a dict holding it under "model_state" /
+// "state_dict") is renamed by the table in docs/network.md (ReferenceNameCandidates: the first
+// meaning of a name that this network has) and copied in; every missing, unexpected or
+// shape-mismatched tensor is reported by name.
 //
 // Ownership: a Network owns its components; module() shares the root module (the components'
 // modules are registered under it). Thread-safety: Forward in eval mode under NoGradGuard may run
