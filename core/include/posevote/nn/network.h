@@ -27,10 +27,11 @@
 // network's, naming the first differing component, and a tensor set that differs (missing,
 // unexpected, or shape-mismatched names are listed).
 //
-// Reference import (ImportReferenceStateDict): a PyTorch state_dict saved by the DFTr / FFB6D
-// code (`torch.save(model.state_dict())`, or a dict holding it under "model_state"/"state_dict")
-// is renamed by the table in docs/network.md (ReferenceNameMap) and copied in; every missing,
-// unexpected or shape-mismatched tensor is reported by name.
+// Reference import (ImportReferenceStateDict): a PyTorch state_dict saved by the DFTr / FFB6D /
+// PVN3D code (`torch.save(model.state_dict())`, or a dict holding it under "model_state" /
+// "state_dict") is renamed by the table in docs/network.md (ReferenceNameCandidates: the first
+// meaning of a name that this network has) and copied in; every missing, unexpected or
+// shape-mismatched tensor is reported by name.
 //
 // Ownership: a Network owns its components; module() shares the root module (the components'
 // modules are registered under it). Thread-safety: Forward in eval mode under NoGradGuard may run
@@ -180,9 +181,14 @@ class Network {
   StageTimingHook timing_hook_;
 };
 
-// The documented mapping (docs/network.md) from a reference (DFTr / FFB6D) state_dict name to
-// ours; "" when the name has no counterpart. Exposed for the docs and tests.
+// The documented mapping (docs/network.md) from a reference (DFTr / FFB6D / PVN3D) state_dict name
+// to ours; "" when the name has no counterpart. Exposed for the docs and tests.
 std::string ReferenceNameMap(const std::string& reference_name);
+// Every meaning of a reference name, ReferenceNameMap's first: the FFB6D fusion lists
+// ({ds,up}_fuse_{r2p,p2r}_{pre,fuse}_layers.<i>) name fusion.<ds|up><i>.<r2p|p2r>_<pre|fuse> in an
+// FFB6D network and DFTr's wrapper at ds3/up0 in a DFTr one. Empty when there is none. The import
+// uses the first candidate this network has.
+std::vector<std::string> ReferenceNameCandidates(const std::string& reference_name);
 
 // The registry predictor/learned creates its components from: the one set with
 // SetComponentRegistry, else (first use) a process-wide registry filled by a plugin::Loader from
