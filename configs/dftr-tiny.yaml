@@ -33,12 +33,12 @@ predictor:
 voter: {type: voter/wvwv, params: {top_k: 80}}
 solver: {type: solver/kabsch}
 # Training recipe of the shipped model models/dftr-synth-tiny.pt (docs/training.md has the
-# exact commands): 3 epochs on `posevote synth --seed 1` data (36 scenes × 10 frames, 160×120),
-# about 25 minutes on the shared 2-core machine; the shipped weights are epoch 2, the epoch with
-# the best validation ADD-S AUC.
+# exact commands): 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames, 160×120),
+# one learning-rate triangle, about 55 minutes on the shared 2-core machine.
 train:
-  epochs: 3
+  epochs: 2
   batch_size: 2
   seed: 1
-  val_fraction: 0.05
+  lr_cycles: 1
+  val_fraction: 0.01
   max_val_frames: 10

@@ -11,6 +11,8 @@
 #include <set>
 
 #include "posevote/nn/input.h"
+#include "posevote/nn/loss.h"
+#include "posevote/nn/targets.h"
 #include "posevote/nn/network.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
@@ -594,6 +596,50 @@ TEST(LearnedPredictor, LoadsItsCheckpointAndNamesAMissingWeightsFile) {
     EXPECT_NE(diagnostics.ToString().find(missing), std::string::npos) << diagnostics.ToString();
   }
   std::filesystem::remove(path);
+}
+
+// ---- learning --------------------------------------------------------------------------------
+
+TEST(NetworkLearning, TinyNetworkFitsTheOffsetsOfOneFrame) {
+  // The smallest sign that the graph, the loss and the targets fit together: 30 Adam steps on one
+  // frame bring the median offset error of its foreground points well below the offsets' own
+  // size. (With head final_init_gain 1, pt_utils' init, the offsets start near 2 m and the same
+  // 30 steps end at about 60 mm; with the default 0.01 at about 13 mm: docs/training.md.)
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  const Sample& s = TinySample();
+  const pipeline::LoadedConfig loaded = LoadConfig("dftr-tiny.yaml");
+  auto net = MakeNet(nn::NetworkConfigFromParams(loaded.options.predictor.params).value(), 5);
+  ASSERT_NE(net, nullptr);
+  auto targets = nn::ComputePointTargets(s.frame, s.observation, s.objects, net->num_keypoints());
+  ASSERT_TRUE(targets.ok()) << targets.status().message();
+  const std::int64_t n = s.observation.points.rows(), f = net->num_keypoints() + 1;
+  at::Tensor target_offsets = torch::zeros({1, f, n, 3});
+  for (std::int64_t k = 0; k < f; ++k) {
+    std::copy(targets->offsets[k].data(), targets->offsets[k].data() + n * 3, target_offsets.data_ptr<float>() + k * n * 3);
+  }
+  at::Tensor labels = torch::zeros({1, n}, torch::kLong);
+  for (std::int64_t i = 0; i < n; ++i) labels[0][i] = targets->labels[static_cast<std::size_t>(i)];
+  const at::Tensor foreground = labels[0] > 0;
+  ASSERT_GT(foreground.sum().item<int>(), 100);
+  const double target_size = target_offsets[0].norm(2, 2).index({torch::indexing::Slice(), foreground}).median().item<double>();
+  torch::manual_seed(5);
+  torch::optim::Adam adam(net->module()->parameters(), torch::optim::AdamOptions(1e-3));
+  net->train(true);
+  double error = 0;
+  for (int step = 0; step <= 30; ++step) {
+    const nn::VectorFieldHead::Output out = net->Forward(s.input);
+    if (step == 30) {
+      at::NoGradGuard no_grad;
+      error = (out.offsets[0] - target_offsets[0]).norm(2, 2).index({torch::indexing::Slice(), foreground}).median().item<double>();
+      break;
+    }
+    const nn::LossTerms terms = nn::ComputeLoss(out, {labels, target_offsets}, loaded.options.train.loss);
+    adam.zero_grad();
+    terms.total.backward();
+    adam.step();
+  }
+  EXPECT_LT(error, 0.025) << "median offset error after 30 steps, m";
+  EXPECT_LT(error, 0.4 * target_size) << "target offsets' median length " << target_size << " m";
 }
 
 // ---- the whole pipeline -------------------------------------------------------------------
