@@ -1,5 +1,6 @@
 // Pose-error timings (eval/metrics.h, eval/bop_errors.h) on a 2 600-point model, the size of a
-// YCB-Video points.xyz: ADD-S with the k-d tree against brute force, VSD per pose at 640×480,
+// YCB-Video points.xyz: ADD-S with the k-d tree (one call with the cached tree, a prebuilt
+// AddSIndex, a tree built for the call) against brute force, VSD per pose at 640×480,
 // MSSD and MSPD per pose over 1 (no symmetry), 4 (discrete) and 630 (continuous + flip)
 // symmetry transforms.
 // Run: build/bin/eval_benchmark
@@ -47,12 +48,22 @@ geometry::Rigid3d Estimate() {
   return pose;
 }
 
+// The one-call API: after the first call the model's tree comes from AddSError's cache (a byte
+// comparison of the points against the cached copy).
 void BM_AddSKdTree(benchmark::State& state) {
   const geometry::Rigid3d truth = Truth(), estimate = Estimate();
   for (auto _ : state) benchmark::DoNotOptimize(eval::AddSError(ModelPoints(), estimate, truth));
   state.counters["points"] = kModelPoints;
 }
 BENCHMARK(BM_AddSKdTree)->Unit(benchmark::kMicrosecond);
+
+// A fresh tree for every call (a model seen once): the build plus one query.
+void BM_AddSBuildAndQuery(benchmark::State& state) {
+  const geometry::Rigid3d truth = Truth(), estimate = Estimate();
+  for (auto _ : state) benchmark::DoNotOptimize(eval::AddSIndex(ModelPoints()).Error(estimate, truth));
+  state.counters["points"] = kModelPoints;
+}
+BENCHMARK(BM_AddSBuildAndQuery)->Unit(benchmark::kMicrosecond);
 
 // The same with the model's k-d tree built once (eval::AddSIndex), as the dataset evaluation does.
 void BM_AddSPrebuiltIndex(benchmark::State& state) {

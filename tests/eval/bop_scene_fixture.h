@@ -1,8 +1,8 @@
 // A small rendered BOP dataset for the evaluation tests (eval_test and the `posevote eval` CLI
-// test): procedural models, GT poses, depth rendered with core/render, scene_gt_info with
-// visibility fractions, test_targets_bop19.json. Written by the test itself into a temporary
-// folder. It should switch to the BOP dataset writer of `posevote synth` (issue #4, branch
-// `synth`) once that is merged; until then this is the only writer and it lives in tests only.
+// test): procedural models, GT poses, depth rendered with core/render, written with the
+// project's BOP writer (io/bop_writer.h, as `posevote synth` writes its datasets): scene_gt_info
+// with bop_toolkit's visibility, test_targets_bop19.json. Written by the test itself into a
+// temporary folder.
 //
 // Layout (160×120 images, fx = fy = 180, depth_scale 0.1 mm per unit):
 //   models/obj_000001.ply  L-block, no symmetry
@@ -10,22 +10,20 @@
 //   models/obj_000003.ply  24-sided cylinder, continuous symmetry about z + a discrete flip
 //   test/000001/ images 0 and 1: objects 1, 2, 3 once each
 //   test/000002/ image 4: object 1 twice, object 3 once
+// Every object lies inside its image (checked), so the silhouette on the image is the whole one
+// that scene_gt_info's px_count_all needs.
 #pragma once
 
 #include <Eigen/Geometry>
 #include <cmath>
 #include <filesystem>
 #include <map>
-#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-#include <string>
 #include <vector>
 
 #include "../io/io_test_util.h"
 #include "posevote/geometry/mesh.h"
-#include "posevote/io/ply.h"
+#include "posevote/io/bop_writer.h"
 #include "posevote/io/results.h"
 #include "posevote/render/rasterizer.h"
 
@@ -81,7 +79,7 @@ class BopSceneFixture {
   const geometry::CameraIntrinsics& camera() const { return camera_; }
   const std::vector<FixtureImage>& images() const { return images_; }
   const geometry::TriangleMesh& mesh(int obj_id) const { return meshes_.at(obj_id); }
-  double diameter(int obj_id) const { return diameters_.at(obj_id); }  // metres, as written (mm / 1000)
+  double diameter(int obj_id) const { return diameters_.at(obj_id); }  // metres (models_info.json's, ≤ 1 ulp off)
   int num_instances() const {
     int n = 0;
     for (const FixtureImage& image : images_) n += static_cast<int>(image.instances.size());
@@ -106,131 +104,82 @@ class BopSceneFixture {
   }
 
  private:
-  static std::string Id6(int id) {
-    char buffer[16];
-    std::snprintf(buffer, sizeof(buffer), "%06d", id);
-    return buffer;
-  }
-  static nlohmann::json Flat(const Eigen::Matrix3d& r) {
-    nlohmann::json out = nlohmann::json::array();
-    for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) out.push_back(r(i, j));
-    }
-    return out;
-  }
-  static nlohmann::json Flat4(const geometry::Rigid3d& s) {  // row-major 4×4, translation in mm
-    nlohmann::json out = nlohmann::json::array();
-    Eigen::Matrix4d m = s.ToMatrix();
-    m.topRightCorner<3, 1>() *= 1000.0;
-    for (int i = 0; i < 4; ++i) {
-      for (int j = 0; j < 4; ++j) out.push_back(m(i, j));
-    }
-    return out;
-  }
-  void WriteJson(const std::filesystem::path& relative, const nlohmann::json& value) const {
-    io::testing::WriteFile(root_ / relative, value.dump(1));
-  }
+  static constexpr double kDepthScale = 0.1;  // mm per depth png unit
 
   void Write(bool write_targets) {
-    WriteJson("camera.json", {{"cx", camera_.cx},
-                              {"cy", camera_.cy},
-                              {"depth_scale", 0.1},
-                              {"fx", camera_.fx},
-                              {"fy", camera_.fy},
-                              {"height", kHeight},
-                              {"width", kWidth}});
-    nlohmann::json models_info = nlohmann::json::object();
-    std::filesystem::create_directories(root_ / "models");
+    PV_CHECK(io::WriteBopCamera(root_ / "camera.json", {camera_, kDepthScale}).ok());
+    auto half_turn = [](const Eigen::Vector3d& axis) {
+      geometry::Rigid3d s;
+      s.rotation = Eigen::AngleAxisd(M_PI, axis).toRotationMatrix().array().round().matrix();  // exact 0/±1
+      return s;
+    };
+    std::map<int, io::BopModelInfo> infos;
     for (const auto& [obj_id, mesh] : meshes_) {
       io::MeshData data;
       data.vertices = mesh.vertices;
       data.faces = mesh.faces;
-      PV_CHECK(
-          io::WritePly(root_ / "models" / ("obj_" + Id6(obj_id) + ".ply"), data, io::PlyFormat::kAscii, 1000.0).ok());
-      const geometry::ModelInfo info = geometry::ComputeModelInfo(mesh.vertices);
-      // The reader divides the file's mm by 1000; keep the value it will return.
-      const double diameter_mm = std::round(info.diameter * 1e6) / 1e3;
-      diameters_[obj_id] = diameter_mm / 1000.0;
-      const Eigen::Vector3d size = info.bbox_max - info.bbox_min;
-      nlohmann::json entry = {{"diameter", diameter_mm},           {"min_x", 1000 * info.bbox_min.x()},
-                              {"min_y", 1000 * info.bbox_min.y()}, {"min_z", 1000 * info.bbox_min.z()},
-                              {"size_x", 1000 * size.x()},         {"size_y", 1000 * size.y()},
-                              {"size_z", 1000 * size.z()}};
-      auto rot = [](double angle, const Eigen::Vector3d& axis) {
-        geometry::Rigid3d s;
-        s.rotation = Eigen::AngleAxisd(angle, axis).toRotationMatrix().array().round().matrix();
-        return s;
-      };
+      PV_CHECK(io::WriteBopModel(root_ / "models", obj_id, data).ok());
+      io::BopModelInfo info = io::ComputeBopModelInfo(obj_id, mesh.vertices);
       if (obj_id == 2) {
-        entry["symmetries_discrete"] = {Flat4(rot(M_PI, Eigen::Vector3d::UnitX())),
-                                        Flat4(rot(M_PI, Eigen::Vector3d::UnitY())),
-                                        Flat4(rot(M_PI, Eigen::Vector3d::UnitZ()))};
+        info.symmetries_discrete = {half_turn(Eigen::Vector3d::UnitX()), half_turn(Eigen::Vector3d::UnitY()),
+                                    half_turn(Eigen::Vector3d::UnitZ())};
       }
       if (obj_id == 3) {
-        entry["symmetries_discrete"] = {Flat4(rot(M_PI, Eigen::Vector3d::UnitX()))};
-        entry["symmetries_continuous"] = {{{"axis", {0, 0, 1}}, {"offset", {0, 0, 0}}}};
+        info.symmetries_discrete = {half_turn(Eigen::Vector3d::UnitX())};
+        info.symmetries_continuous = {io::BopContinuousSymmetry{}};  // about z through the origin
       }
-      models_info[std::to_string(obj_id)] = entry;
+      diameters_[obj_id] = info.diameter_m;
+      infos[obj_id] = info;
     }
-    WriteJson("models/models_info.json", models_info);
+    PV_CHECK(io::WriteBopModelsInfo(root_ / "models" / "models_info.json", infos).ok());
 
-    nlohmann::json targets = nlohmann::json::array();
-    std::map<int, nlohmann::json> scene_camera, scene_gt, scene_gt_info;
+    std::map<int, io::BopSceneWriter> writers;
+    std::vector<io::BopImageInfo> written;
     for (const FixtureImage& image : images_) {
-      const std::string key = std::to_string(image.im_id);
-      scene_camera[image.scene_id][key] = {
-          {"cam_K", {camera_.fx, 0.0, camera_.cx, 0.0, camera_.fy, camera_.cy, 0.0, 0.0, 1.0}}, {"depth_scale", 0.1}};
+      if (writers.count(image.scene_id) == 0) {
+        writers.emplace(image.scene_id, io::BopSceneWriter::Create(root_, "test", image.scene_id).value());
+      }
       render::Rasterizer scene = render::Rasterizer::Create(camera_).value();
-      std::vector<int> px_all;
       for (std::size_t g = 0; g < image.instances.size(); ++g) {
         const FixtureInstance& instance = image.instances[g];
         PV_CHECK(scene
                      .Draw(meshes_.at(instance.obj_id), instance.pose, static_cast<int>(g) + 1,
                            cv::Vec3b(60 + 60 * instance.obj_id, 200, 100))
                      .ok());
+      }
+      io::BopImageInfo info;
+      info.scene_id = image.scene_id;
+      info.im_id = image.im_id;
+      info.camera = camera_;
+      info.depth_scale = kDepthScale;
+      io::BopImageData data;
+      data.rgb = scene.rgb();
+      data.depth = io::DepthToBopPng(scene.depth(), kDepthScale);
+      cv::Mat depth_read;  // what a reader gets back from the PNG
+      data.depth.convertTo(depth_read, CV_32F, kDepthScale / 1000.0);
+      for (const FixtureInstance& instance : image.instances) {
         const cv::Mat alone = render::RenderDepth(meshes_.at(instance.obj_id), instance.pose, camera_).value();
-        px_all.push_back(cv::countNonZero(alone > 0));
+        const cv::Mat silhouette = alone > 0;
+        const cv::Mat visible = io::EstimateVisibleMaskBop19(depth_read, alone, camera_);
+        io::BopGroundTruth gt;
+        gt.obj_id = instance.obj_id;
+        gt.cam_from_obj = instance.pose;
+        gt.info = io::ComputeBopGtInfo(silhouette, {0, 0}, visible, data.depth);
+        const std::array<int, 4>& box = gt.info->bbox_obj;
+        PV_CHECK_MSG(box[0] > 0 && box[1] > 0 && box[0] + box[2] < kWidth - 1 && box[1] + box[3] < kHeight - 1,
+                     "fixture object " << instance.obj_id << " of image " << image.im_id << " leaves the image");
+        data.masks.push_back(silhouette);
+        data.masks_visib.push_back(visible);
+        info.ground_truth.push_back(gt);
       }
-      std::map<int, int> inst_count;
-      for (std::size_t g = 0; g < image.instances.size(); ++g) {
-        const FixtureInstance& instance = image.instances[g];
-        const Eigen::Vector3d t_mm = 1000.0 * instance.pose.translation;
-        scene_gt[image.scene_id][key].push_back({{"cam_R_m2c", Flat(instance.pose.rotation)},
-                                                 {"cam_t_m2c", {t_mm.x(), t_mm.y(), t_mm.z()}},
-                                                 {"obj_id", instance.obj_id}});
-        const int visib = cv::countNonZero(scene.labels() == static_cast<int>(g) + 1);
-        const double fract = px_all[g] > 0 ? static_cast<double>(visib) / px_all[g] : 0.0;
-        scene_gt_info[image.scene_id][key].push_back({{"bbox_obj", {0, 0, 1, 1}},
-                                                      {"bbox_visib", {0, 0, 1, 1}},
-                                                      {"px_count_all", px_all[g]},
-                                                      {"px_count_valid", px_all[g]},
-                                                      {"px_count_visib", visib},
-                                                      {"visib_fract", fract}});
-        if (fract >= 0.1) ++inst_count[instance.obj_id];
-      }
-      for (const auto& [obj_id, count] : inst_count) {
-        targets.push_back(
-            {{"im_id", image.im_id}, {"inst_count", count}, {"obj_id", obj_id}, {"scene_id", image.scene_id}});
-      }
-      // Depth in 0.1 mm units, RGB.
-      cv::Mat depth_png;
-      cv::Mat(scene.depth() * 1e4).convertTo(depth_png, CV_16UC1);
-      const std::filesystem::path folder = root_ / "test" / Id6(image.scene_id);
-      std::filesystem::create_directories(folder / "depth");
-      std::filesystem::create_directories(folder / "rgb");
-      PV_CHECK(cv::imwrite((folder / "depth" / (Id6(image.im_id) + ".png")).string(), depth_png));
-      cv::Mat bgr;
-      cv::cvtColor(scene.rgb(), bgr, cv::COLOR_RGB2BGR);
-      PV_CHECK(cv::imwrite((folder / "rgb" / (Id6(image.im_id) + ".png")).string(), bgr));
+      PV_CHECK(writers.at(image.scene_id).AddImage(info, data).ok());
+      info.has_ground_truth = true;
+      written.push_back(info);
     }
-    for (const auto& [scene_id, json] : scene_camera) {
-      const std::filesystem::path folder = std::filesystem::path("test") / Id6(scene_id);
-      WriteJson(folder / "scene_camera.json", json);
-      WriteJson(folder / "scene_gt.json", scene_gt[scene_id]);
-      WriteJson(folder / "scene_gt_info.json", scene_gt_info[scene_id]);
+    for (const auto& [scene_id, writer] : writers) PV_CHECK(writer.Finish().ok());
+    if (write_targets) {
+      PV_CHECK(io::WriteBopTargets(root_ / "test_targets_bop19.json", io::ComputeBopTargets(written)).ok());
     }
-    if (write_targets) WriteJson("test_targets_bop19.json", targets);
-    num_targets_ = static_cast<int>(targets.size());
   }
 
   std::filesystem::path root_;
@@ -238,7 +187,6 @@ class BopSceneFixture {
   std::map<int, geometry::TriangleMesh> meshes_;
   std::map<int, double> diameters_;
   std::vector<FixtureImage> images_;
-  int num_targets_ = 0;
 };
 
 }  // namespace posevote::eval::testing

@@ -124,6 +124,36 @@ TEST(MetricsTest, OneAddSIndexServesManyPosesAndDegenerateSets) {
   EXPECT_NEAR(AddSIndex(one).Error(a, b), AddError(one, a, b), 1e-15);
 }
 
+// AddSError keeps the trees of the models it has seen (keyed by content): interleaved models,
+// more models than the cache holds, and a model edited in place (same address, same size) must
+// all give the brute-force value.
+TEST(MetricsTest, OneCallAddSReusesTreesPerModelAndNoticesChangedPoints) {
+  std::mt19937_64 rng(8);
+  std::vector<Points3f> models;
+  for (int m = 0; m < 20; ++m) {
+    models.push_back(geometry::SampleSurface(geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05), 300 + 7 * m,
+                                             static_cast<std::uint64_t>(m))
+                         .value());
+  }
+  for (int round = 0; round < 3; ++round) {
+    for (std::size_t m = 0; m < models.size(); m += (round == 1 ? 1 : 3)) {
+      const Rigid3d truth = RandomPose(rng);
+      Rigid3d estimate = truth;
+      estimate.translation += Eigen::Vector3d(0.004, -0.002, 0.003);
+      estimate.rotation = Eigen::AngleAxisd(0.05, Eigen::Vector3d::UnitY()).toRotationMatrix() * truth.rotation;
+      EXPECT_NEAR(AddSError(models[m], estimate, truth), AddSErrorBruteForce(models[m], estimate, truth), 1e-15)
+          << "round " << round << " model " << m;
+    }
+  }
+  Points3f& edited = models[0];
+  const Rigid3d truth = RandomPose(rng), estimate = RandomPose(rng);
+  const double before = AddSError(edited, estimate, truth);
+  edited.row(5) += Eigen::RowVector3f(0.3f, -0.2f, 0.1f);  // an outlier: its own nearest point changes
+  const double after = AddSError(edited, estimate, truth);
+  EXPECT_NE(after, before);
+  EXPECT_NEAR(after, AddSErrorBruteForce(edited, estimate, truth), 1e-15);
+}
+
 TEST(MetricsTest, AddSOfASymmetryRotationIsZero) {
   // The cylinder's vertices are mapped onto themselves by rotations of 2πk/32 about z: ADD-S is
   // zero up to float rounding of the vertices, while ADD is large.

@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <list>
+#include <mutex>
 #include <numbers>
 #include <vector>
 
@@ -181,8 +184,50 @@ double AddSIndex::Error(const geometry::Rigid3d& estimate, const geometry::Rigid
   return sum / static_cast<double>(tree.size());
 }
 
+namespace {
+
+// The AddSIndex of the most recently used models, keyed by their points' bytes (a copy is kept
+// and compared in full, so a model changed in place is never served a stale tree).
+class AddSIndexCache {
+ public:
+  static constexpr std::size_t kCapacity = 16;
+
+  std::shared_ptr<const AddSIndex> Get(const Points3f& points) {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+        if (SameBytes(it->points, points)) {
+          entries_.splice(entries_.begin(), entries_, it);  // most recently used first
+          return entries_.front().index;
+        }
+      }
+    }
+    auto index = std::make_shared<const AddSIndex>(points);  // built outside the lock
+    const std::lock_guard<std::mutex> lock(mutex_);
+    entries_.push_front({points, index});
+    if (entries_.size() > kCapacity) entries_.pop_back();
+    return index;
+  }
+
+ private:
+  struct Entry {
+    Points3f points;
+    std::shared_ptr<const AddSIndex> index;
+  };
+  static bool SameBytes(const Points3f& a, const Points3f& b) {
+    return a.rows() == b.rows() && std::memcmp(a.data(), b.data(), sizeof(float) * 3 * a.rows()) == 0;
+  }
+
+  std::mutex mutex_;
+  std::list<Entry> entries_;
+};
+
+}  // namespace
+
 double AddSError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth) {
-  return AddSIndex(model_points).Error(estimate, truth);
+  PV_CHECK_MSG(model_points.rows() > 0, "pose metrics need at least one model point");
+  static AddSIndexCache* const cache = new AddSIndexCache();  // never destroyed: usable during exit
+  return cache->Get(model_points)->Error(estimate, truth);
 }
 
 double AddSErrorBruteForce(const Points3f& model_points, const geometry::Rigid3d& estimate,

@@ -24,9 +24,11 @@ double AddError(const Points3f& model_points, const geometry::Rigid3d& estimate,
 
 // ADD-S / ADI: (1/n) Σ_i min_j ‖(R_g p_i + t_g) − (R_e p_j + t_e)‖. Each ground-truth-posed point
 // takes its nearest estimate-posed point (the direction bop_toolkit, PoseCNN and FFB6D use; the
-// reverse direction gives another number). Exact nearest neighbours with a k-d tree; builds an
-// AddSIndex for the call (that build is about half the cost: reuse an AddSIndex for many
-// poses of one model). O(n log n).
+// reverse direction gives another number). Exact nearest neighbours with the AddSIndex of the
+// model: the 16 most recently used models' indexes are cached, keyed by the points' content
+// (a full byte comparison, O(n), against a copy), so a caller that scores many poses of a few
+// models (apps' ScoreFrame) builds each tree once. O(n log n) per call, plus the build on a cache
+// miss. Thread-safe (the cache is locked; the trees are shared read-only).
 double AddSError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth);
 
 // ADD-S against a k-d tree over the model points in the object frame, built once per model and
