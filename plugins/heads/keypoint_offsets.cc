@@ -59,7 +59,7 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
 
 KeypointOffsetsModuleImpl::KeypointOffsetsModuleImpl(std::int64_t in_channels, std::int64_t num_classes,
                                                      const KeypointOffsetsOptions& options)
-    : keypoints_(options.keypoints) {
+    : keypoints_(options.keypoints), widths_(options.widths.begin(), options.widths.end()) {
   seg_ = register_module("rgbd_seg_layer", MakeHead(in_channels, options.widths, num_classes));
   kp_ = register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_));
   if (options.center) ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3));
@@ -69,22 +69,152 @@ KeypointOffsetsModuleImpl::KeypointOffsetsModuleImpl(std::int64_t in_channels, s
   }
 }
 
-nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::forward(const at::Tensor& fused) {
-  const std::int64_t batch = fused.size(0), points = fused.size(2);
-  nn::VectorFieldHead::Output out;
-  out.seg_logits = seg_->forward(fused);
-  // B×3K×N → B×K×3×N → B×K×N×3 (kp-major channels).
-  at::Tensor offsets = kp_->forward(fused).view({batch, keypoints_, 3, points}).permute({0, 1, 3, 2});
-  if (!ctr_.is_empty()) {
-    offsets = at::cat({offsets, ctr_->forward(fused).view({batch, 1, 3, points}).permute({0, 1, 3, 2})}, 1);
+std::vector<torch::nn::Sequential> KeypointOffsetsModuleImpl::Branches() const {
+  std::vector<tnn::Sequential> branches = {seg_, kp_};
+  for (const tnn::Sequential& branch : {ctr_, kp_score_, ctr_score_}) {
+    if (!branch.is_empty()) branches.push_back(branch);
   }
+  return branches;
+}
+
+nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::Assemble(const std::vector<at::Tensor>& raw,
+                                                                std::int64_t batch, std::int64_t points) const {
+  // raw follows Branches(): seg, kp, [ctr], [kp_score], [ctr_score].
+  std::size_t next = 2;
+  nn::VectorFieldHead::Output out;
+  out.seg_logits = raw[0];
+  // B×3K×N → B×K×3×N → B×K×N×3 (kp-major channels).
+  at::Tensor offsets = raw[1].view({batch, keypoints_, 3, points}).permute({0, 1, 3, 2});
+  if (!ctr_.is_empty()) offsets = at::cat({offsets, raw[next++].view({batch, 1, 3, points}).permute({0, 1, 3, 2})}, 1);
   out.offsets = offsets.contiguous();
   if (!kp_score_.is_empty()) {
-    at::Tensor scores = kp_score_->forward(fused);  // B×K×N
-    if (!ctr_score_.is_empty()) scores = at::cat({scores, ctr_score_->forward(fused)}, 1);
+    at::Tensor scores = raw[next++];  // B×K×N
+    if (!ctr_score_.is_empty()) scores = at::cat({scores, raw[next++]}, 1);
     out.confidences = torch::sigmoid(scores);
   }
   return out;
+}
+
+nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::ForwardPerBranch(const at::Tensor& fused) {
+  std::vector<at::Tensor> raw;
+  for (tnn::Sequential branch : Branches()) raw.push_back(branch->forward(fused));
+  return Assemble(raw, fused.size(0), fused.size(2));
+}
+
+namespace {
+
+// Layer `layer` of every branch as one affine map, BN folded in: (W·diag(s))x + (β − μ·s) with
+// s = γ/√(σ² + ε), the per-channel form torch's eval BatchNorm computes. The final layer is the
+// plain conv (weight, bias).
+struct FoldedLayer {
+  at::Tensor weight;  // out×in
+  at::Tensor bias;    // out
+};
+
+FoldedLayer Fold(tnn::Sequential branch, std::size_t layer, std::size_t trunk_layers) {
+  const auto* conv = branch->ptr(3 * layer)->as<tnn::Conv1dImpl>();
+  if (layer == trunk_layers) return {conv->weight.squeeze(2), conv->bias};
+  const auto* bn = branch->ptr(3 * layer + 1)->as<tnn::BatchNorm1dImpl>();
+  const at::Tensor scale = bn->weight / at::sqrt(bn->running_var + bn->options.eps());
+  return {conv->weight.squeeze(2) * scale.unsqueeze(1), bn->bias - bn->running_mean * scale};
+}
+
+// Leading channels of x (B×C×N) before its longest suffix of channels that are constant over the
+// points in every batch item (DenseFusion's average-pooled global feature is such a suffix).
+// Scans from the last channel and stops at the first that varies (usually at its second point).
+std::int64_t VaryingChannels(const at::Tensor& x) {
+  const std::int64_t batch = x.size(0), channels = x.size(1), points = x.size(2);
+  if (x.device().is_cpu() && x.scalar_type() == at::kFloat && x.is_contiguous()) {
+    const float* data = x.data_ptr<float>();
+    std::int64_t varying = channels;
+    for (; varying > 0; --varying) {
+      bool constant = true;
+      for (std::int64_t b = 0; b < batch && constant; ++b) {
+        const float* row = data + (b * channels + varying - 1) * points;
+        for (std::int64_t n = 1; n < points && constant; ++n) constant = row[n] == row[0];
+      }
+      if (!constant) break;
+    }
+    return varying;
+  }
+  const at::Tensor constant = (x == x.narrow(2, 0, 1)).all(2).all(0).to(at::kCPU);  // C
+  const auto flags = constant.accessor<bool, 1>();
+  std::int64_t varying = channels;
+  while (varying > 0 && flags[varying - 1]) --varying;
+  return varying;
+}
+
+}  // namespace
+
+nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::ForwardFused(const at::Tensor& fused) {
+  const std::int64_t batch = fused.size(0), channels = fused.size(1), points = fused.size(2);
+  const std::vector<tnn::Sequential> branches = Branches();
+  const std::size_t trunk_layers = widths_.size();
+  const auto groups = static_cast<std::int64_t>(branches.size());
+  // layers[l]: layer l of every branch, folded; layer 0 concatenated (R×C, R), the later ones
+  // stacked (G×w_l×w_{l−1}, G×w_l×1), the final one kept per branch (widths differ).
+  std::vector<FoldedLayer> layers;
+  for (std::size_t layer = 0; layer <= trunk_layers; ++layer) {
+    std::vector<at::Tensor> weights, biases;
+    for (const tnn::Sequential& branch : branches) {
+      FoldedLayer folded = Fold(branch, layer, trunk_layers);
+      weights.push_back(std::move(folded.weight));
+      biases.push_back(std::move(folded.bias));
+    }
+    if (layer == 0) {
+      layers.push_back({at::cat(weights, 0), at::cat(biases, 0)});
+    } else if (layer < trunk_layers) {
+      layers.push_back({at::stack(weights), at::stack(biases).unsqueeze(2)});
+    } else {
+      for (std::size_t g = 0; g < branches.size(); ++g) layers.push_back({weights[g], biases[g].unsqueeze(1)});
+    }
+  }
+  const std::int64_t varying = VaryingChannels(fused);
+  const at::Tensor w0_varying = layers[0].weight.narrow(1, 0, varying);
+  const at::Tensor w0_constant = layers[0].weight.narrow(1, varying, channels - varying);
+
+  std::vector<std::vector<at::Tensor>> raw(branches.size());  // [branch][batch item]: out×N
+  for (std::int64_t b = 0; b < batch; ++b) {
+    const at::Tensor x = fused[b];  // C×N
+    // Layer 0 of all branches as one GEMM over the varying channels; the constant channels add
+    // W_c·x_c (one matrix-vector product) to the bias.
+    at::Tensor bias = layers[0].bias;
+    if (varying < channels) bias = at::addmv(bias, w0_constant, x.narrow(0, varying, channels - varying).select(1, 0));
+    at::Tensor h = at::addmm(bias.unsqueeze(1), w0_varying, x.narrow(0, 0, varying));  // R×N
+    if (trunk_layers == 0) {
+      const std::vector<at::Tensor> parts = h.split_with_sizes(OutChannels(), 0);
+      for (std::size_t g = 0; g < parts.size(); ++g) raw[g].push_back(parts[g]);
+      continue;
+    }
+    h.relu_();
+    for (std::size_t layer = 1; layer < trunk_layers; ++layer) {  // G×w×N, one batched GEMM
+      h = at::baddbmm(layers[layer].bias, layers[layer].weight, h.view({groups, widths_[layer - 1], points}));
+      h.relu_();
+    }
+    h = h.view({groups, widths_.back(), points});
+    for (std::int64_t g = 0; g < groups; ++g) {
+      const FoldedLayer& last = layers[trunk_layers + static_cast<std::size_t>(g)];
+      raw[static_cast<std::size_t>(g)].push_back(at::addmm(last.bias, last.weight, h[g]));
+    }
+  }
+  std::vector<at::Tensor> stacked;
+  for (const std::vector<at::Tensor>& per_item : raw) {
+    stacked.push_back(per_item.size() == 1 ? per_item.front().unsqueeze(0) : at::stack(per_item));
+  }
+  return Assemble(stacked, batch, points);
+}
+
+std::vector<std::int64_t> KeypointOffsetsModuleImpl::OutChannels() const {
+  std::vector<std::int64_t> out;
+  for (tnn::Sequential branch : Branches()) {
+    out.push_back(branch->ptr(branch->size() - 1)->as<tnn::Conv1dImpl>()->options.out_channels());
+  }
+  return out;
+}
+
+nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::forward(const at::Tensor& fused) {
+  if (is_training() || at::GradMode::is_enabled()) return ForwardPerBranch(fused);
+  return ForwardFused(fused);
 }
 
 KeypointOffsetsHead::KeypointOffsetsHead(const KeypointOffsetsOptions& options) : options_(options) {}

@@ -42,7 +42,18 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema();
 class KeypointOffsetsModuleImpl : public torch::nn::Module {
  public:
   KeypointOffsetsModuleImpl(std::int64_t in_channels, std::int64_t num_classes, const KeypointOffsetsOptions& options);
+  // In training mode or with grad enabled: ForwardPerBranch. In eval mode without grad (no-grad or
+  // inference mode): ForwardFused.
   nn::VectorFieldHead::Output forward(const at::Tensor& fused);
+  // The five heads one after another, as the reference runs them.
+  nn::VectorFieldHead::Output ForwardPerBranch(const at::Tensor& fused);
+  // The same function for inference (eval-mode BN, no autograd), computed faster: each BN folded
+  // into its conv, layer 0 of all heads as one GEMM, the later trunk layers as one batched GEMM,
+  // and the input channels that are constant over the points (DenseFusion's average-pooled global
+  // feature, 1024 of its 1664 channels) multiplied once per sample instead of once per point.
+  // Equals ForwardPerBranch up to float rounding (tests: fusion_test KeypointOffsetsHead.*).
+  // The folded weights are recomputed from the parameters on every call (no stale cache).
+  nn::VectorFieldHead::Output ForwardFused(const at::Tensor& fused);
   // The raw heads, for tests and weight mapping: B×C_out×N before reshapes and sigmoids.
   torch::nn::Sequential seg() const { return seg_; }
   torch::nn::Sequential keypoint_offsets() const { return kp_; }
@@ -51,7 +62,13 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
   torch::nn::Sequential center_score() const { return ctr_score_; }    // null without both
 
  private:
+  std::vector<torch::nn::Sequential> Branches() const;  // seg, kp, then ctr, kp_score, ctr_score if present
+  std::vector<std::int64_t> OutChannels() const;        // per branch of Branches()
+  nn::VectorFieldHead::Output Assemble(const std::vector<at::Tensor>& raw, std::int64_t batch,
+                                       std::int64_t points) const;
+
   std::int64_t keypoints_;
+  std::vector<std::int64_t> widths_;
   torch::nn::Sequential seg_{nullptr}, kp_{nullptr}, ctr_{nullptr}, kp_score_{nullptr}, ctr_score_{nullptr};
 };
 TORCH_MODULE(KeypointOffsetsModule);

@@ -406,7 +406,8 @@ TEST(KeypointOffsetsHead, ShapesLayoutAndSigmoidRange) {
   head.module()->eval();
   torch::NoGradGuard no_grad;
   const at::Tensor x = torch::randn({2, 32, 10});
-  const auto out = head.Forward(x);
+  // The reference path (the raw heads, then the reshapes); ForwardFused is compared to it below.
+  const auto out = head.head()->ForwardPerBranch(x);
   ASSERT_EQ(out.seg_logits.sizes(), (std::vector<std::int64_t>{2, 3, 10}));
   ASSERT_EQ(out.offsets.sizes(), (std::vector<std::int64_t>{2, 5, 10, 3}));
   ASSERT_EQ(out.confidences.sizes(), (std::vector<std::int64_t>{2, 5, 10}));
@@ -435,6 +436,79 @@ TEST(KeypointOffsetsHead, ShapesLayoutAndSigmoidRange) {
   }
   EXPECT_EQ(head.Provides(),
             (std::vector<std::string>{"labels", "offsets", "offset_magnitude", "center", "confidence"}));
+}
+
+// Random BN statistics and affine parameters, so that folding BN into the convs is exercised.
+void RandomiseBatchNorms(torch::nn::Module& module) {
+  torch::NoGradGuard no_grad;
+  for (const auto& child : module.modules(/*include_self=*/false)) {
+    if (auto* bn = child->as<torch::nn::BatchNorm1d>()) {
+      bn->running_mean.copy_(torch::randn_like(bn->running_mean));
+      bn->running_var.copy_(torch::rand_like(bn->running_var) + 0.5);
+      bn->weight.copy_(torch::randn_like(bn->weight));
+      bn->bias.copy_(torch::randn_like(bn->bias));
+    }
+  }
+}
+
+void ExpectFusedEqualsPerBranch(const heads::KeypointOffsetsOptions& options, const at::Tensor& x, int classes) {
+  heads::KeypointOffsetsHead head(options);
+  ASSERT_TRUE(head.Bind(static_cast<int>(x.size(1)), classes).ok());
+  RandomiseBatchNorms(*head.module());
+  head.module()->eval();
+  torch::NoGradGuard no_grad;
+  const auto reference = head.head()->ForwardPerBranch(x);
+  const auto fused = head.Forward(x);  // eval + no grad: the fused path
+  const auto direct = head.head()->ForwardFused(x);
+  // float32 GEMMs with other summation orders and BN folded into the weights: relative
+  // differences of a few 1e-7, on outputs of magnitude ~1-30.
+  const double tolerance = 1e-5 * std::max(1.0, reference.seg_logits.abs().max().item<double>());
+  EXPECT_LT(MaxAbsDiff(fused.seg_logits, reference.seg_logits), tolerance);
+  EXPECT_LT(MaxAbsDiff(fused.offsets, reference.offsets), tolerance);
+  EXPECT_EQ(MaxAbsDiff(fused.offsets, direct.offsets), 0.0);
+  ASSERT_EQ(fused.confidences.defined(), reference.confidences.defined());
+  if (reference.confidences.defined()) {
+    EXPECT_LT(MaxAbsDiff(fused.confidences, reference.confidences), 1e-6);
+  }
+}
+
+TEST(KeypointOffsetsHead, FusedInferenceEqualsPerBranchOnRandomWeights) {
+  torch::manual_seed(21);
+  heads::KeypointOffsetsOptions options;
+  options.keypoints = 8;
+  options.widths = {32, 16, 8};
+  // Random features, no constant channels.
+  ExpectFusedEqualsPerBranch(options, torch::randn({2, 40, 50}), 7);
+  // DenseFusion's layout: per-point channels, then a suffix constant over the points (different per
+  // batch item), so layer 0 splits into a GEMM and a matrix-vector product.
+  const at::Tensor varying = torch::randn({2, 24, 50});
+  const at::Tensor constant = torch::randn({2, 16, 1}).expand({2, 16, 50});
+  ExpectFusedEqualsPerBranch(options, at::cat({varying, constant}, 1), 7);
+  // Every channel constant; one trunk layer; no trunk at all; without center and confidences.
+  ExpectFusedEqualsPerBranch(options, torch::randn({1, 40, 1}).expand({1, 40, 9}).contiguous(), 3);
+  options.widths = {12};
+  ExpectFusedEqualsPerBranch(options, at::cat({varying, constant}, 1), 4);
+  options.widths = {};
+  ExpectFusedEqualsPerBranch(options, at::cat({varying, constant}, 1), 4);
+  options.widths = {12, 6};
+  options.center = false;
+  options.confidence = false;
+  ExpectFusedEqualsPerBranch(options, at::cat({varying, constant}, 1), 2);
+}
+
+TEST(KeypointOffsetsHead, TrainingAndGradModeUseThePerBranchPath) {
+  torch::manual_seed(22);
+  heads::KeypointOffsetsOptions options;
+  options.keypoints = 2;
+  options.widths = {8, 4};
+  heads::KeypointOffsetsHead head(options);
+  ASSERT_TRUE(head.Bind(6, 3).ok());
+  RandomiseBatchNorms(*head.module());
+  head.module()->eval();
+  const at::Tensor x = torch::randn({1, 6, 9});
+  const auto with_grad = head.Forward(x);  // grad enabled: exactly the per-branch result
+  torch::NoGradGuard no_grad;
+  EXPECT_EQ(MaxAbsDiff(with_grad.offsets, head.head()->ForwardPerBranch(x).offsets), 0.0);
 }
 
 TEST(KeypointOffsetsHead, WithoutCenterAndConfidence) {

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -256,6 +257,31 @@ TEST(NetworkForward, TinyOutputsHaveTheHeadShapes) {
   EXPECT_LE(out.confidences.max().item<float>(), 1.0f);
   EXPECT_EQ(timed, (std::vector<std::string>{"begin", "ds0", "ds1", "ds2", "ds3", "up0", "up1", "up2", "up3",
                                              "final_fusion", "head"}));
+}
+
+// The shipped checkpoint through the inference paths (InferenceMode: the head's fused GEMMs with
+// BN folded) against the plain eval forward with autograd on (the head's per-branch path): the
+// speed-ups change float rounding only. Tolerance: 1e-5 of each output's largest magnitude.
+TEST(NetworkForward, ShippedCheckpointGivesTheSameOutputsOnTheInferencePath) {
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  auto net = MakeNet(NetConfig("dftr-tiny.yaml"));
+  ASSERT_NE(net, nullptr);
+  const util::Status loaded = net->Load(std::string(POSEVOTE_SOURCE_DIR) + "/models/dftr-synth-tiny.pt");
+  ASSERT_TRUE(loaded.ok()) << loaded.message();
+  net->eval();
+  const auto plain = net->Forward(TinySample().input);  // grad mode on
+  nn::VectorFieldHead::Output fast;
+  {
+    c10::InferenceMode inference;
+    fast = net->Forward(TinySample().input);
+  }
+  const auto close = [](const at::Tensor& a, const at::Tensor& b) {
+    const double scale = std::max(1.0, b.abs().max().item<double>());
+    return (a - b).abs().max().item<double>() / scale;
+  };
+  EXPECT_LT(close(fast.seg_logits, plain.seg_logits.detach()), 1e-5);
+  EXPECT_LT(close(fast.offsets, plain.offsets.detach()), 1e-5);
+  EXPECT_LT(close(fast.confidences, plain.confidences.detach()), 1e-5);
 }
 
 TEST(NetworkForward, SameSeedGivesIdenticalWeightsAndOutputs) {
