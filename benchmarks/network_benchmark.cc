@@ -1,15 +1,20 @@
 // Forward time of nn::Network per stage and in total, for configs/dftr-tiny.yaml and
-// configs/dftr.yaml (random weights: the time does not depend on them), eval mode, no grad, on
+// configs/dftr.yaml (random weights: the time does not depend on them), eval mode, inference mode, on
 // one seeded synthetic frame preprocessed by the config's own pipeline. Counters: per-stage
 // milliseconds (mean over the iterations), parameters, and the process's peak resident memory
 // (VmHWM, MiB) after the run; run the full config alone to read its peak:
 //   build/bin/network_benchmark --benchmark_filter=tiny
 //   build/bin/network_benchmark --benchmark_filter=full
-// Threads: all hardware threads (nn::ConfigureTorchRuntime), as predictor/learned uses.
+// Threads: nn::ConfigureTorchRuntime as predictor/learned uses it (OpenBLAS on all hardware
+// threads, torch intra-op 1). Counter min_ms: the fastest forward (on the shared machine the
+// closest to its own speed; the Time column is the mean).
 #include <benchmark/benchmark.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <chrono>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <string>
 
@@ -47,7 +52,7 @@ double PeakRssMiB() {
 }
 
 void BM_Forward(benchmark::State& state, const std::string& config_name) {
-  nn::ConfigureTorchRuntime(0);
+  const int blas_threads = nn::ConfigureTorchRuntime(0);
   util::Diagnostics diagnostics;
   auto loaded = pipeline::LoadPipelineConfig(std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + config_name, {},
                                              GetPlugins().loader, GetPlugins().registry, diagnostics);
@@ -79,22 +84,30 @@ void BM_Forward(benchmark::State& state, const std::string& config_name) {
     if (!stage_ms.count(stage)) order.push_back(stage);
     stage_ms[stage] += ms;
   });
-  at::NoGradGuard no_grad;
+  // Inference mode: no autograd bookkeeping at all (predictor/learned's NoGradGuard takes the same
+  // eval paths, e.g. the head's fused one).
+  c10::InferenceMode inference;
   {
     auto warm = (*net)->Forward(*input);  // warm-up (allocator, thread pool), not timed
     benchmark::DoNotOptimize(warm.offsets.data_ptr());
   }
   stage_ms.clear();
+  double fastest_ms = std::numeric_limits<double>::infinity();
   for (auto _ : state) {
+    const auto start = std::chrono::steady_clock::now();
     auto out = (*net)->Forward(*input);
     benchmark::DoNotOptimize(out.offsets.data_ptr());
+    const std::chrono::duration<double, std::milli> elapsed = std::chrono::steady_clock::now() - start;
+    fastest_ms = std::min(fastest_ms, elapsed.count());
   }
   for (const std::string& stage : order) {
     state.counters[stage + "_ms"] = stage_ms[stage] / static_cast<double>(state.iterations());
   }
+  state.counters["min_ms"] = fastest_ms;  // the fastest forward: the closest to the machine's own speed
   state.counters["params_M"] = static_cast<double>((*net)->num_parameters()) / 1e6;
   state.counters["peak_rss_MiB"] = PeakRssMiB();
-  state.counters["threads"] = at::get_num_threads();
+  state.counters["blas_threads"] = blas_threads;
+  state.counters["torch_threads"] = at::get_num_threads();
 }
 
 BENCHMARK_CAPTURE(BM_Forward, tiny, std::string("dftr-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);

@@ -138,8 +138,11 @@ TEST(Cli, DoctorReportsOpenBlasAndAllCores) {
   const auto doc = nlohmann::json::parse(r.output);
   EXPECT_TRUE(Contains(doc["blas"]["library"].get<std::string>(), "openblas")) << r.output;
   const int cores = static_cast<int>(std::thread::hardware_concurrency());
-  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), cores) << r.output;
-  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), cores) << r.output;
+  // nn::ConfigureTorchRuntime: every core for OpenBLAS, one torch/OpenMP thread (its spinning
+  // workers starve OpenBLAS on a 2-core machine; runtime.h).
+  EXPECT_EQ(doc["threads"]["blas"].get<int>(), cores) << r.output;
+  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), 1) << r.output;
+  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), 1) << r.output;
   EXPECT_GT(doc["matmul"]["gflops"].get<double>(), 0.0);
 }
 #endif

@@ -24,9 +24,15 @@ struct TorchRuntimeInfo {
   std::string parallel_info;     // at::get_parallel_info(), multi-line
 };
 
-// Sets torch's intra-op threads, OpenMP's max threads and OpenBLAS's threads to `threads`
-// (0 = POSEVOTE_THREADS from the environment if set, else all hardware threads). Call once,
-// early, from the main thread. Returns the count used.
+// Sets OpenBLAS's threads to `threads` (0 = POSEVOTE_THREADS from the environment if set, else
+// all hardware threads): the GEMMs of convolutions, linear layers and attention, where the
+// network's time goes, run on every core. torch's intra-op threads and OpenMP's max threads are
+// set to 1 (POSEVOTE_TORCH_THREADS overrides): libgomp's idle workers busy-wait (~300k spins)
+// after every parallel region, so with OpenMP teams on a 2-core machine they take the core from
+// OpenBLAS's second thread and from the other processes; DFTr-tiny's forward took 10-40× longer
+// that way under load (docs/network.md has the measurements). Also sets glibc's malloc to keep
+// freed memory for reuse (mmap threshold 32 MiB, trim threshold 512 MiB), which halves the
+// forward's CPU time here. Call once, early, from the main thread. Returns `threads` as resolved.
 int ConfigureTorchRuntime(int threads = 0);
 
 TorchRuntimeInfo QueryTorchRuntime();
