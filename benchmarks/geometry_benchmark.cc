@@ -15,8 +15,8 @@
 // Page faults: a frame allocates several full-size images (the outputs, BackProject's xyz map).
 // With glibc's defaults, same-sized blocks above its adaptive mmap threshold are mapped and
 // unmapped every frame, and on the build VM the page faults of that cost as much as the work.
-// To see the computation alone, keep them on the heap:
-//   MALLOC_MMAP_THRESHOLD_=67108864 MALLOC_TRIM_THRESHOLD_=268435456 build/bin/geometry_benchmark
+// The posevote executable keeps them on the heap (util::ConfigureAllocatorForLargeBuffers, called
+// by nn::ConfigureTorchRuntime at start-up), and so does this benchmark, before main.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -30,10 +30,14 @@
 #include "posevote/geometry/fill.h"
 #include "posevote/geometry/normals.h"
 #include "posevote/geometry/pyramid.h"
+#include "posevote/util/allocator.h"
 #include "posevote/util/check.h"
 
 namespace posevote::geometry {
 namespace {
+
+// As the posevote process runs (see the file comment); static initialisation, before any frame.
+[[maybe_unused]] const bool kAllocatorConfigured = (util::ConfigureAllocatorForLargeBuffers(), true);
 
 constexpr int kNumPoints = 12800;
 

@@ -1,7 +1,6 @@
 #include "posevote/nn/runtime.h"
 
 #include <dlfcn.h>
-#include <malloc.h>
 #include <omp.h>
 
 #include <ATen/ATen.h>
@@ -13,6 +12,8 @@
 #include <cstdlib>
 #include <thread>
 #include <vector>
+
+#include "posevote/util/allocator.h"
 
 namespace posevote::nn {
 
@@ -39,11 +40,9 @@ int ConfigureTorchRuntime(int threads) {
   at::set_num_threads(torch_threads);
   omp_set_num_threads(torch_threads);
   if (auto set_blas = LookupSymbol<OpenblasSetThreads>("openblas_set_num_threads")) set_blas(threads);
-  // Keep freed blocks up to the largest mmap threshold glibc accepts in the heap, and do not trim
-  // it below 512 MiB: otherwise every forward's large activations are mmapped and unmapped again
-  // and each one page-faults in anew (≈ 45 % of DFTr-tiny's CPU time on this VM).
-  mallopt(M_MMAP_THRESHOLD, 32 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  // Every forward allocates the same activations again: keep freed blocks for reuse instead of
+  // page-faulting fresh mmaps in (≈ 45 % of DFTr-tiny's CPU time on this VM).
+  util::ConfigureAllocatorForLargeBuffers();
   return threads;
 }
 

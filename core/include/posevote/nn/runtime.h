@@ -30,9 +30,9 @@ struct TorchRuntimeInfo {
 // set to 1 (POSEVOTE_TORCH_THREADS overrides): libgomp's idle workers busy-wait (~300k spins)
 // after every parallel region, so with OpenMP teams on a 2-core machine they take the core from
 // OpenBLAS's second thread and from the other processes; DFTr-tiny's forward took 10-40× longer
-// that way under load (docs/network.md has the measurements). Also sets glibc's malloc to keep
-// freed memory for reuse (mmap threshold 32 MiB, trim threshold 512 MiB), which halves the
-// forward's CPU time here. Call once, early, from the main thread. Returns `threads` as resolved.
+// that way under load (docs/network.md has the measurements). Also calls
+// util::ConfigureAllocatorForLargeBuffers() (glibc keeps freed blocks for reuse), which halves
+// the forward's CPU time here. Call once, early, from the main thread. Returns `threads` as resolved.
 int ConfigureTorchRuntime(int threads = 0);
 
 TorchRuntimeInfo QueryTorchRuntime();
