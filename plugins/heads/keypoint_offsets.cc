@@ -77,8 +77,8 @@ std::vector<torch::nn::Sequential> KeypointOffsetsModuleImpl::Branches() const {
   return branches;
 }
 
-nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::Assemble(const std::vector<at::Tensor>& raw,
-                                                                std::int64_t batch, std::int64_t points) const {
+nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::Assemble(const std::vector<at::Tensor>& raw, std::int64_t batch,
+                                                                std::int64_t points) const {
   // raw follows Branches(): seg, kp, [ctr], [kp_score], [ctr_score].
   std::size_t next = 2;
   nn::VectorFieldHead::Output out;
