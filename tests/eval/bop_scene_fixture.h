@@ -107,6 +107,7 @@ class BopSceneFixture {
   static constexpr double kDepthScale = 0.1;  // mm per depth png unit
 
   void Write(bool write_targets) {
+    std::filesystem::create_directories(root_ / "models");
     PV_CHECK(io::WriteBopCamera(root_ / "camera.json", {camera_, kDepthScale}).ok());
     auto half_turn = [](const Eigen::Vector3d& axis) {
       geometry::Rigid3d s;
