@@ -4,7 +4,7 @@
 // glibc serves blocks above its mmap threshold (dynamic, 128 KiB at start) with fresh mmaps and
 // returns the top of the heap to the kernel once more than the trim threshold is free, so each
 // repetition page-faults its buffers in again; on this VM a page fault is expensive (measured:
-// DFTr-tiny's forward 167 → 87 ms CPU, one preprocessed 640×480 frame 99 → 55 ms CPU;
+// DFTr-tiny's forward 167 → 87 ms CPU, one preprocessed 640×480 frame 75.8 → 43.1 ms CPU;
 // docs/network.md, README). Fixing the thresholds keeps freed blocks in the heap for reuse:
 // the resident size stays at the peak instead of shrinking between repetitions.
 #pragma once
