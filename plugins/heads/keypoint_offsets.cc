@@ -14,7 +14,8 @@ namespace {
 
 // Conv1d+BN+ReLU for each width, then a linear Conv1d to `out` (pt_utils.Seq ... .conv1d(out)),
 // whose kaiming-normal weights are scaled by `final_gain` (1 = pt_utils' init).
-tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& widths, std::int64_t out, double final_gain) {
+tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& widths, std::int64_t out,
+                         double final_gain) {
   tnn::Sequential seq;
   std::int64_t channels = in_channels;
   torch::NoGradGuard no_grad;
@@ -63,9 +64,10 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
       .Help("Conv1d+BN+ReLU widths of each head's trunk before its linear 1x1 (1024, 512, 128)");
   schema.Add("final_init_gain", &KeypointOffsetsOptions::final_init_gain)
       .Range(0, 10)
-      .Help("scale of the kaiming-normal init of each head's final 1x1 conv: 1 = the reference's pt_utils init "
-            "(offsets start near 2 m), 0.01 starts offsets near 0 m and logits near uniform and trains "
-            "several times faster from scratch (docs/training.md)");
+      .Help(
+          "scale of the kaiming-normal init of each head's final 1x1 conv: 1 = the reference's pt_utils init "
+          "(offsets start near 2 m), 0.01 starts offsets near 0 m and logits near uniform and trains "
+          "several times faster from scratch (docs/training.md)");
   return schema;
 }
 
@@ -73,11 +75,16 @@ KeypointOffsetsModuleImpl::KeypointOffsetsModuleImpl(std::int64_t in_channels, s
                                                      const KeypointOffsetsOptions& options)
     : keypoints_(options.keypoints), widths_(options.widths.begin(), options.widths.end()) {
   seg_ = register_module("rgbd_seg_layer", MakeHead(in_channels, options.widths, num_classes, options.final_init_gain));
-  kp_ = register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_, options.final_init_gain));
-  if (options.center) ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3, options.final_init_gain));
+  kp_ =
+      register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_, options.final_init_gain));
+  if (options.center)
+    ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3, options.final_init_gain));
   if (options.confidence) {
-    kp_score_ = register_module("kp_ofst_score_layer", MakeHead(in_channels, options.widths, keypoints_, options.final_init_gain));
-    if (options.center) ctr_score_ = register_module("ctr_ofst_score_layer", MakeHead(in_channels, options.widths, 1, options.final_init_gain));
+    kp_score_ = register_module("kp_ofst_score_layer",
+                                MakeHead(in_channels, options.widths, keypoints_, options.final_init_gain));
+    if (options.center)
+      ctr_score_ =
+          register_module("ctr_ofst_score_layer", MakeHead(in_channels, options.widths, 1, options.final_init_gain));
   }
 }
 
