@@ -13,6 +13,8 @@
 #include <thread>
 #include <vector>
 
+#include "posevote/util/allocator.h"
+
 namespace posevote::nn {
 
 namespace {
@@ -31,9 +33,16 @@ int ConfigureTorchRuntime(int threads) {
     if (const char* env = std::getenv("POSEVOTE_THREADS")) threads = std::atoi(env);
   }
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  at::set_num_threads(threads);
-  omp_set_num_threads(threads);
+  int torch_threads = 1;
+  if (const char* env = std::getenv("POSEVOTE_TORCH_THREADS"); env != nullptr && std::atoi(env) > 0) {
+    torch_threads = std::atoi(env);
+  }
+  at::set_num_threads(torch_threads);
+  omp_set_num_threads(torch_threads);
   if (auto set_blas = LookupSymbol<OpenblasSetThreads>("openblas_set_num_threads")) set_blas(threads);
+  // Every forward allocates the same activations again: keep freed blocks for reuse instead of
+  // page-faulting fresh mmaps in (≈ 45 % of DFTr-tiny's CPU time on this VM).
+  util::ConfigureAllocatorForLargeBuffers();
   return threads;
 }
 
