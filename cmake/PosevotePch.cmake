@@ -11,7 +11,7 @@
 # include directories are on its path) and not LibTorch; test targets also get <gtest/gtest.h>. A TU whose flags
 # differ from its target's (the -ffp-contract=off sources) cannot use the .gch and gcc quietly
 # parses the headers as text instead: same result, no speed-up.
-set(POSEVOTE_PCH AUTO CACHE STRING "Precompiled headers: ON, OFF or AUTO (ON without ccache and fuzzing)")
+set(POSEVOTE_PCH OFF CACHE STRING "Precompiled headers: ON, OFF or AUTO (ON without ccache and fuzzing)")
 set_property(CACHE POSEVOTE_PCH PROPERTY STRINGS AUTO ON OFF)
 
 set(POSEVOTE_PCH_HEADERS
