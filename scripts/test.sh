@@ -28,6 +28,9 @@ step release-ctest ctest --test-dir "$build_dir" --output-on-failure --parallel 
 if [ "$sanitize" != 0 ]; then
   step asan-build scripts/build.sh "$asan_dir" -DPOSEVOTE_SANITIZE=ON -DPOSEVOTE_WITH_TORCH=OFF \
     -DPOSEVOTE_BUILD_BENCHMARKS=OFF -DPOSEVOTE_FUZZ=OFF
-  step asan-ctest ctest --test-dir "$asan_dir" --output-on-failure --parallel "$(nproc)"
+  # UBSan's reports carry a stack trace in the CI log; every report fails its test either way
+  # (-fno-sanitize-recover, ASan's default abort).
+  step asan-ctest env UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1}" \
+    ctest --test-dir "$asan_dir" --output-on-failure --parallel "$(nproc)"
 fi
 printf 'test.sh: %s\n' "${times[@]}"
