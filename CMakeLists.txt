@@ -21,7 +21,6 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(PosevoteWarnings)
 include(PosevoteSanitizers)
 include(PosevoteFuzz)
-include(PosevotePch)
 include(PosevotePlugin)
 include(GNUInstallDirs)
 
@@ -70,5 +69,3 @@ if(POSEVOTE_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(benchmarks)
 endif()
-# Precompiled headers for the targets defined above (cmake/PosevotePch.cmake).
-posevote_apply_pch()
