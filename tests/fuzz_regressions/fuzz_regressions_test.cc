@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "entries.h"
+#include "posevote/config/node.h"
 
 namespace posevote::fuzz {
 namespace {
@@ -84,6 +85,42 @@ TEST_P(EntryRegressions, SeedCorpusParses) {
     ++seeds;
   }
   EXPECT_GT(seeds, 0u);
+}
+
+// Finding #4 (fuzz/regressions/yaml/valid_emit_nested_block_sequences.yaml), reduced: YAML allows an
+// implicit key of at most 1024 characters, so EmitYaml writes a longer key as an explicit "? KEY"
+// line. Keys of 999..1030 characters (plain and quoted) in a map nested in a sequence read back
+// as the same tree and the same text, and the short keys stay implicit.
+TEST(EmitYamlRoundTrip, KeysLongerThanYamlsImplicitKeyLimitReadBack) {
+  for (std::size_t length : {998u, 999u, 1000u, 1001u, 1023u, 1024u, 1025u, 1030u, 5000u}) {
+    for (const char fill : {'k', '\x08'}) {
+      SCOPED_TRACE("length " + std::to_string(length) + (fill == 'k' ? " plain" : " quoted"));
+      const std::string key(length, fill);
+      config::ConfigNode inner = config::ConfigNode::Map();
+      inner.Set(key, config::ConfigNode::Scalar("v"));
+      inner.Set("short", config::ConfigNode::Scalar("w"));
+      config::ConfigNode root = config::ConfigNode::Map();
+      config::ConfigNode list_node = config::ConfigNode::Sequence();
+      list_node.Append(inner);
+      root.Set("list", list_node);
+      const std::string emitted = config::EmitYaml(root);
+      util::Diagnostics diagnostics;
+      const std::optional<config::ConfigNode> reread = config::ParseYamlString(emitted, "emitted.yaml", diagnostics);
+      ASSERT_TRUE(reread.has_value()) << diagnostics.ToString();
+      const config::ConfigNode* list = reread->Find("list");
+      ASSERT_NE(list, nullptr);
+      ASSERT_TRUE(list->is_sequence());
+      ASSERT_EQ(list->items().size(), 1u);
+      const config::ConfigNode* value = list->items()[0].Find(key);
+      ASSERT_NE(value, nullptr);
+      EXPECT_EQ(value->scalar(), "v");
+      EXPECT_EQ(config::EmitYaml(*reread), emitted);
+      const bool explicit_key = emitted.find("? ") != std::string::npos;
+      const std::size_t written = fill == 'k' ? length : 4 * length + 2;  // \x08 escapes and quotes
+      EXPECT_EQ(explicit_key, written > 1000) << "written key of " << written << " characters";
+      EXPECT_NE(emitted.find("short: w"), std::string::npos);
+    }
+  }
 }
 
 std::vector<std::string> EntryNames() {

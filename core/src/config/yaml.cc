@@ -249,6 +249,10 @@ std::optional<ConfigNode> ParseDocument(std::string_view text, const MarkMapper&
 
 // --- Emitter -------------------------------------------------------------------------------
 
+// The longest key written as an implicit "KEY:" (YAML 1.2 §7.4.2: an implicit key is at most 1024
+// Unicode characters; counted here in bytes, with the quotes, to stay safely below).
+constexpr std::size_t kMaxImplicitKeyChars = 1000;
+
 // True when `text` written without quotes is read back as the same plain scalar.
 bool IsPlainSafe(std::string_view text, bool in_flow) {
   if (text.empty() || text.front() == ' ' || text.back() == ' ') return false;
@@ -374,7 +378,14 @@ void EmitBlock(const ConfigNode& node, int indent, bool first_line_started, std:
   if (node.is_map()) {
     for (std::size_t i = 0; i < node.entries().size(); ++i) {
       if (i > 0 || !first_line_started) out += spaces;
-      out += KeyText(node.entries()[i].key, /*in_flow=*/false) + ":";
+      const std::string key = KeyText(node.entries()[i].key, /*in_flow=*/false);
+      if (key.size() > kMaxImplicitKeyChars) {
+        // YAML limits an implicit key to 1024 characters (yaml-cpp refuses a longer one with
+        // "illegal map value"): a longer key is written as an explicit "? KEY" line, then ":".
+        out += "? " + key + "\n" + spaces + ":";
+      } else {
+        out += key + ":";
+      }
       EmitValue(node.entries()[i].value, indent, /*after_dash=*/false, out);
     }
     return;
