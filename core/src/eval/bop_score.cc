@@ -111,8 +111,8 @@ BopScores ComputeBopScores(std::span<const std::vector<TargetErrors>> vsd, std::
   for (const auto& [obj_id, means] : vsd_object_means) objects[obj_id] = true;
   for (const auto& [obj_id, unused] : objects) {
     BopScores::PerObject& o = scores.per_object[obj_id];
-    auto find = [&](const std::map<int, double>& m) {
-      const auto it = m.find(obj_id);
+    auto find = [id = obj_id](const std::map<int, double>& m) {  // clang 14 cannot capture a structured binding
+      const auto it = m.find(id);
       return it == m.end() ? 0.0 : it->second;
     };
     const auto vsd_it = vsd_object_means.find(obj_id);
