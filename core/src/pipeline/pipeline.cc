@@ -158,6 +158,17 @@ std::vector<VoteInput> SplitByObject(const FieldPrediction& prediction, const Po
   return inputs;
 }
 
+namespace {
+
+// A solver's or refiner's failure as the pose's status: the same code, the message prefixed with
+// the stage and the object ("solver/kabsch (object 3): rigid fit needs at least 3 ..."), since
+// these stages see only keypoints and cannot name the object themselves.
+util::Status StageStatus(const plugin::Plugin& stage, int obj_id, const util::Status& status) {
+  return {status.code(), stage.key() + " (object " + std::to_string(obj_id) + "): " + status.message()};
+}
+
+}  // namespace
+
 PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center) const {
   PoseEstimate est;
   est.obj_id = votes.obj_id;
@@ -180,7 +191,7 @@ PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& m
   auto pose = solver_->Solve(model_points, est.keypoints);
   est.timings.Add("solve", watch.ElapsedMs());
   if (!pose.ok()) {
-    est.status = pose.status();
+    est.status = StageStatus(*solver_, model.obj_id, pose.status());
     return est;
   }
   est.cam_from_obj = pose.value();
@@ -195,7 +206,7 @@ PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& m
     auto refined = refiner_->Refine(in);
     est.timings.Add("refine", watch.ElapsedMs());
     if (!refined.ok()) {
-      est.status = refined.status();
+      est.status = StageStatus(*refiner_, model.obj_id, refined.status());
       return est;
     }
     est.cam_from_obj = refined.value().cam_from_obj;
