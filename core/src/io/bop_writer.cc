@@ -147,7 +147,7 @@ util::Status WriteBopModelsInfo(const fs::path& path, const std::map<int, BopMod
     for (int a = 0; a < 3; ++a) text += ", \"size_" + std::string(1, axes[a]) + "\": " + Mm(info.size_m[a]);
     if (!info.symmetries_continuous.empty()) {
       text += ", \"symmetries_continuous\": " +
-              List(static_cast<int>(info.symmetries_continuous.size()), [&info](int i) {
+              List(static_cast<int>(info.symmetries_continuous.size()), [&info = info](int i) {
                 const BopContinuousSymmetry& s = info.symmetries_continuous[i];
                 return "{\"axis\": " + List(3, [&s](int j) { return FormatDouble(s.axis[j]); }) +
                        ", \"offset\": " + TranslationMmText(s.offset_m) + "}";
@@ -155,7 +155,7 @@ util::Status WriteBopModelsInfo(const fs::path& path, const std::map<int, BopMod
     }
     if (!info.symmetries_discrete.empty()) {
       text += ", \"symmetries_discrete\": " +
-              List(static_cast<int>(info.symmetries_discrete.size()), [&info](int i) {
+              List(static_cast<int>(info.symmetries_discrete.size()), [&info = info](int i) {
                 const geometry::Rigid3d& s = info.symmetries_discrete[i];
                 return List(16, [&s](int j) {
                   const int r = j / 4, c = j % 4;
@@ -355,7 +355,7 @@ util::Status BopSceneWriter::Finish() const {
     cam += ", \"depth_scale\": " + FormatDouble(info.depth_scale) + "}";
     camera.emplace_back(std::to_string(im_id), cam);
 
-    gt.emplace_back(std::to_string(im_id), List(static_cast<int>(info.ground_truth.size()), [&info](int g) {
+    gt.emplace_back(std::to_string(im_id), List(static_cast<int>(info.ground_truth.size()), [&info = info](int g) {
                       const BopGroundTruth& item = info.ground_truth[g];
                       return "{\"cam_R_m2c\": " + RotationText(item.cam_from_obj.rotation) +
                              ", \"cam_t_m2c\": " + TranslationMmText(item.cam_from_obj.translation) +
@@ -363,7 +363,7 @@ util::Status BopSceneWriter::Finish() const {
                     }));
     const bool has_info = !info.ground_truth.empty() && info.ground_truth.front().info.has_value();
     any_info = any_info || has_info;
-    gt_info.emplace_back(std::to_string(im_id), List(static_cast<int>(info.ground_truth.size()), [&info](int g) {
+    gt_info.emplace_back(std::to_string(im_id), List(static_cast<int>(info.ground_truth.size()), [&info = info](int g) {
                            const BopGtInfo& i = info.ground_truth[g].info.value_or(BopGtInfo{});
                            return "{\"bbox_obj\": " + BoxText(i.bbox_obj) + ", \"bbox_visib\": " + BoxText(i.bbox_visib) +
                                   ", \"px_count_all\": " + std::to_string(i.px_count_all) +
