@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (clang, Release + ASan + UBSan, in build-fuzz/) and runs each for
 # RUNS executions on its seed corpus (fuzz/corpus/<target>/, read-only: new inputs go to
-# build-fuzz/corpus/<target>/), one target at a time, at the lowest CPU priority.
+# build-fuzz/corpus/<target>/), one target at a time, at low CPU priority (FUZZ_NICE).
 # Usage: scripts/fuzz.sh [RUNS] [TARGET...]     (RUNS defaults to 1000000; all targets by default)
+# Environment: FUZZ_NICE (CPU niceness of the builds and runs, default 19), FUZZ_MAX_SECONDS (stop a
+# target after this many seconds even before RUNS executions; default 0 = no limit).
 # Prints one line per target: executions, crashes (a crash stops that target; the input is in
 # build-fuzz/crashes/<target>/), wall time. Exit status 1 when any target crashed.
 set -uo pipefail
@@ -10,6 +12,8 @@ cd "$(dirname "$0")/.."
 runs=${1:-1000000}
 shift || true
 build_dir=build-fuzz
+nice_level=${FUZZ_NICE:-19}
+max_seconds=${FUZZ_MAX_SECONDS:-0}
 if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
     -DPOSEVOTE_FUZZ=ON -DPOSEVOTE_BUILD_TESTS=OFF -DPOSEVOTE_BUILD_BENCHMARKS=OFF -DPOSEVOTE_WITH_TORCH=OFF || exit 2
@@ -20,7 +24,7 @@ if [ ${#targets[@]} -eq 0 ]; then
            ply results keypoints_json keypoints_text plugin_search_path)
 fi
 # Only the targets asked for (config and plugin_search_path also build the plugins).
-nice -n 19 cmake --build "$build_dir" --parallel "$(nproc)" --target "${targets[@]/#/fuzz_}" || exit 2
+nice -n "$nice_level" cmake --build "$build_dir" --parallel "$(nproc)" --target "${targets[@]/#/fuzz_}" || exit 2
 # The plugins the config target loads are the fuzz build's own (build-fuzz/lib/posevote/plugins).
 export POSEVOTE_PLUGIN_PATH=
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1}
@@ -33,7 +37,8 @@ for target in "${targets[@]}"; do
   mkdir -p "$corpus" "$crashes"
   log=$build_dir/fuzz_$target.log
   start=$(date +%s)
-  nice -n 19 "$build_dir/bin/fuzz_$target" -runs="$runs" -max_len=4096 -timeout=10 -rss_limit_mb=4096 \
+  nice -n "$nice_level" "$build_dir/bin/fuzz_$target" -runs="$runs" -max_total_time="$max_seconds" -max_len=4096 \
+    -timeout=10 -rss_limit_mb=4096 \
     -artifact_prefix="$crashes/" -print_final_stats=1 "$corpus" "fuzz/corpus/$target" >"$log" 2>&1
   rc=$?
   seconds=$(( $(date +%s) - start ))
