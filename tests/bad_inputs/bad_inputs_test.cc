@@ -21,8 +21,8 @@
 #include <limits>
 #include <map>
 #include <memory>
-#include <optional>
 #include <opencv2/imgcodecs.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -62,8 +62,8 @@ std::string OracleConfig() { return std::string(POSEVOTE_SOURCE_DIR) + "/configs
 // configs/oracle.yaml with `overrides`, composed; nullptr (and the diagnostics) on failure.
 std::unique_ptr<pipeline::Pipeline> ComposeOracle(const std::vector<std::string>& overrides,
                                                   util::Diagnostics& diagnostics) {
-  auto loaded = pipeline::LoadPipelineConfig(OracleConfig(), overrides, GetPlugins().loader, GetPlugins().registry,
-                                             diagnostics);
+  auto loaded =
+      pipeline::LoadPipelineConfig(OracleConfig(), overrides, GetPlugins().loader, GetPlugins().registry, diagnostics);
   if (!loaded) return nullptr;
   return pipeline::Pipeline::Compose(loaded->options, GetPlugins().registry, diagnostics);
 }
@@ -90,49 +90,133 @@ const std::vector<ConfigCase>& ConfigCases() {
   static const std::vector<ConfigCase> cases = {
       {"missing_file", std::nullopt, {}, "", "config", 0, "cannot open"},
       {"empty_file", "", {}, "", "config", 0, "empty"},
-      {"unclosed_flow_map", "posevote: 1\npredictor: {type: predictor/oracle\nvoter: {type: voter/wvwv}\n", {}, "",
-       "config", 0, ""},
-      {"tab_indentation", "posevote: 1\npredictor:\n\ttype: predictor/oracle\n", {}, "", "config", 3, ""},
-      {"duplicate_key", "posevote: 1\nvoter: {type: voter/wvwv}\nvoter: {type: voter/meanshift}\n", {}, "voter",
-       "config", 3, "duplicate"},
-      {"top_level_not_a_map", "- posevote: 1\n", {}, "", "config", 1, "map"},
-      {"missing_version", "predictor: {type: predictor/oracle}\nvoter: {type: voter/wvwv}\n", {}, "posevote", "config",
-       0, "required"},
-      {"unknown_version", "posevote: 7\npredictor: {type: predictor/oracle}\nvoter: {type: voter/wvwv}\n", {},
-       "posevote", "config", 1, "7"},
-      {"missing_voter", "posevote: 1\npredictor: {type: predictor/oracle}\n", {}, "voter", "config", 0, "required"},
-      {"unknown_top_level_key", WithHead("voter: {type: voter/wvwv}\nvotre: {type: voter/wvwv}\n"), {},
-       "votre", "config", 6, "unknown"},
-      {"num_points_not_a_number", "posevote: 1\npreprocess: {num_points: many}\npredictor: {type: predictor/oracle}\n"
-                                  "voter: {type: voter/wvwv}\n",
-       {}, "preprocess.num_points", "config", 2, "expected an int"},
-      {"num_points_negative", "posevote: 1\npreprocess: {num_points: -5}\npredictor: {type: predictor/oracle}\n"
-                              "voter: {type: voter/wvwv}\n",
-       {}, "preprocess.num_points", "config", 2, "-5"},
-      {"unknown_normals_choice", "posevote: 1\npreprocess: {normals: sobel}\npredictor: {type: predictor/oracle}\n"
-                                 "voter: {type: voter/wvwv}\n",
-       {}, "preprocess.normals", "config", 2, "sobel"},
-      {"unknown_plugin", WithHead("voter: {type: voter/nope}\n"), {}, "voter.type", "config", 5, "voter/nope"},
-      {"plugin_of_wrong_kind", WithHead("voter: {type: solver/kabsch}\n"), {}, "voter.type", "config", 5,
-       "solver/kabsch"},
-      {"unknown_plugin_param", WithHead("voter: {type: voter/wvwv, params: {top_kk: 3}}\n"), {},
-       "voter.params.top_kk", "config", 5, "unknown"},
-      {"plugin_param_wrong_type", WithHead("voter: {type: voter/wvwv, params: {top_k: [1, 2]}}\n"), {},
-       "voter.params.top_k", "config", 5, "expected an int"},
-      {"plugin_param_out_of_range", WithHead("voter: {type: voter/wvwv, params: {top_k: -1}}\n"), {},
-       "voter.params.top_k", "config", 5, "-1 is out of range"},
-      {"set_without_equals", WithHead("voter: {type: voter/wvwv}\n"), {"voter.params.top_k"}, "", "--set", 0,
-       "voter.params.top_k"},
-      {"set_unknown_key", WithHead("voter: {type: voter/wvwv}\n"), {"preprocess.nmu_points=5"},
-       "preprocess.nmu_points", "--set", 0, "unknown"},
-      {"set_wrong_type", WithHead("voter: {type: voter/wvwv}\n"), {"preprocess.seed=abc"}, "preprocess.seed",
-       "--set", 0, "abc"},
-      {"set_into_a_scalar", WithHead("voter: {type: voter/wvwv}\n"), {"posevote.x=1"}, "posevote", "--set", 0,
+      {"unclosed_flow_map",
+       "posevote: 1\npredictor: {type: predictor/oracle\nvoter: {type: voter/wvwv}\n",
+       {},
+       "",
+       "config",
+       0,
        ""},
-      {"set_invalid_yaml_value", WithHead("voter: {type: voter/wvwv}\n"), {"voter={type: voter/wvwv"},
-       "voter", "--set", 0, ""},
-      {"set_unknown_plugin", WithHead("voter: {type: voter/wvwv}\n"), {"solver.type=solver/nope"},
-       "solver.type", "--set", 0, "solver/nope"},
+      {"tab_indentation", "posevote: 1\npredictor:\n\ttype: predictor/oracle\n", {}, "", "config", 3, ""},
+      {"duplicate_key",
+       "posevote: 1\nvoter: {type: voter/wvwv}\nvoter: {type: voter/meanshift}\n",
+       {},
+       "voter",
+       "config",
+       3,
+       "duplicate"},
+      {"top_level_not_a_map", "- posevote: 1\n", {}, "", "config", 1, "map"},
+      {"missing_version",
+       "predictor: {type: predictor/oracle}\nvoter: {type: voter/wvwv}\n",
+       {},
+       "posevote",
+       "config",
+       0,
+       "required"},
+      {"unknown_version",
+       "posevote: 7\npredictor: {type: predictor/oracle}\nvoter: {type: voter/wvwv}\n",
+       {},
+       "posevote",
+       "config",
+       1,
+       "7"},
+      {"missing_voter", "posevote: 1\npredictor: {type: predictor/oracle}\n", {}, "voter", "config", 0, "required"},
+      {"unknown_top_level_key",
+       WithHead("voter: {type: voter/wvwv}\nvotre: {type: voter/wvwv}\n"),
+       {},
+       "votre",
+       "config",
+       6,
+       "unknown"},
+      {"num_points_not_a_number",
+       "posevote: 1\npreprocess: {num_points: many}\npredictor: {type: predictor/oracle}\n"
+       "voter: {type: voter/wvwv}\n",
+       {},
+       "preprocess.num_points",
+       "config",
+       2,
+       "expected an int"},
+      {"num_points_negative",
+       "posevote: 1\npreprocess: {num_points: -5}\npredictor: {type: predictor/oracle}\n"
+       "voter: {type: voter/wvwv}\n",
+       {},
+       "preprocess.num_points",
+       "config",
+       2,
+       "-5"},
+      {"unknown_normals_choice",
+       "posevote: 1\npreprocess: {normals: sobel}\npredictor: {type: predictor/oracle}\n"
+       "voter: {type: voter/wvwv}\n",
+       {},
+       "preprocess.normals",
+       "config",
+       2,
+       "sobel"},
+      {"unknown_plugin", WithHead("voter: {type: voter/nope}\n"), {}, "voter.type", "config", 5, "voter/nope"},
+      {"plugin_of_wrong_kind",
+       WithHead("voter: {type: solver/kabsch}\n"),
+       {},
+       "voter.type",
+       "config",
+       5,
+       "solver/kabsch"},
+      {"unknown_plugin_param",
+       WithHead("voter: {type: voter/wvwv, params: {top_kk: 3}}\n"),
+       {},
+       "voter.params.top_kk",
+       "config",
+       5,
+       "unknown"},
+      {"plugin_param_wrong_type",
+       WithHead("voter: {type: voter/wvwv, params: {top_k: [1, 2]}}\n"),
+       {},
+       "voter.params.top_k",
+       "config",
+       5,
+       "expected an int"},
+      {"plugin_param_out_of_range",
+       WithHead("voter: {type: voter/wvwv, params: {top_k: -1}}\n"),
+       {},
+       "voter.params.top_k",
+       "config",
+       5,
+       "-1 is out of range"},
+      {"set_without_equals",
+       WithHead("voter: {type: voter/wvwv}\n"),
+       {"voter.params.top_k"},
+       "",
+       "--set",
+       0,
+       "voter.params.top_k"},
+      {"set_unknown_key",
+       WithHead("voter: {type: voter/wvwv}\n"),
+       {"preprocess.nmu_points=5"},
+       "preprocess.nmu_points",
+       "--set",
+       0,
+       "unknown"},
+      {"set_wrong_type",
+       WithHead("voter: {type: voter/wvwv}\n"),
+       {"preprocess.seed=abc"},
+       "preprocess.seed",
+       "--set",
+       0,
+       "abc"},
+      {"set_into_a_scalar", WithHead("voter: {type: voter/wvwv}\n"), {"posevote.x=1"}, "posevote", "--set", 0, ""},
+      {"set_invalid_yaml_value",
+       WithHead("voter: {type: voter/wvwv}\n"),
+       {"voter={type: voter/wvwv"},
+       "voter",
+       "--set",
+       0,
+       ""},
+      {"set_unknown_plugin",
+       WithHead("voter: {type: voter/wvwv}\n"),
+       {"solver.type=solver/nope"},
+       "solver.type",
+       "--set",
+       0,
+       "solver/nope"},
   };
   return cases;
 }
@@ -145,8 +229,8 @@ TEST_P(ConfigCatalogue, IsAnErrorNamingTheFileAndTheField) {
   const fs::path file = dir / (std::string(c.name) + ".yaml");
   if (c.yaml) WriteFile(file, *c.yaml);
   util::Diagnostics diagnostics;
-  std::optional<pipeline::LoadedConfig> loaded = pipeline::LoadPipelineConfig(
-      file.string(), c.overrides, GetPlugins().loader, GetPlugins().registry, diagnostics);
+  std::optional<pipeline::LoadedConfig> loaded =
+      pipeline::LoadPipelineConfig(file.string(), c.overrides, GetPlugins().loader, GetPlugins().registry, diagnostics);
   std::unique_ptr<pipeline::Pipeline> composed;
   if (loaded) composed = pipeline::Pipeline::Compose(loaded->options, GetPlugins().registry, diagnostics);
   ASSERT_EQ(composed, nullptr) << "the bad config composed";
@@ -233,7 +317,8 @@ util::Status OpenAndReadAll(const fs::path& dir, const std::function<void(BopFix
     auto ids = dataset->ImageIds(scene_id);
     if (!ids.ok()) return ids.status();
     for (int im_id : *ids) {
-      auto frame = dataset->LoadFrame(scene_id, im_id, {.rgb = true, .depth = true, .masks = true, .masks_visib = true});
+      auto frame =
+          dataset->LoadFrame(scene_id, im_id, {.rgb = true, .depth = true, .masks = true, .masks_visib = true});
       if (!frame.ok()) return frame.status();
     }
   }
@@ -294,8 +379,8 @@ util::Status DatasetCase(const fs::path& dir, std::function<void(BopFixture&)> e
 
 // PLY text with `vertex_lines` (x y z each) and faces.
 std::string AsciiPly(const std::string& vertex_props, const std::vector<std::string>& vertex_lines,
-                     const std::vector<std::string>& face_lines, const std::string& face_prop =
-                                                                     "property list uchar int vertex_indices\n") {
+                     const std::vector<std::string>& face_lines,
+                     const std::string& face_prop = "property list uchar int vertex_indices\n") {
   std::string s = "ply\nformat ascii 1.0\nelement vertex " + std::to_string(vertex_lines.size()) + "\n" + vertex_props;
   if (!face_lines.empty() || !face_prop.empty()) {
     s += "element face " + std::to_string(face_lines.size()) + "\n" + face_prop;
@@ -730,7 +815,8 @@ TEST_P(StatusCatalogue, HasTheExactCategoryAndNamesTheFileOrField) {
   // kOk without parts: the pipeline gave no pose at all (Outcome's "N correct poses" is not that).
   if (c.code == StatusCode::kOk && c.names.empty()) EXPECT_EQ(status.message(), "");
   for (const std::string& part : c.names) {
-    EXPECT_NE(status.message().find(part), std::string::npos) << "message should name '" << part << "': " << status.ToString();
+    EXPECT_NE(status.message().find(part), std::string::npos)
+        << "message should name '" << part << "': " << status.ToString();
   }
 }
 

@@ -5,9 +5,8 @@
 // pipeline (predictor/learned with `predictor.params.weights`). Each case asserts the exact
 // util::Status code and that the message names the file and, where there is one, the part
 // (config key or tensor name). The one TU of the catalogue that includes torch.
-#include <torch/torch.h>
-
 #include <gtest/gtest.h>
+#include <torch/torch.h>
 
 #include <filesystem>
 #include <fstream>
@@ -44,9 +43,9 @@ Plugins& GetPlugins() {
 
 std::string TinyConfig() { return std::string(POSEVOTE_SOURCE_DIR) + "/configs/dftr-tiny.yaml"; }
 
-std::optional<pipeline::LoadedConfig> LoadTiny(const std::vector<std::string>& overrides, util::Diagnostics& diagnostics) {
-  return pipeline::LoadPipelineConfig(TinyConfig(), overrides, GetPlugins().loader, GetPlugins().registry,
-                                      diagnostics);
+std::optional<pipeline::LoadedConfig> LoadTiny(const std::vector<std::string>& overrides,
+                                               util::Diagnostics& diagnostics) {
+  return pipeline::LoadPipelineConfig(TinyConfig(), overrides, GetPlugins().loader, GetPlugins().registry, diagnostics);
 }
 
 // The network of configs/dftr-tiny.yaml (with `overrides`), randomly initialised with `seed`.
@@ -113,26 +112,42 @@ std::vector<WeightsCase> Cases() {
   return {
       {"missing_file", StatusCode::kNotFound, {"no such file"}, [] { return std::optional<std::string>(); }},
       {"empty_file", StatusCode::kParseError, {"not a torch archive"}, fixed("")},
-      {"text_file", StatusCode::kParseError, {"not a torch archive", "no zip header"},
+      {"text_file",
+       StatusCode::kParseError,
+       {"not a torch archive", "no zip header"},
        fixed("weights: this is not a checkpoint\n")},
-      {"truncated_to_half", StatusCode::kParseError, {"not a torch archive"},
+      {"truncated_to_half",
+       StatusCode::kParseError,
+       {"not a torch archive"},
        [] { return std::optional<std::string>(GoodCheckpoint().substr(0, GoodCheckpoint().size() / 2)); }},
-      {"truncated_by_one_byte", StatusCode::kParseError, {"not a torch archive"},
+      {"truncated_by_one_byte",
+       StatusCode::kParseError,
+       {"not a torch archive"},
        [] { return std::optional<std::string>(GoodCheckpoint().substr(0, GoodCheckpoint().size() - 1)); }},
-      {"damaged_data", StatusCode::kParseError, {},
+      {"damaged_data",
+       StatusCode::kParseError,
+       {},
        [] {
          std::string b = GoodCheckpoint();
          for (std::size_t i = 64; i < b.size() / 2; i += 7) b[i] = static_cast<char>(~b[i]);
          return std::optional<std::string>(b);
        }},
-      {"not_a_posevote_checkpoint", StatusCode::kParseError, {"not a posevote checkpoint"},
-       [] { return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) { d.erase("format"); })); }},
-      {"config_not_text", StatusCode::kParseError, {"malformed", "config"},
+      {"not_a_posevote_checkpoint",
+       StatusCode::kParseError,
+       {"not a posevote checkpoint"},
+       [] {
+         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) { d.erase("format"); }));
+       }},
+      {"config_not_text",
+       StatusCode::kParseError,
+       {"malformed", "config"},
        [] {
          return std::optional<std::string>(
              EditedCheckpoint([](c10::impl::GenericDict& d) { d.insert_or_assign(std::string("config"), 5); }));
        }},
-      {"other_network_config", StatusCode::kInvalidArgument, {"different network", "num_classes"},
+      {"other_network_config",
+       StatusCode::kInvalidArgument,
+       {"different network", "num_classes"},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            std::string text = d.at("config").toStringRef();
@@ -142,7 +157,9 @@ std::vector<WeightsCase> Cases() {
            d.insert_or_assign(std::string("config"), text);
          }));
        }},
-      {"tensor_of_wrong_shape", StatusCode::kInvalidArgument, {"shape or type mismatch", "head."},
+      {"tensor_of_wrong_shape",
+       StatusCode::kInvalidArgument,
+       {"shape or type mismatch", "head."},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            auto tensors = Tensors(d);
@@ -154,7 +171,9 @@ std::vector<WeightsCase> Cases() {
            }
          }));
        }},
-      {"tensor_of_wrong_type", StatusCode::kInvalidArgument, {"shape or type mismatch", "rgb_backbone."},
+      {"tensor_of_wrong_type",
+       StatusCode::kInvalidArgument,
+       {"shape or type mismatch", "rgb_backbone."},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            auto tensors = Tensors(d);
@@ -166,7 +185,9 @@ std::vector<WeightsCase> Cases() {
            }
          }));
        }},
-      {"tensor_missing", StatusCode::kInvalidArgument, {"missing: ", "point_backbone."},
+      {"tensor_missing",
+       StatusCode::kInvalidArgument,
+       {"missing: ", "point_backbone."},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            auto tensors = Tensors(d);
@@ -178,12 +199,16 @@ std::vector<WeightsCase> Cases() {
            }
          }));
        }},
-      {"tensor_unexpected", StatusCode::kInvalidArgument, {"unexpected: ", "head.extra_weight"},
+      {"tensor_unexpected",
+       StatusCode::kInvalidArgument,
+       {"unexpected: ", "head.extra_weight"},
        [] {
          return std::optional<std::string>(EditedCheckpoint(
              [](c10::impl::GenericDict& d) { Tensors(d).insert(std::string("head.extra_weight"), at::ones({3})); }));
        }},
-      {"tensors_not_tensors", StatusCode::kParseError, {"tensors", "is not a tensor"},
+      {"tensors_not_tensors",
+       StatusCode::kParseError,
+       {"tensors", "is not a tensor"},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            c10::impl::GenericDict bad(c10::StringType::get(), c10::AnyType::get());
@@ -192,9 +217,14 @@ std::vector<WeightsCase> Cases() {
          }));
        }},
       // The same files given to the pipeline: predictor/learned loads them at composition.
-      {"pipeline_truncated_weights", StatusCode::kParseError, {"not a torch archive"},
-       [] { return std::optional<std::string>(GoodCheckpoint().substr(0, 1000)); }, Via::kPipeline},
-      {"pipeline_weights_of_other_config", StatusCode::kInvalidArgument, {"different network"},
+      {"pipeline_truncated_weights",
+       StatusCode::kParseError,
+       {"not a torch archive"},
+       [] { return std::optional<std::string>(GoodCheckpoint().substr(0, 1000)); },
+       Via::kPipeline},
+      {"pipeline_weights_of_other_config",
+       StatusCode::kInvalidArgument,
+       {"different network"},
        [] {
          return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
            std::string text = d.at("config").toStringRef();
@@ -203,11 +233,17 @@ std::vector<WeightsCase> Cases() {
          }));
        },
        Via::kPipeline},
-      {"pipeline_missing_weights", StatusCode::kNotFound, {}, [] { return std::optional<std::string>(); },
+      {"pipeline_missing_weights",
+       StatusCode::kNotFound,
+       {},
+       [] { return std::optional<std::string>(); },
        Via::kPipeline},
       // A reference PyTorch state_dict: a posevote checkpoint is not one, and a dict of the wrong
       // tensors is refused by name.
-      {"reference_import_of_text", StatusCode::kParseError, {"not a torch archive"}, fixed("not a state dict"),
+      {"reference_import_of_text",
+       StatusCode::kParseError,
+       {"not a torch archive"},
+       fixed("not a state dict"),
        Via::kReferenceImport},
   };
 }
@@ -216,8 +252,8 @@ class WeightsCatalogue : public ::testing::TestWithParam<WeightsCase> {};
 
 TEST_P(WeightsCatalogue, HasTheExactCategoryAndNamesTheFile) {
   const WeightsCase& c = GetParam();
-  const fs::path path =
-      fs::temp_directory_path() / ("posevote_bad_weights_" + std::string(c.name) + "_" + std::to_string(getpid()) + ".pt");
+  const fs::path path = fs::temp_directory_path() /
+                        ("posevote_bad_weights_" + std::string(c.name) + "_" + std::to_string(getpid()) + ".pt");
   const std::optional<std::string> bytes = c.bytes();
   if (bytes) WriteAll(path, *bytes);
   util::Status status;
@@ -247,7 +283,8 @@ TEST_P(WeightsCatalogue, HasTheExactCategoryAndNamesTheFile) {
       EXPECT_EQ(first.mark.file, TinyConfig()) << diagnostics.ToString();
       EXPECT_NE(first.message.find(path.string()), std::string::npos) << diagnostics.ToString();
       for (const std::string& part : c.names) {
-        EXPECT_NE(first.message.find(part), std::string::npos) << "should name '" << part << "': " << diagnostics.ToString();
+        EXPECT_NE(first.message.find(part), std::string::npos)
+            << "should name '" << part << "': " << diagnostics.ToString();
       }
       status = TinyNetwork()->Load(path.string());
       break;
@@ -255,14 +292,18 @@ TEST_P(WeightsCatalogue, HasTheExactCategoryAndNamesTheFile) {
   }
   fs::remove(path);
   EXPECT_EQ(status.code(), c.code) << status.ToString();
-  EXPECT_NE(status.message().find(path.string()), std::string::npos) << "message should name the file: " << status.ToString();
+  EXPECT_NE(status.message().find(path.string()), std::string::npos)
+      << "message should name the file: " << status.ToString();
   for (const std::string& part : c.names) {
-    EXPECT_NE(status.message().find(part), std::string::npos) << "message should name '" << part << "': " << status.ToString();
+    EXPECT_NE(status.message().find(part), std::string::npos)
+        << "message should name '" << part << "': " << status.ToString();
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(BadInputs, WeightsCatalogue, ::testing::ValuesIn(Cases()),
-                         [](const ::testing::TestParamInfo<WeightsCase>& info) { return std::string(info.param.name); });
+                         [](const ::testing::TestParamInfo<WeightsCase>& info) {
+                           return std::string(info.param.name);
+                         });
 
 }  // namespace
 }  // namespace posevote
