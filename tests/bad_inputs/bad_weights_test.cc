@@ -97,6 +97,26 @@ c10::Dict<std::string, at::Tensor> Tensors(c10::impl::GenericDict& dict) {
   return c10::impl::toTypedDict<std::string, at::Tensor>(dict.at("tensors").toGenericDict());
 }
 
+// The checkpoint with `edit` applied to its first float tensor whose name starts with `prefix`
+// (at least 2-dimensional when `matrix`).
+std::optional<std::string> EditFirstTensor(
+    const std::string& prefix, bool matrix,
+    const std::function<void(c10::Dict<std::string, at::Tensor>&, const std::string&, const at::Tensor&)>& edit) {
+  return EditedCheckpoint([&](c10::impl::GenericDict& d) {
+    auto tensors = Tensors(d);
+    for (const auto& entry : tensors) {
+      if (entry.key().rfind(prefix, 0) == 0 && entry.value().is_floating_point() &&
+          (!matrix || entry.value().dim() >= 2)) {
+        const std::string key = entry.key();
+        const at::Tensor value = entry.value();
+        edit(tensors, key, value);
+        return;
+      }
+    }
+    PV_CHECK_MSG(false, "no tensor " << prefix << "*");
+  });
+}
+
 struct WeightsCase {
   const char* name;
   StatusCode code;
@@ -161,43 +181,25 @@ std::vector<WeightsCase> Cases() {
        StatusCode::kInvalidArgument,
        {"shape or type mismatch", "head."},
        [] {
-         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
-           auto tensors = Tensors(d);
-           for (const auto& entry : tensors) {
-             if (entry.key().rfind("head.", 0) == 0 && entry.value().dim() >= 2) {
-               tensors.insert_or_assign(entry.key(), at::zeros({entry.value().size(0) + 1, 1}));
-               break;
-             }
-           }
-         }));
+         return EditFirstTensor("head.", true, [](auto& tensors, const std::string& key, const at::Tensor& value) {
+           tensors.insert_or_assign(key, at::zeros({value.size(0) + 1, 1}));
+         });
        }},
       {"tensor_of_wrong_type",
        StatusCode::kInvalidArgument,
        {"shape or type mismatch", "rgb_backbone."},
        [] {
-         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
-           auto tensors = Tensors(d);
-           for (const auto& entry : tensors) {
-             if (entry.key().rfind("rgb_backbone.", 0) == 0 && entry.value().is_floating_point()) {
-               tensors.insert_or_assign(entry.key(), entry.value().to(at::kDouble));
-               break;
-             }
-           }
-         }));
+         return EditFirstTensor("rgb_backbone.", false,
+                                [](auto& tensors, const std::string& key, const at::Tensor& value) {
+                                  tensors.insert_or_assign(key, value.to(at::kDouble));
+                                });
        }},
       {"tensor_missing",
        StatusCode::kInvalidArgument,
        {"missing: ", "point_backbone."},
        [] {
-         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) {
-           auto tensors = Tensors(d);
-           for (const auto& entry : tensors) {
-             if (entry.key().rfind("point_backbone.", 0) == 0) {
-               tensors.erase(entry.key());
-               break;
-             }
-           }
-         }));
+         return EditFirstTensor("point_backbone.", false,
+                                [](auto& tensors, const std::string& key, const at::Tensor&) { tensors.erase(key); });
        }},
       {"tensor_unexpected",
        StatusCode::kInvalidArgument,
