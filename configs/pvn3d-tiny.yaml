@@ -5,7 +5,7 @@
 #   - points 12 288 → 2 048, and the set abstraction centres 2048/1024/512/128 → 512/256/128/32
 #     (the radii and nsample 16/32 stay: the scene is as large as before, only sparser);
 #   - channel widths × 0.25 in both backbones and the DenseFusion convs;
-#   - head hidden widths 1024/512/128 → 256/128/64;
+#   - head hidden widths 1024/512/128 → 256/128/64 (the keypoint head's 1024/512/256 → 256/128/128);
 #   - num_classes 22 → 7 (background + the 6 built-in objects of `posevote synth`, ids 1–6).
 # Parameters, forward time and peak memory: README "Networks" table (network_benchmark).
 #   posevote check-config configs/pvn3d-tiny.yaml
@@ -23,12 +23,13 @@ predictor:
     image_width: 160
     num_points: 2048
     num_classes: 7            # background + posevote synth's objects 1–6
-    rgb_backbone: {type: backbone/resnet34_psp, params: {width: 0.25}}
+    rgb_backbone: {type: backbone/resnet34_psp, params: {width: 0.25, final: pvn3d}}
     point_backbone:
       type: backbone/pointnet2
       params: {width: 0.25, npoints: [512, 256, 128, 32],
                radii: [0.0175, 0.025, 0.025, 0.05, 0.05, 0.1, 0.1, 0.2], nsamples: [16, 32]}
     final_fusion: {type: fusion/densefusion, params: {width: 0.25}}
-    head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [256, 128, 64], confidence: false}}
+    head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [256, 128, 64], kp_widths: [256, 128, 128],
+                                                   confidence: false}}
 voter: {type: voter/meanshift, params: {variant: classic, bandwidth_m: 0.08}}
 solver: {type: solver/kabsch}

@@ -2,14 +2,12 @@
 # and PointNet++ MSG point branch (backbone/pointnet2: npoint 2048/1024/512/128, radii
 # (0.0175, 0.025), (0.025, 0.05), (0.05, 0.1), (0.1, 0.2) m, nsample 16/32, feature propagation
 # back to all 12 288 points), no fusion between the branches, DenseFusion as the final fusion,
-# and heads 1024 → 512 → 128 → out without confidences. Voting as the reference evaluates:
+# and heads 1024 → 512 → 128 (keypoints: 256) → out without confidences. Voting as the reference evaluates:
 # classic MeanShift, h = 0.08 m (anchors §3.1, pvn3d_eval_utils.py). Switch to WVWV with
 #   posevote check-config configs/pvn3d.yaml --set voter.type=voter/wvwv
-# Deviations from pvn3d.py (the shared plugins do not have these options): the image branch ends
-# in FFB6D's `final` (64 channels + LogSoftmax) instead of PVN3D's 64 → 128 conv, so DenseFusion
-# sees 64 + 128 channels (64 + 128 + 512 + 1024 = 1728 per point, PVN3D: 1792); the keypoint head
-# uses the 128-wide last hidden layer of the others (PVN3D: 256). A reference state_dict import
-# reports exactly those tensors as shape mismatches.
+# The image branch ends in PVN3D's `final` (conv1×1 64 → 128, no LogSoftmax: `final: pvn3d`), so
+# DenseFusion gives 128 + 128 + 512 + 1024 = 1792 channels per point as in pvn3d.py; the keypoint
+# head's last hidden layer is 256 wide (`kp_widths`), the seg and center heads' 128.
 # The point pyramid is not used by PointNet++ (it samples and groups on its own); one level keeps
 # the preprocess cheap. Parameters, forward time and peak memory: README "Networks" table.
 #   posevote check-config configs/pvn3d.yaml
@@ -27,12 +25,13 @@ predictor:
     image_width: 640
     num_points: 12288
     num_classes: 22           # YCB-Video: 21 objects + background
-    rgb_backbone: {type: backbone/resnet34_psp, params: {width: 1.0}}
+    rgb_backbone: {type: backbone/resnet34_psp, params: {width: 1.0, final: pvn3d}}
     point_backbone:
       type: backbone/pointnet2
       params: {width: 1.0, npoints: [2048, 1024, 512, 128],
                radii: [0.0175, 0.025, 0.025, 0.05, 0.05, 0.1, 0.1, 0.2], nsamples: [16, 32]}
     final_fusion: {type: fusion/densefusion, params: {width: 1.0}}
-    head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [1024, 512, 128], confidence: false}}
+    head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [1024, 512, 128], kp_widths: [1024, 512, 256],
+                                                   confidence: false}}
 voter: {type: voter/meanshift, params: {variant: classic, bandwidth_m: 0.08}}
 solver: {type: solver/kabsch}

@@ -137,7 +137,7 @@ TORCH_MODULE(PspUpsample);
 // PSPNet(sizes, psp_size = 512, backend = 'resnet34') with the [FFB6D] stage split.
 struct ResNet34PspNet : tnn::Module {
   ResNet34PspNet(const int feats_channels[4], int psp_out, int up1_out, int up2_out, int up3_out,
-                 const ResNet34PspOptions& o)
+                 int final_out, const ResNet34PspOptions& o)
       : feats(register_module("feats", Feats(feats_channels))),
         psp(register_module("psp", PspModule(feats_channels[3], psp_out, o.psp_sizes))),
         drop_1(register_module("drop_1", tnn::Dropout2d(tnn::Dropout2dOptions(o.psp_dropout)))),
@@ -145,8 +145,13 @@ struct ResNet34PspNet : tnn::Module {
         up_2(register_module("up_2", PspUpsample(up1_out, up2_out))),
         up_3(register_module("up_3", PspUpsample(up2_out, up3_out))),
         drop_2(register_module("drop_2", tnn::Dropout2d(tnn::Dropout2dOptions(o.up_dropout)))),
-        final_(register_module("final", tnn::Sequential(tnn::Conv2d(tnn::Conv2dOptions(up2_out, up3_out, 1)),
-                                                        tnn::LogSoftmax(tnn::LogSoftmaxOptions(1))))) {}
+        final_(register_module("final", MakeFinal(up3_out, final_out, o.final == "pvn3d"))) {}
+  // FFB6D: conv1×1 64→64 + LogSoftmax over channels; PVN3D: conv1×1 64→128 alone (final.0 both).
+  static tnn::Sequential MakeFinal(int64_t in, int64_t out, bool pvn3d) {
+    tnn::Sequential seq(tnn::Conv2d(tnn::Conv2dOptions(in, out, 1)));
+    if (!pvn3d) seq->push_back(tnn::LogSoftmax(tnn::LogSoftmaxOptions(1)));
+    return seq;
+  }
   Feats feats;
   PspModule psp;
   tnn::Dropout2d drop_1;
@@ -161,13 +166,19 @@ config::OptionsSchema<ResNet34PspOptions> ResNet34PspSchema() {
   s.Add("psp_sizes", &ResNet34PspOptions::psp_sizes).Range(1, 64).Help("PSP pyramid pooling output sizes");
   s.Add("psp_dropout", &ResNet34PspOptions::psp_dropout).Range(0, 1).Help("Dropout2d after the PSP module (training)");
   s.Add("up_dropout", &ResNet34PspOptions::up_dropout).Range(0, 1).Help("Dropout2d after up0 and up1 (training)");
+  s.Add("final", &ResNet34PspOptions::final)
+      .Choices({"ffb6d", "pvn3d"})
+      .Help(
+          "the branch's end: ffb6d = conv1x1 64->64 + LogSoftmax at up2 and up3 (FFB6D, DFTr); pvn3d = "
+          "up2 unchanged, conv1x1 64->128 without LogSoftmax at up3 (PVN3D's Modified_PSPNet)");
   return s;
 }
 
 plugin::PluginInfo ResNet34PspInfo() {
   return plugin::MakePluginInfo<ResNet34PspBackbone, ResNet34PspOptions>(
       ResNet34PspBackbone::kKey,
-      "ResNet34-PSPNet image branch [FFB6D, DFTr]: stride-8 ResNet34, PSP, three PSPUpsample, shared LogSoftmax final",
+      "ResNet34-PSPNet image branch [FFB6D, DFTr, PVN3D]: stride-8 ResNet34, PSP, three PSPUpsample, shared "
+      "LogSoftmax final (or PVN3D's 64->128 final)",
       ResNet34PspSchema());
 }
 
@@ -188,9 +199,14 @@ util::Status ResNet34PspBackbone::Bind(int image_height, int image_width, int /*
                                {"the PSP bottleneck", 1024, 1},
                                {"up_1", 256, 1},
                                {"up_2 and up_3", 64, 2} /* final: a 1-channel LogSoftmax is identically 0 */};
+  const bool pvn3d = options_.final == "pvn3d";
+  if (!pvn3d && options_.final != "ffb6d") {
+    return util::InvalidArgument(std::string(kKey) + ": final must be ffb6d or pvn3d, got '" + options_.final + "'");
+  }
   for (const Layer& layer : kLayers) {
-    if (ScaledChannels(layer.base, w) < layer.minimum) {
-      return util::InvalidArgument(ChannelError(kKey, w, layer.name, layer.base, layer.minimum));
+    const int minimum = pvn3d && layer.minimum == 2 ? 1 : layer.minimum;  // no LogSoftmax in PVN3D's final
+    if (ScaledChannels(layer.base, w) < minimum) {
+      return util::InvalidArgument(ChannelError(kKey, w, layer.name, layer.base, minimum));
     }
   }
   if (options_.psp_sizes.empty()) return util::InvalidArgument(std::string(kKey) + ": psp_sizes is empty");
@@ -205,7 +221,8 @@ util::Status ResNet34PspBackbone::Bind(int image_height, int image_width, int /*
     const int feats[4] = {ScaledChannels(64, w), ScaledChannels(128, w), ScaledChannels(256, w),
                           ScaledChannels(512, w)};
     net_ = std::make_shared<ResNet34PspNet>(feats, ScaledChannels(1024, w), ScaledChannels(256, w),
-                                            ScaledChannels(64, w), ScaledChannels(64, w), options_);
+                                            ScaledChannels(64, w), ScaledChannels(64, w),
+                                            pvn3d ? ScaledChannels(128, w) : ScaledChannels(64, w), options_);
   }
   height_ = image_height;
   width_ = image_width;
@@ -219,7 +236,7 @@ util::Status ResNet34PspBackbone::Bind(int image_height, int image_width, int /*
       {"up0", ScaledChannels(256, w), h / 4, wd / 4, 0, 0},
       {"up1", c64, h / 2, wd / 2, 0, 0},
       {"up2", c64, h / 2, wd / 2, 0, 0},
-      {"up3", c64, h, wd, 0, 0},
+      {"up3", pvn3d ? ScaledChannels(128, w) : c64, h, wd, 0, 0},
   };
   return util::Status::Ok();
 }
@@ -269,7 +286,7 @@ void ResNet34PspBackbone::RunStage(const std::string& stage, const nn::NetworkIn
   } else if (stage == "up1") {
     x = net.drop_2(net.up_2(x));
   } else if (stage == "up2") {
-    x = net.final_->forward(x);
+    if (options_.final != "pvn3d") x = net.final_->forward(x);
   } else if (stage == "up3") {
     x = net.final_->forward(net.up_3(x));
   } else {

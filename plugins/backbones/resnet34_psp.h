@@ -13,6 +13,10 @@
 //   up2  `final` = conv1×1 64→64 + LogSoftmax over channels             64   H/2
 //   up3  PSPUpsample 64→64, then the same `final` again (shared weights) 64   H
 //
+// With `final: pvn3d` the end is [PVN3D]'s Modified_PSPNet (pvn3d/lib/pspnet.py, anchors §3.8):
+//   up2  identity (PVN3D runs no `final` at H/2)                        64   H/2
+//   up3  PSPUpsample 64→64, then `final` = conv1×1 64→128, no LogSoftmax 128  H
+//
 // The quirks are the reference's: the ResNet34 `_make_layer` ignores its dilation, so layers 3
 // and 4 are plain stride-1 blocks; `final` is applied twice with one parameter set. Channels are
 // the reference's times `width` (rounded). The input is B×3×H×W float RGB 0–255 (no
@@ -41,6 +45,7 @@ struct ResNet34PspOptions {
   std::vector<int> psp_sizes = {1, 2, 3, 6};  // PSP pyramid pooling output sizes
   double psp_dropout = 0.3;                   // Dropout2d after the PSP module (drop_1)
   double up_dropout = 0.15;                   // Dropout2d after up0 and up1 (drop_2)
+  std::string final = "ffb6d";                // ffb6d: 64→64 + LogSoftmax at up2 and up3; pvn3d: 64→128 at up3
 };
 
 config::OptionsSchema<ResNet34PspOptions> ResNet34PspSchema();
@@ -54,8 +59,8 @@ class ResNet34PspBackbone final : public nn::FeatureExtractor {
   ~ResNet34PspBackbone() override;
 
   bool is_image() const override { return true; }
-  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide (`final` needs 2, a
-  // 1-channel LogSoftmax is identically 0), H or W not a positive multiple of 8. The modules are
+  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide (`final: ffb6d` needs
+  // 2, a 1-channel LogSoftmax is identically 0), H or W not a positive multiple of 8. The modules are
   // built on the first successful Bind; a later Bind to another size keeps the weights.
   util::Status Bind(int image_height, int image_width, int num_points) override;
   std::vector<nn::StageShape> Stages() const override;  // ds0..ds3, up0..up3

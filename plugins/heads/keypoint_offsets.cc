@@ -41,10 +41,15 @@ util::Status KeypointOffsetsOptions::Validate() const {
   if (keypoints < 1) {
     return util::InvalidArgument("head/keypoint_offsets: keypoints must be >= 1, got " + std::to_string(keypoints));
   }
-  for (std::size_t i = 0; i < widths.size(); ++i) {
-    if (widths[i] < 1) {
-      return util::InvalidArgument("head/keypoint_offsets: widths[" + std::to_string(i) + "] must be >= 1, got " +
-                                   std::to_string(widths[i]));
+  for (const auto& [name, list] : {std::pair<const char*, const std::vector<int>*>{"widths", &widths},
+                                    {"seg_widths", &seg_widths},
+                                    {"kp_widths", &kp_widths},
+                                    {"ctr_widths", &ctr_widths}}) {
+    for (std::size_t i = 0; i < list->size(); ++i) {
+      if ((*list)[i] < 1) {
+        return util::InvalidArgument("head/keypoint_offsets: " + std::string(name) + "[" + std::to_string(i) +
+                                     "] must be >= 1, got " + std::to_string((*list)[i]));
+      }
     }
   }
   if (!(final_init_gain >= 0.0) || !std::isfinite(final_init_gain)) {
@@ -62,6 +67,15 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
   schema.Add("widths", &KeypointOffsetsOptions::widths)
       .Min(1)
       .Help("Conv1d+BN+ReLU widths of each head's trunk before its linear 1x1 (1024, 512, 128)");
+  schema.Add("seg_widths", &KeypointOffsetsOptions::seg_widths)
+      .Min(1)
+      .Help("the segmentation head's widths instead of `widths` (empty = `widths`)");
+  schema.Add("kp_widths", &KeypointOffsetsOptions::kp_widths)
+      .Min(1)
+      .Help("the keypoint offset head's widths instead of `widths` (empty = `widths`; PVN3D: 1024, 512, 256)");
+  schema.Add("ctr_widths", &KeypointOffsetsOptions::ctr_widths)
+      .Min(1)
+      .Help("the center offset head's widths instead of `widths` (empty = `widths`)");
   schema.Add("final_init_gain", &KeypointOffsetsOptions::final_init_gain)
       .Range(0, 10)
       .Help(
@@ -73,18 +87,22 @@ config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
 
 KeypointOffsetsModuleImpl::KeypointOffsetsModuleImpl(std::int64_t in_channels, std::int64_t num_classes,
                                                      const KeypointOffsetsOptions& options)
-    : keypoints_(options.keypoints), widths_(options.widths.begin(), options.widths.end()) {
-  seg_ = register_module("rgbd_seg_layer", MakeHead(in_channels, options.widths, num_classes, options.final_init_gain));
-  kp_ =
-      register_module("kp_ofst_layer", MakeHead(in_channels, options.widths, 3 * keypoints_, options.final_init_gain));
-  if (options.center)
-    ctr_ = register_module("ctr_ofst_layer", MakeHead(in_channels, options.widths, 3, options.final_init_gain));
+    : keypoints_(options.keypoints) {
+  const double gain = options.final_init_gain;
+  auto pick = [&](const std::vector<int>& own) -> const std::vector<int>& {
+    return own.empty() ? options.widths : own;
+  };
+  auto add = [&](const char* name, const std::vector<int>& widths, std::int64_t out) {
+    widths_.emplace_back(widths.begin(), widths.end());
+    return register_module(name, MakeHead(in_channels, widths, out, gain));
+  };
+  // The order of Branches(): seg, kp, ctr, kp_score, ctr_score.
+  seg_ = add("rgbd_seg_layer", pick(options.seg_widths), num_classes);
+  kp_ = add("kp_ofst_layer", pick(options.kp_widths), 3 * keypoints_);
+  if (options.center) ctr_ = add("ctr_ofst_layer", pick(options.ctr_widths), 3);
   if (options.confidence) {
-    kp_score_ = register_module("kp_ofst_score_layer",
-                                MakeHead(in_channels, options.widths, keypoints_, options.final_init_gain));
-    if (options.center)
-      ctr_score_ =
-          register_module("ctr_ofst_score_layer", MakeHead(in_channels, options.widths, 1, options.final_init_gain));
+    kp_score_ = add("kp_ofst_score_layer", options.widths, keypoints_);
+    if (options.center) ctr_score_ = add("ctr_ofst_score_layer", options.widths, 1);
   }
 }
 
@@ -168,52 +186,72 @@ std::int64_t VaryingChannels(const at::Tensor& x) {
 nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::ForwardFused(const at::Tensor& fused) {
   const std::int64_t batch = fused.size(0), channels = fused.size(1), points = fused.size(2);
   const std::vector<tnn::Sequential> branches = Branches();
-  const std::size_t trunk_layers = widths_.size();
-  const auto groups = static_cast<std::int64_t>(branches.size());
-  // layers[l]: layer l of every branch, folded; layer 0 concatenated (R×C, R), the later ones
-  // stacked (G×w_l×w_{l−1}, G×w_l×1), the final one kept per branch (widths differ).
-  std::vector<FoldedLayer> layers;
-  for (std::size_t layer = 0; layer <= trunk_layers; ++layer) {
-    std::vector<at::Tensor> weights, biases;
-    for (const tnn::Sequential& branch : branches) {
-      FoldedLayer folded = Fold(branch, layer, trunk_layers);
-      weights.push_back(std::move(folded.weight));
-      biases.push_back(std::move(folded.bias));
+  const std::size_t groups = branches.size();
+  // The later trunk layers run as one batched GEMM when every branch has the same widths.
+  bool uniform = true;
+  for (const std::vector<std::int64_t>& w : widths_) uniform = uniform && w == widths_.front();
+  // Layer 0 of every branch, folded and concatenated (R×C, R); rows per branch (width or output).
+  std::vector<at::Tensor> w0, b0;
+  std::vector<std::int64_t> rows0;
+  // later[g][l − 1]: layer l ≥ 1 of branch g, folded, the last one the plain final conv.
+  std::vector<std::vector<FoldedLayer>> later(groups);
+  for (std::size_t g = 0; g < groups; ++g) {
+    const std::size_t trunk = widths_[g].size();
+    FoldedLayer first = Fold(branches[g], 0, trunk);
+    rows0.push_back(first.weight.size(0));
+    w0.push_back(std::move(first.weight));
+    b0.push_back(std::move(first.bias));
+    for (std::size_t layer = 1; layer <= trunk; ++layer) {
+      FoldedLayer folded = Fold(branches[g], layer, trunk);
+      folded.bias = folded.bias.unsqueeze(1);
+      later[g].push_back(std::move(folded));
     }
-    if (layer == 0) {
-      layers.push_back({at::cat(weights, 0), at::cat(biases, 0)});
-    } else if (layer < trunk_layers) {
-      layers.push_back({at::stack(weights), at::stack(biases).unsqueeze(2)});
-    } else {
-      for (std::size_t g = 0; g < branches.size(); ++g) layers.push_back({weights[g], biases[g].unsqueeze(1)});
+  }
+  const at::Tensor weight0 = at::cat(w0, 0), bias0 = at::cat(b0, 0);
+  // Uniform: layers 1..trunk−1 stacked (G×w_l×w_{l−1}, G×w_l×1).
+  std::vector<FoldedLayer> stacked_layers;
+  const std::size_t trunk_layers = widths_.front().size();
+  if (uniform) {
+    for (std::size_t layer = 1; layer < trunk_layers; ++layer) {
+      std::vector<at::Tensor> weights, biases;
+      for (std::size_t g = 0; g < groups; ++g) {
+        weights.push_back(later[g][layer - 1].weight);
+        biases.push_back(later[g][layer - 1].bias);
+      }
+      stacked_layers.push_back({at::stack(weights), at::stack(biases)});
     }
   }
   const std::int64_t varying = VaryingChannels(fused);
-  const at::Tensor w0_varying = layers[0].weight.narrow(1, 0, varying);
-  const at::Tensor w0_constant = layers[0].weight.narrow(1, varying, channels - varying);
+  const at::Tensor w0_varying = weight0.narrow(1, 0, varying);
+  const at::Tensor w0_constant = weight0.narrow(1, varying, channels - varying);
 
-  std::vector<std::vector<at::Tensor>> raw(branches.size());  // [branch][batch item]: out×N
+  std::vector<std::vector<at::Tensor>> raw(groups);  // [branch][batch item]: out×N
   for (std::int64_t b = 0; b < batch; ++b) {
     const at::Tensor x = fused[b];  // C×N
     // Layer 0 of all branches as one GEMM over the varying channels; the constant channels add
     // W_c·x_c (one matrix-vector product) to the bias.
-    at::Tensor bias = layers[0].bias;
+    at::Tensor bias = bias0;
     if (varying < channels) bias = at::addmv(bias, w0_constant, x.narrow(0, varying, channels - varying).select(1, 0));
     at::Tensor h = at::addmm(bias.unsqueeze(1), w0_varying, x.narrow(0, 0, varying));  // R×N
-    if (trunk_layers == 0) {
-      const std::vector<at::Tensor> parts = h.split_with_sizes(OutChannels(), 0);
-      for (std::size_t g = 0; g < parts.size(); ++g) raw[g].push_back(parts[g]);
+    if (uniform && trunk_layers > 0) {
+      h.relu_();
+      for (std::size_t layer = 1; layer < trunk_layers; ++layer) {  // G×w×N, one batched GEMM
+        const FoldedLayer& l = stacked_layers[layer - 1];
+        h = at::baddbmm(l.bias, l.weight, h.view({static_cast<std::int64_t>(groups), widths_[0][layer - 1], points}));
+        h.relu_();
+      }
+      h = h.view({static_cast<std::int64_t>(groups), widths_[0].back(), points});
+      for (std::size_t g = 0; g < groups; ++g) {
+        const FoldedLayer& last = later[g].back();
+        raw[g].push_back(at::addmm(last.bias, last.weight, h[static_cast<std::int64_t>(g)]));
+      }
       continue;
     }
-    h.relu_();
-    for (std::size_t layer = 1; layer < trunk_layers; ++layer) {  // G×w×N, one batched GEMM
-      h = at::baddbmm(layers[layer].bias, layers[layer].weight, h.view({groups, widths_[layer - 1], points}));
-      h.relu_();
-    }
-    h = h.view({groups, widths_.back(), points});
-    for (std::int64_t g = 0; g < groups; ++g) {
-      const FoldedLayer& last = layers[trunk_layers + static_cast<std::size_t>(g)];
-      raw[static_cast<std::size_t>(g)].push_back(at::addmm(last.bias, last.weight, h[g]));
+    const std::vector<at::Tensor> parts = h.split_with_sizes(rows0, 0);
+    for (std::size_t g = 0; g < groups; ++g) {
+      at::Tensor y = parts[g];
+      for (const FoldedLayer& l : later[g]) y = at::addmm(l.bias, l.weight, y.relu());
+      raw[g].push_back(y);
     }
   }
   std::vector<at::Tensor> stacked;

@@ -3,7 +3,9 @@
 //
 // Five independent heads, each a trunk of Conv1d(1×1, no bias) + BN + ReLU layers with `widths`
 // (1024, 512, 128 in the reference; pt_utils.Seq(1664).conv1d(..., bn=True)) and a final linear
-// Conv1d(1×1, with bias):
+// Conv1d(1×1, with bias). `seg_widths`, `kp_widths` and `ctr_widths`, when not empty, replace
+// `widths` for rgbd_seg_layer, kp_ofst_layer and ctr_ofst_layer ([PVN3D]'s keypoint head is
+// 1024, 512, 256; anchors §3.8); the score heads always use `widths`:
 //   rgbd_seg_layer       → num_classes logits                     seg_logits  B×n_cls×N
 //   kp_ofst_layer        → 3K, channels kp-major [kp0 xyz, kp1 xyz, ...]; view(B,K,3,N).permute
 //   ctr_ofst_layer       → 3 (with `center`)
@@ -34,6 +36,9 @@ struct KeypointOffsetsOptions {
   bool center = true;                          // predict the center offset (the K+1-th field)
   bool confidence = true;                      // predict sigmoid confidences
   std::vector<int> widths = {1024, 512, 128};  // Conv1d+BN+ReLU widths of every head's trunk
+  std::vector<int> seg_widths;                 // rgbd_seg_layer's widths instead of `widths` (empty: `widths`)
+  std::vector<int> kp_widths;                  // kp_ofst_layer's (PVN3D: 1024, 512, 256)
+  std::vector<int> ctr_widths;                 // ctr_ofst_layer's
   double final_init_gain = 0.01;               // × the kaiming init of each final 1×1 conv (1 = pt_utils)
   util::Status Validate() const;               // kInvalidArgument naming the first bad value
 };
@@ -50,7 +55,7 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
   nn::VectorFieldHead::Output ForwardPerBranch(const at::Tensor& fused);
   // The same function for inference (eval-mode BN, no autograd), computed faster: each BN folded
   // into its conv, layer 0 of all heads as one GEMM, the later trunk layers as one batched GEMM,
-  // and the input channels that are constant over the points (DenseFusion's average-pooled global
+  // (per branch when the branches' widths differ), and the input channels that are constant over the points (DenseFusion's average-pooled global
   // feature, 1024 of its 1664 channels) multiplied once per sample instead of once per point.
   // Equals ForwardPerBranch up to float rounding (tests: fusion_test KeypointOffsetsHead.*).
   // The folded weights are recomputed from the parameters on every call (no stale cache).
@@ -69,7 +74,7 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
                                        std::int64_t points) const;
 
   std::int64_t keypoints_;
-  std::vector<std::int64_t> widths_;
+  std::vector<std::vector<std::int64_t>> widths_;  // per branch of Branches()
   torch::nn::Sequential seg_{nullptr}, kp_{nullptr}, ctr_{nullptr}, kp_score_{nullptr}, ctr_score_{nullptr};
 };
 TORCH_MODULE(KeypointOffsetsModule);

@@ -169,7 +169,7 @@ TEST(Pvn3dNetwork, FullConfigHasThePointNet2StageTable) {
     EXPECT_TRUE(net->stages()[i].fusion_key.empty());
   }
   // DenseFusion over 64 (image) + 128 (points): 192 + 512 + 1024.
-  EXPECT_EQ(net->NamedTensors().at("head.rgbd_seg_layer.0.weight").sizes(), (c10::IntArrayRef{1024, 1728, 1}));
+  EXPECT_EQ(net->NamedTensors().at("head.rgbd_seg_layer.0.weight").sizes(), (c10::IntArrayRef{1024, 1792, 1}));
 }
 
 TEST(TinyNetworks, StagesHaveTheScaledLayout) {

@@ -7,6 +7,9 @@
 #include <sstream>
 #include <utility>
 
+#include "posevote/config/node.h"
+#include "posevote/config/schema.h"
+#include "posevote/plugin/registry.h"
 #include "posevote/util/check.h"
 #include "posevote/util/strings.h"
 #include "posevote/util/timer.h"
@@ -115,11 +118,51 @@ util::Result<NetworkConfig> NetworkConfigFromParams(const config::ConfigNode& p)
 
 Network::~Network() = default;
 
+std::string Network::ConfigTextAs(const std::string& checkpoint_text) const {
+  util::Diagnostics diagnostics;
+  auto node = config::ParseYamlString(checkpoint_text, "checkpoint", diagnostics);
+  if (!node || !node->is_map()) return config_text_;
+  auto theirs = NetworkConfigFromParams(*node);
+  if (!theirs.ok() || theirs->fusion.size() != config_.fusion.size()) return config_text_;
+  NetworkConfig ours = config_;
+  auto drop_defaults = [&](config::ComponentConfig& mine, const config::ComponentConfig& recorded) {
+    if (mine.type != recorded.type || !mine.params.is_map() || !recorded.params.is_map()) return;
+    auto it = param_defaults_.find(mine.type);
+    if (it == param_defaults_.end()) return;
+    std::vector<std::string> drop;
+    for (const auto& e : mine.params.entries()) {
+      auto d = it->second.find(e.key);
+      if (recorded.params.Find(e.key) == nullptr && d != it->second.end() &&
+          config::EmitYamlInline(d->second) == config::EmitYamlInline(e.value)) {
+        drop.push_back(e.key);
+      }
+    }
+    for (const std::string& key : drop) mine.params.Erase(key);
+  };
+  drop_defaults(ours.rgb_backbone, theirs->rgb_backbone);
+  drop_defaults(ours.point_backbone, theirs->point_backbone);
+  drop_defaults(ours.final_fusion, theirs->final_fusion);
+  drop_defaults(ours.head, theirs->head);
+  for (std::size_t i = 0; i < ours.fusion.size(); ++i) drop_defaults(ours.fusion[i], theirs->fusion[i]);
+  return NetworkConfigText(ours);
+}
+
 util::Result<std::unique_ptr<Network>> Network::Create(const NetworkConfig& config, const plugin::Registry& registry,
                                                        std::uint64_t seed) {
   std::unique_ptr<Network> net(new Network());
   net->config_ = config;
   net->config_text_ = NetworkConfigText(config);
+  std::vector<const config::ComponentConfig*> components = {&config.rgb_backbone, &config.point_backbone,
+                                                            &config.final_fusion, &config.head};
+  for (const config::ComponentConfig& f : config.fusion) components.push_back(&f);
+  for (const config::ComponentConfig* c : components) {
+    const plugin::PluginInfo* info = registry.Find(c->type);
+    if (info == nullptr) continue;  // CreateComponent below reports it
+    auto& defaults = net->param_defaults_[c->type];
+    for (const config::ParamSpec& spec : info->schema->specs()) {
+      if (!spec.default_value.is_null()) defaults[spec.name] = spec.default_value;
+    }
+  }
   if (config.image_height <= 0 || config.image_width <= 0 || config.num_points <= 0 || config.num_classes < 2) {
     return util::InvalidArgument("network: image size, num_points and num_classes must be positive (num_classes >= 2), got " +
                                  std::to_string(config.image_height) + "×" + std::to_string(config.image_width) + ", " +

@@ -167,7 +167,7 @@ util::Status Network::Load(const std::string& path) {
   if (config == nullptr || !config->isString() || tensors == nullptr) {
     return util::ParseError(where + ": malformed (needs 'config' text and 'tensors')");
   }
-  if (config->toStringRef() != config_text_) {
+  if (config->toStringRef() != config_text_ && config->toStringRef() != ConfigTextAs(config->toStringRef())) {
     return util::InvalidArgument(where + " belongs to a different network: " +
                                  FirstDifference(config->toStringRef(), config_text_));
   }

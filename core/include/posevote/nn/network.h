@@ -171,6 +171,12 @@ class Network {
   };
   NetworkConfig config_;
   std::string config_text_;
+  // Per component type: its schema's default params (name → YAML node). Load accepts a checkpoint
+  // whose recorded params lack a param that this config has at its default (a param added to a
+  // plugin after the checkpoint was written, e.g. resnet34_psp's `final`).
+  std::map<std::string, std::map<std::string, config::ConfigNode>> param_defaults_;
+  // config_text_ with such params dropped where `checkpoint_text` lacks them.
+  std::string ConfigTextAs(const std::string& checkpoint_text) const;
   std::unique_ptr<FeatureExtractor> rgb_;
   std::unique_ptr<FeatureExtractor> point_;
   std::vector<FusionAt> fusion_;  // by stage order
