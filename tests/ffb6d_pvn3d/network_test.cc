@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -168,8 +169,24 @@ TEST(Pvn3dNetwork, FullConfigHasThePointNet2StageTable) {
     EXPECT_EQ(net->stages()[i].point.num_points, expected[i].second) << kStages[i];
     EXPECT_TRUE(net->stages()[i].fusion_key.empty());
   }
-  // DenseFusion over 64 (image) + 128 (points): 192 + 512 + 1024.
-  EXPECT_EQ(net->NamedTensors().at("head.rgbd_seg_layer.0.weight").sizes(), (c10::IntArrayRef{1024, 1792, 1}));
+  // PVN3D's image branch ends in final = conv1×1 64→128 (no LogSoftmax) at full resolution.
+  EXPECT_EQ(net->stages()[7].rgb.image_channels, 128);
+  EXPECT_EQ(net->stages()[6].rgb.image_channels, 64);
+  const auto tensors = net->NamedTensors();
+  EXPECT_EQ(tensors.at("rgb_backbone.final.0.weight").sizes(), (c10::IntArrayRef{128, 64, 1, 1}));
+  // DenseFusion over 128 (image) + 128 (points): 256 + 512 + 1024 = 1792 (anchors §3.8).
+  EXPECT_EQ(tensors.at("head.rgbd_seg_layer.0.weight").sizes(), (c10::IntArrayRef{1024, 1792, 1}));
+  // Heads: seg 1792→1024→512→128→22, kp →1024→512→256→24, ctr →1024→512→128→3.
+  EXPECT_EQ(tensors.at("head.rgbd_seg_layer.6.weight").sizes(), (c10::IntArrayRef{128, 512, 1}));
+  EXPECT_EQ(tensors.at("head.rgbd_seg_layer.9.weight").sizes(), (c10::IntArrayRef{22, 128, 1}));
+  EXPECT_EQ(tensors.at("head.kp_ofst_layer.6.weight").sizes(), (c10::IntArrayRef{256, 512, 1}));
+  EXPECT_EQ(tensors.at("head.kp_ofst_layer.9.weight").sizes(), (c10::IntArrayRef{24, 256, 1}));
+  EXPECT_EQ(tensors.at("head.ctr_ofst_layer.9.weight").sizes(), (c10::IntArrayRef{3, 128, 1}));
+  // FFB6D's README gives PVN3D 39.2 M parameters (anchors §3.9, rounded; how it counted, e.g.
+  // whether PSPNet's unused final_seg/classifier are in, is not stated). Ours: 38 599 924.
+  std::printf("PVN3D paper size: %lld parameters (FFB6D README: 39.2 M)\n",
+              static_cast<long long>(net->num_parameters()));
+  EXPECT_NEAR(static_cast<double>(net->num_parameters()), 39.2e6, 0.02 * 39.2e6);
 }
 
 TEST(TinyNetworks, StagesHaveTheScaledLayout) {

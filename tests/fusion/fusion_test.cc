@@ -496,6 +496,40 @@ TEST(KeypointOffsetsHead, FusedInferenceEqualsPerBranchOnRandomWeights) {
   ExpectFusedEqualsPerBranch(options, at::cat({varying, constant}, 1), 2);
 }
 
+TEST(KeypointOffsetsHead, PerHeadWidthsGiveTheLayersAndTheFusedPathStillMatches) {
+  torch::manual_seed(23);
+  heads::KeypointOffsetsOptions options;
+  options.keypoints = 8;
+  options.widths = {32, 16, 8};
+  options.kp_widths = {32, 16, 12};  // PVN3D's pattern: only the keypoint head's last layer wider
+  heads::KeypointOffsetsHead head(options);
+  ASSERT_TRUE(head.Bind(40, 5).ok());
+  EXPECT_EQ(head.head()->keypoint_offsets()->ptr(6)->as<torch::nn::Conv1dImpl>()->weight.sizes(),
+            (c10::IntArrayRef{12, 16, 1}));
+  EXPECT_EQ(head.head()->keypoint_offsets()->ptr(9)->as<torch::nn::Conv1dImpl>()->weight.sizes(),
+            (c10::IntArrayRef{24, 12, 1}));
+  EXPECT_EQ(head.head()->seg()->ptr(9)->as<torch::nn::Conv1dImpl>()->weight.sizes(), (c10::IntArrayRef{5, 8, 1}));
+  EXPECT_EQ(head.head()->keypoint_scores()->ptr(9)->as<torch::nn::Conv1dImpl>()->weight.sizes(),
+            (c10::IntArrayRef{8, 8, 1}));
+  const at::Tensor varying = torch::randn({2, 24, 50});
+  const at::Tensor constant = torch::randn({2, 16, 1}).expand({2, 16, 50});
+  const at::Tensor x = at::cat({varying, constant}, 1);
+  ExpectFusedEqualsPerBranch(options, x, 5);
+  // Other depths per head too (the per-branch fused path), and a head without a trunk.
+  options.seg_widths = {20};
+  options.ctr_widths = {};
+  options.kp_widths = {30, 10, 10, 6};
+  ExpectFusedEqualsPerBranch(options, x, 5);
+  options.widths = {};
+  options.kp_widths = {7};
+  ExpectFusedEqualsPerBranch(options, x, 3);
+  // Bad per-head widths are named.
+  options.ctr_widths = {4, 0};
+  const util::Status bad = heads::KeypointOffsetsHead(options).Bind(40, 5);
+  EXPECT_FALSE(bad.ok());
+  EXPECT_NE(bad.message().find("ctr_widths[1]"), std::string::npos) << bad.message();
+}
+
 TEST(KeypointOffsetsHead, TrainingAndGradModeUseThePerBranchPath) {
   torch::manual_seed(22);
   heads::KeypointOffsetsOptions options;
