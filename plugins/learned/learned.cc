@@ -83,6 +83,13 @@ std::vector<std::string> LearnedPredictor::Provides() const {
   return p;
 }
 
+std::vector<std::string> LearnedPredictor::Requires() const {
+  for (const config::ComponentConfig& f : options_.fusion) {
+    if (f.type == "fusion/ffb6d") return {"preprocess.pyramid.fusion_indices"};
+  }
+  return {};
+}
+
 util::Result<pipeline::FieldPrediction> LearnedPredictor::Predict(const pipeline::Frame& frame,
                                                                   const pipeline::Observation& observation,
                                                                   const pipeline::ObjectSet& /*objects*/) const {

@@ -55,6 +55,9 @@ class LearnedPredictor final : public pipeline::FieldPredictor {
                                                   const pipeline::Observation& observation,
                                                   const pipeline::ObjectSet& objects) const override;
   std::vector<std::string> Provides() const override;
+  // What the preprocess must build, as the preprocess field's path (Pipeline::Compose checks it):
+  // "preprocess.pyramid.fusion_indices" when a fusion block is fusion/ffb6d.
+  std::vector<std::string> Requires() const override;
 
   // One line: the network, its parameter count and where its weights came from (with a warning
   // when they are random).

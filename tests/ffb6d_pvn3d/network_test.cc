@@ -412,6 +412,21 @@ TEST(TinyPipelines, MeanShiftByDefaultAndWvwvWithOneSet) {
   }
 }
 
+TEST(TinyPipelines, ComposeRefusesFfb6dFusionWithoutFusionIndicesNamingBothSides) {
+  const pipeline::LoadedConfig loaded = LoadConfig("ffb6d-tiny.yaml", {"preprocess.pyramid.fusion_indices=false"});
+  util::Diagnostics diagnostics;
+  EXPECT_EQ(pipeline::Pipeline::Compose(loaded.options, GetPlugins().registry, diagnostics), nullptr);
+  const std::string text = diagnostics.ToString();
+  EXPECT_NE(text.find("fusion/ffb6d"), std::string::npos) << text;
+  EXPECT_NE(text.find("preprocess.pyramid.fusion_indices: false"), std::string::npos) << text;
+  // With the indices (the shipped config) it composes; without an FFB6D block nothing is needed.
+  util::Diagnostics ok;
+  EXPECT_NE(pipeline::Pipeline::Compose(LoadConfig("ffb6d-tiny.yaml").options, GetPlugins().registry, ok), nullptr)
+      << ok.ToString();
+  EXPECT_NE(pipeline::Pipeline::Compose(LoadConfig("pvn3d-tiny.yaml").options, GetPlugins().registry, ok), nullptr)
+      << ok.ToString();
+}
+
 // ---- reference state dicts --------------------------------------------------------------------------
 
 // Our name → the reference FFB6D / PVN3D name, written out independently of ReferenceNameMap.

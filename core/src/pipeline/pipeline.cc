@@ -59,6 +59,15 @@ std::unique_ptr<Pipeline> Pipeline::Compose(const PipelineOptions& options, cons
   if (p->predictor_ == nullptr || p->voter_ == nullptr || p->solver_ == nullptr) return nullptr;
 
   const std::size_t errors_before = diagnostics.num_errors();
+  // What the predictor needs the preprocess to build, named by the preprocess field's path.
+  for (const std::string& need : p->predictor_->Requires()) {
+    if (need == "preprocess.pyramid.fusion_indices" && !options.preprocess.pyramid.fusion_indices) {
+      diagnostics.Error(options.predictor.mark, "predictor",
+                        "'" + p->predictor_->key() + "' (predictor) has an FFB6D fusion block (fusion/ffb6d), which needs "
+                        "the fusion indices; the preprocess does not build them (preprocess.pyramid.fusion_indices: "
+                        "false): set preprocess.pyramid.fusion_indices: true");
+    }
+  }
   CheckFeeds(*p->predictor_, "predictor", *p->voter_, "voter", options.voter.mark, diagnostics);
   CheckFeeds(*p->voter_, "voter", *p->solver_, "solver", options.solver.mark, diagnostics);
   if (p->refiner_) CheckFeeds(*p->solver_, "solver", *p->refiner_, "refiner", options.refiner.mark, diagnostics);
