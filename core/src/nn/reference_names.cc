@@ -58,7 +58,8 @@ constexpr std::array kRules = {
     Rule{"cnn_up_stages.2.0.", "rgb_backbone.final.", kKeep},
     Rule{"cnn_up_stages.3.0.", "rgb_backbone.up_3.", kKeep},
     Rule{"cnn_up_stages.3.1.", "rgb_backbone.final.", kKeep},  // `final` again: the shared module
-    // PVN3D's ModifiedResnet keeps the PSPNet whole as cnn.model.
+    // PVN3D's ModifiedResnet keeps the PSPNet whole as cnn.model. (its final.0 is the 64→128 conv of
+    // backbone/resnet34_psp `final: pvn3d`; KpOf_layer's 256-wide layer is head `kp_widths`, kSeq as the rest).
     Rule{"cnn.model.", "rgb_backbone.", kKeep},
     // ---- point branch: RandLA-Net regrouped (rndla_*_stages) or whole (rndla.*) ----
     Rule{"rndla_pre_stages.", "point_backbone.fc0.", kKeep},
