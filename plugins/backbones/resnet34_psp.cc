@@ -136,8 +136,8 @@ TORCH_MODULE(PspUpsample);
 
 // PSPNet(sizes, psp_size = 512, backend = 'resnet34') with the [FFB6D] stage split.
 struct ResNet34PspNet : tnn::Module {
-  ResNet34PspNet(const int feats_channels[4], int psp_out, int up1_out, int up2_out, int up3_out,
-                 int final_out, const ResNet34PspOptions& o)
+  ResNet34PspNet(const int feats_channels[4], int psp_out, int up1_out, int up2_out, int up3_out, int final_out,
+                 const ResNet34PspOptions& o)
       : feats(register_module("feats", Feats(feats_channels))),
         psp(register_module("psp", PspModule(feats_channels[3], psp_out, o.psp_sizes))),
         drop_1(register_module("drop_1", tnn::Dropout2d(tnn::Dropout2dOptions(o.psp_dropout)))),

@@ -42,9 +42,9 @@ util::Status KeypointOffsetsOptions::Validate() const {
     return util::InvalidArgument("head/keypoint_offsets: keypoints must be >= 1, got " + std::to_string(keypoints));
   }
   for (const auto& [name, list] : {std::pair<const char*, const std::vector<int>*>{"widths", &widths},
-                                    {"seg_widths", &seg_widths},
-                                    {"kp_widths", &kp_widths},
-                                    {"ctr_widths", &ctr_widths}}) {
+                                   {"seg_widths", &seg_widths},
+                                   {"kp_widths", &kp_widths},
+                                   {"ctr_widths", &ctr_widths}}) {
     for (std::size_t i = 0; i < list->size(); ++i) {
       if ((*list)[i] < 1) {
         return util::InvalidArgument("head/keypoint_offsets: " + std::string(name) + "[" + std::to_string(i) +

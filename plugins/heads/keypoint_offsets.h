@@ -55,10 +55,10 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
   nn::VectorFieldHead::Output ForwardPerBranch(const at::Tensor& fused);
   // The same function for inference (eval-mode BN, no autograd), computed faster: each BN folded
   // into its conv, layer 0 of all heads as one GEMM, the later trunk layers as one batched GEMM,
-  // (per branch when the branches' widths differ), and the input channels that are constant over the points (DenseFusion's average-pooled global
-  // feature, 1024 of its 1664 channels) multiplied once per sample instead of once per point.
-  // Equals ForwardPerBranch up to float rounding (tests: fusion_test KeypointOffsetsHead.*).
-  // The folded weights are recomputed from the parameters on every call (no stale cache).
+  // (per branch when the branches' widths differ), and the input channels that are constant over the points
+  // (DenseFusion's average-pooled global feature, 1024 of its 1664 channels) multiplied once per sample instead of once
+  // per point. Equals ForwardPerBranch up to float rounding (tests: fusion_test KeypointOffsetsHead.*). The folded
+  // weights are recomputed from the parameters on every call (no stale cache).
   nn::VectorFieldHead::Output ForwardFused(const at::Tensor& fused);
   // The raw heads, for tests and weight mapping: B×C_out×N before reshapes and sigmoids.
   torch::nn::Sequential seg() const { return seg_; }
