@@ -293,6 +293,24 @@ TEST(TinyNetworks, SameSeedGivesIdenticalWeightsAndOutputs) {
   }
 }
 
+// A param recorded in the checkpoint is compared even at a value that is another's default: a
+// PVN3D-tiny checkpoint (final: pvn3d) does not load into the same graph with final: ffb6d.
+TEST(TinyNetworks, CheckpointWithPvn3dFinalRefusesTheFfb6dFinal) {
+  auto a = MakeNet(NetConfig("pvn3d-tiny.yaml"));
+  ASSERT_NE(a, nullptr);
+  const std::string path = TempPath("final.pt");
+  ASSERT_TRUE(a->Save(path).ok());
+  auto c = nn::NetworkConfigFromParams(
+      LoadConfig("pvn3d-tiny.yaml", {"predictor.params.rgb_backbone.params.final=ffb6d"}).options.predictor.params);
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  auto b = MakeNet(*c);
+  ASSERT_NE(b, nullptr);
+  const util::Status loaded = b->Load(path);
+  EXPECT_FALSE(loaded.ok());
+  EXPECT_NE(loaded.message().find("final: pvn3d"), std::string::npos) << loaded.message();
+  std::filesystem::remove(path);
+}
+
 TEST(TinyNetworks, SaveLoadRoundTripsExactly) {
   for (const std::string& name : kTinyConfigs) {
     const Sample& s = TinySample(name);
