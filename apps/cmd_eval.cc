@@ -267,6 +267,7 @@ util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, 
   std::vector<io::BopResult> results;
   StageTimes stage_times;
   int failed_frames = 0;
+  std::string first_failure;
   util::ProgressBar bar(static_cast<std::int64_t>(images.value().size()), "eval " + args.split, std::cerr);
   for (std::size_t i = 0; i < images.value().size(); ++i) {
     const auto [scene_id, im_id] = images.value()[i];
@@ -278,7 +279,7 @@ util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, 
     if (!run.ok()) {
       // A frame the pipeline refuses (no object found, say) has no estimates: its instances
       // count as misses, as in bop_toolkit.
-      ++failed_frames;
+      if (failed_frames++ == 0) first_failure = run.status().ToString();
     } else {
       stage_times.Add(run.value().stages_ms);
       for (const pipeline::PoseEstimate& p : run.value().poses[0]) {
@@ -309,10 +310,12 @@ util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, 
     stages[s.stage] = {{"mean", s.mean_ms}, {"p95", s.p95_ms}, {"frames", s.frames}};
   }
   run_info = {{"config", args.config},   {"overrides", args.overrides}, {"csv", csv},
-              {"frames", images.value().size()}, {"failed_frames", failed_frames}, {"estimates", results.size()},
+              {"frames", images.value().size()}, {"failed_frames", failed_frames}, {"first_failure", first_failure},
+              {"estimates", results.size()},
               {"stage_ms", stages}};
   std::cout << "eval: ran " << args.config << " over " << images.value().size() << " images of " << args.dataset << "/"
-            << args.split << " (" << failed_frames << " refused by the pipeline): " << results.size()
+            << args.split << " (" << failed_frames << " refused by the pipeline"
+            << (failed_frames > 0 ? "; the first: " + first_failure : std::string()) << "): " << results.size()
             << " estimates written to " << csv << "\n"
             << "per-stage time (ms): " << stage_times.Line() << "\n\n";
   return results;

@@ -529,7 +529,7 @@ TEST(BackbonePlugins, RegisterBothKeysWithDocumentedParams) {
     for (const config::ParamSpec& spec : info->schema->specs()) EXPECT_FALSE(spec.help.empty()) << spec.name;
   }
   EXPECT_EQ(ResNet34PspSchema().schema().Names(),
-            (std::vector<std::string>{"width", "psp_sizes", "psp_dropout", "up_dropout"}));
+            (std::vector<std::string>{"width", "psp_sizes", "psp_dropout", "up_dropout", "final"}));
   EXPECT_EQ(RandlaSchema().schema().Names(),
             (std::vector<std::string>{"width", "levels", "neighbours", "sub_sampling_ratio"}));
   EXPECT_EQ(RegisterBackbonePlugins(registry).code(), util::StatusCode::kAlreadyExists);

@@ -141,6 +141,26 @@ TEST(MaskFilterTest, AClassWithoutACenterIsSkipped) {
   for (int k = 0; k < 4; ++k) EXPECT_EQ(result->labels[n - 1 - k], 3);
 }
 
+TEST(MaskFilterTest, AClassWithoutAModelBecomesBackground) {
+  // A network that knows more objects than the scene has models for (configs/dftr.yaml's 21
+  // classes on a 6-object dataset): class 2 has no radius, so its points become background, it
+  // is reported as skipped, and class 1 is filtered exactly as with class 2's points unlabelled.
+  const Scene scene = MakeScene();
+  const voting::WvwvVoter wvwv = AllPointsWvwv();
+  const std::map<int, double> only_one = {{1, scene.radius_m.at(1)}};
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, only_one, 0.8, wvwv);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  ASSERT_EQ(result->skipped.count(2), 1u);
+  EXPECT_EQ(result->skipped.at(2).code(), util::StatusCode::kNotFound);
+  EXPECT_EQ(result->centers.count(2), 0u);
+  FieldPrediction without_two = scene.prediction;
+  for (int& label : without_two.labels) label = label == 2 ? 0 : label;
+  auto reference = FilterMaskByCenters(without_two, scene.points, only_one, 0.8, wvwv);
+  ASSERT_TRUE(reference.ok());
+  EXPECT_EQ(result->labels, reference->labels);
+  for (int label : result->labels) EXPECT_NE(label, 2);
+}
+
 TEST(MaskFilterTest, RejectsBadInputs) {
   const Scene scene = MakeScene();
   const voting::WvwvVoter wvwv = AllPointsWvwv();
@@ -150,7 +170,8 @@ TEST(MaskFilterTest, RejectsBadInputs) {
   };
   using util::StatusCode;
   EXPECT_EQ(code(scene.prediction, scene.points.topRows(10), scene.radius_m, 0.8), StatusCode::kInvalidArgument);
-  EXPECT_EQ(code(scene.prediction, scene.points, {{1, 0.1}}, 0.8), StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(scene.prediction, scene.points, {{1, 0.1}, {2, 0.0}}, 0.8), StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(scene.prediction, scene.points, {{1, 0.1}, {2, std::nan("")}}, 0.8), StatusCode::kInvalidArgument);
   EXPECT_EQ(code(scene.prediction, scene.points, scene.radius_m, 0.0), StatusCode::kInvalidArgument);
   FieldPrediction no_center = scene.prediction;
   no_center.has_center = false;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <set>
 #include <string>
 #include <utility>
 
@@ -73,10 +74,15 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
   PV_RETURN_IF_ERROR(CheckInputs(prediction, points, radius_factor));
   const int n = prediction.num_points();
   std::map<int, double> limits;  // class → radius_factor · radius, for the classes present
+  std::set<int> unknown;         // labelled classes without an object model
   for (int label : prediction.labels) {
-    if (label <= 0 || limits.count(label) > 0) continue;
+    if (label <= 0 || limits.count(label) > 0 || unknown.count(label) > 0) continue;
     const auto radius = radius_m.find(label);
-    if (radius == radius_m.end() || !(radius->second > 0.0) || !std::isfinite(radius->second)) {
+    if (radius == radius_m.end()) {
+      unknown.insert(label);
+      continue;
+    }
+    if (!(radius->second > 0.0) || !std::isfinite(radius->second)) {
       return util::InvalidArgument("mask filter: no positive radius for object " + std::to_string(label));
     }
     limits[label] = radius_factor * radius->second;
@@ -84,6 +90,17 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
 
   MaskFilterResult result;
   result.labels = prediction.labels;
+  // A class the scene has no model for cannot be posed: its points become background, and the
+  // class is reported as skipped (a network trained on more objects than the dataset has).
+  for (int label : unknown) {
+    result.skipped[label] = util::NotFound("mask filter: no object model for predicted class " + std::to_string(label));
+  }
+  for (int& label : result.labels) {
+    if (unknown.count(label) > 0) {
+      label = 0;
+      ++result.num_relabelled;
+    }
+  }
   std::vector<std::pair<int, Eigen::Vector3d>> candidates;  // sorted by class id (std::map order)
   for (const auto& [obj_id, limit] : limits) {
     auto voted = center_voter.Vote(CenterVotes(prediction, points, obj_id));
@@ -103,7 +120,7 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
 
   const Points3f& center_offsets = prediction.offsets[prediction.num_keypoints];
   for (int i = 0; i < n; ++i) {
-    if (prediction.labels[i] <= 0) continue;
+    if (result.labels[i] <= 0) continue;  // background, or a class without a model (above)
     const Eigen::Vector3d q =
         points.row(i).transpose().cast<double>() - center_offsets.row(i).transpose().cast<double>();
     if (!q.allFinite()) continue;

@@ -45,9 +45,11 @@ struct MaskFilterResult {
 // Relabels `prediction.labels` by the voted class centers (see the file comment).
 // `points` are the N observed points (camera frame, m) the prediction is for; `radius_m` the
 // radius of each object (ObjectModel::radius, m); radius_factor is 0.8 in the references.
+// A labelled class absent from `radius_m` (no object model: a network that knows more objects
+// than the scene's model set) is relabelled background and listed in `skipped` (kNotFound).
 // Errors: kInvalidArgument for mismatched sizes, a prediction without a center field, a
-// radius_factor ≤ 0, or a labelled class without a positive radius; kFailedPrecondition when the
-// offsets carry no magnitude (q_i needs it).
+// radius_factor ≤ 0, or a class in `radius_m` without a positive finite radius;
+// kFailedPrecondition when the offsets carry no magnitude (q_i needs it).
 util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
                                                    const std::map<int, double>& radius_m, double radius_factor,
                                                    const Voter& center_voter);
