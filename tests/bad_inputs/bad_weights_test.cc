@@ -19,6 +19,7 @@
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/plugin/loader.h"
+#include "../network/network_test_util.h"
 
 namespace posevote {
 namespace {
@@ -26,20 +27,7 @@ namespace {
 namespace fs = std::filesystem;
 using util::StatusCode;
 
-struct Plugins {
-  plugin::Loader loader;
-  plugin::Registry registry;
-};
-Plugins& GetPlugins() {
-  static Plugins* p = [] {
-    auto* plugins = new Plugins();
-    const util::Status s = plugins->loader.LoadFolders({POSEVOTE_BUILD_PLUGIN_DIR}, plugins->registry);
-    EXPECT_TRUE(s.ok()) << s.message();
-    nn::SetComponentRegistry(&plugins->registry);
-    return plugins;
-  }();
-  return *p;
-}
+using nn_test::GetPlugins;
 
 std::string TinyConfig() { return std::string(POSEVOTE_SOURCE_DIR) + "/configs/dftr-tiny.yaml"; }
 
@@ -156,7 +144,7 @@ std::vector<WeightsCase> Cases() {
        StatusCode::kParseError,
        {"not a posevote checkpoint"},
        [] {
-         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) { d.erase("format"); }));
+         return std::optional<std::string>(EditedCheckpoint([](c10::impl::GenericDict& d) { EXPECT_EQ(d.erase("format"), 1u); }));
        }},
       {"config_not_text",
        StatusCode::kParseError,
@@ -199,7 +187,7 @@ std::vector<WeightsCase> Cases() {
        {"missing: ", "point_backbone."},
        [] {
          return EditFirstTensor("point_backbone.", false,
-                                [](auto& tensors, const std::string& key, const at::Tensor&) { tensors.erase(key); });
+                                [](auto& tensors, const std::string& key, const at::Tensor&) { EXPECT_EQ(tensors.erase(key), 1u); });
        }},
       {"tensor_unexpected",
        StatusCode::kInvalidArgument,
@@ -303,8 +291,8 @@ TEST_P(WeightsCatalogue, HasTheExactCategoryAndNamesTheFile) {
 }
 
 INSTANTIATE_TEST_SUITE_P(BadInputs, WeightsCatalogue, ::testing::ValuesIn(Cases()),
-                         [](const ::testing::TestParamInfo<WeightsCase>& info) {
-                           return std::string(info.param.name);
+                         [](const ::testing::TestParamInfo<WeightsCase>& param_info) {
+                           return std::string(param_info.param.name);
                          });
 
 }  // namespace

@@ -23,6 +23,7 @@
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
 #include "posevote/plugin/loader.h"
+#include "../network/network_test_util.h"
 
 namespace posevote {
 namespace {
@@ -30,74 +31,13 @@ namespace {
 using nn::Network;
 using nn::NetworkConfig;
 
-struct Plugins {
-  plugin::Loader loader;
-  plugin::Registry registry;
-};
-Plugins& GetPlugins() {
-  static Plugins* p = [] {
-    auto* plugins = new Plugins();
-    const util::Status s = plugins->loader.LoadFolders({POSEVOTE_BUILD_PLUGIN_DIR}, plugins->registry);
-    EXPECT_TRUE(s.ok()) << s.message();
-    nn::SetComponentRegistry(&plugins->registry);
-    return plugins;
-  }();
-  return *p;
-}
-
-std::string ConfigPath(const std::string& name) { return std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + name; }
-
-pipeline::LoadedConfig LoadConfig(const std::string& name, const std::vector<std::string>& overrides = {}) {
-  util::Diagnostics diagnostics;
-  auto loaded = pipeline::LoadPipelineConfig(ConfigPath(name), overrides, GetPlugins().loader, GetPlugins().registry,
-                                             diagnostics);
-  EXPECT_TRUE(loaded.has_value()) << name << ": " << diagnostics.ToString();
-  return loaded.value_or(pipeline::LoadedConfig{});
-}
-
-NetworkConfig NetConfig(const std::string& name) {
-  auto c = nn::NetworkConfigFromParams(LoadConfig(name).options.predictor.params);
-  EXPECT_TRUE(c.ok()) << c.status().message();
-  return c.ok() ? *c : NetworkConfig{};
-}
-
-std::unique_ptr<Network> MakeNet(const NetworkConfig& c, std::uint64_t seed = 0) {
-  auto net = Network::Create(c, GetPlugins().registry, seed);
-  EXPECT_TRUE(net.ok()) << net.status().message();
-  return net.ok() ? std::move(net).value() : nullptr;
-}
-
-struct Sample {
-  bool ok = false;
-  pipeline::ObjectSet objects;
-  pipeline::Frame frame;
-  pipeline::Observation observation;
-  nn::NetworkInput input;
-};
-void MakeSample(const std::string& config_name, std::uint64_t seed, Sample& s) {
-  const pipeline::LoadedConfig loaded = LoadConfig(config_name);
-  auto c = nn::NetworkConfigFromParams(loaded.options.predictor.params);
-  ASSERT_TRUE(c.ok()) << c.status().message();
-  auto objects = pipeline::MakeSyntheticObjects(std::min(c->num_classes - 1, 6));
-  ASSERT_TRUE(objects.ok()) << objects.status().message();
-  s.objects = std::move(objects).value();
-  auto frame = pipeline::RenderSyntheticFrame(s.objects, pipeline::SceneOptionsForImage(c->image_width, c->image_height),
-                                              seed);
-  ASSERT_TRUE(frame.ok()) << frame.status().message();
-  s.frame = std::move(frame).value();
-  pipeline::PipelineOptions preprocess_only = loaded.options;
-  preprocess_only.predictor = {"predictor/oracle", config::ConfigNode::Map(), {}, {}};
-  util::Diagnostics diagnostics;
-  auto composed = pipeline::Pipeline::Compose(preprocess_only, GetPlugins().registry, diagnostics);
-  ASSERT_NE(composed, nullptr) << diagnostics.ToString();
-  auto observation = composed->Preprocess(s.frame);
-  ASSERT_TRUE(observation.ok()) << observation.status().message();
-  s.observation = std::move(observation).value();
-  auto input = nn::BuildNetworkInput(s.observation, s.frame.rgb);
-  ASSERT_TRUE(input.ok()) << input.status().message();
-  s.input = std::move(input).value();
-  s.ok = true;
-}
+using nn_test::GetPlugins;
+using nn_test::LoadConfig;
+using nn_test::MakeNet;
+using nn_test::MakeSample;
+using nn_test::NetConfig;
+using nn_test::Sample;
+using nn_test::SameTensors;
 
 const Sample& TinySample(const std::string& config) {
   static std::map<std::string, Sample*> samples;
@@ -108,15 +48,6 @@ const Sample& TinySample(const std::string& config) {
     it = samples.emplace(config, sample).first;
   }
   return *it->second;
-}
-
-bool SameTensors(const std::map<std::string, at::Tensor>& a, const std::map<std::string, at::Tensor>& b) {
-  if (a.size() != b.size()) return false;
-  for (const auto& [name, t] : a) {
-    auto it = b.find(name);
-    if (it == b.end() || !at::equal(t, it->second)) return false;
-  }
-  return true;
 }
 
 std::string TempPath(const std::string& name) {

@@ -19,6 +19,7 @@
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
 #include "posevote/plugin/loader.h"
+#include "network_test_util.h"
 
 namespace posevote {
 namespace {
@@ -26,80 +27,13 @@ namespace {
 using nn::Network;
 using nn::NetworkConfig;
 
-// One loader and registry for the whole binary (a second loader would register every library
-// again and fail on duplicate keys).
-struct Plugins {
-  plugin::Loader loader;
-  plugin::Registry registry;
-};
-Plugins& GetPlugins() {
-  static Plugins* p = [] {
-    auto* plugins = new Plugins();
-    const util::Status s = plugins->loader.LoadFolders({POSEVOTE_BUILD_PLUGIN_DIR}, plugins->registry);
-    EXPECT_TRUE(s.ok()) << s.message();
-    nn::SetComponentRegistry(&plugins->registry);
-    return plugins;
-  }();
-  return *p;
-}
-
-std::string ConfigPath(const std::string& name) { return std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + name; }
-
-pipeline::LoadedConfig LoadConfig(const std::string& name, const std::vector<std::string>& overrides = {}) {
-  util::Diagnostics diagnostics;
-  auto loaded = pipeline::LoadPipelineConfig(ConfigPath(name), overrides, GetPlugins().loader, GetPlugins().registry,
-                                             diagnostics);
-  EXPECT_TRUE(loaded.has_value()) << diagnostics.ToString();
-  return loaded.value_or(pipeline::LoadedConfig{});
-}
-
-NetworkConfig NetConfig(const std::string& name, const std::vector<std::string>& overrides = {}) {
-  auto c = nn::NetworkConfigFromParams(LoadConfig(name, overrides).options.predictor.params);
-  EXPECT_TRUE(c.ok()) << c.status().message();
-  return c.ok() ? *c : NetworkConfig{};
-}
-
-std::unique_ptr<Network> MakeNet(const NetworkConfig& c, std::uint64_t seed = 0) {
-  auto net = Network::Create(c, GetPlugins().registry, seed);
-  EXPECT_TRUE(net.ok()) << net.status().message();
-  return net.ok() ? std::move(net).value() : nullptr;
-}
-
-// A seeded synthetic frame at the config's size, preprocessed by the config's own pipeline.
-struct Sample {
-  bool ok = false;  // false when any step failed (a gtest failure says which)
-  pipeline::ObjectSet objects;
-  pipeline::Frame frame;
-  pipeline::Observation observation;
-  nn::NetworkInput input;
-};
-// Fills `s` (s.ok on success); every failure is a fatal gtest failure naming the step.
-void MakeSample(const std::string& config_name, std::uint64_t seed, Sample& s) {
-  const pipeline::LoadedConfig loaded = LoadConfig(config_name);
-  auto c = nn::NetworkConfigFromParams(loaded.options.predictor.params);
-  ASSERT_TRUE(c.ok()) << c.status().message();
-  // One object per non-background class (class c is object id c).
-  auto objects = pipeline::MakeSyntheticObjects(c->num_classes - 1);
-  ASSERT_TRUE(objects.ok()) << objects.status().message();
-  s.objects = std::move(objects).value();
-  const pipeline::SyntheticSceneOptions scene = pipeline::SceneOptionsForImage(c->image_width, c->image_height);
-  auto frame = pipeline::RenderSyntheticFrame(s.objects, scene, seed);
-  ASSERT_TRUE(frame.ok()) << frame.status().message();
-  s.frame = std::move(frame).value();
-  // The config's preprocessing, composed with the oracle (so that no network is built here).
-  pipeline::PipelineOptions preprocess_only = loaded.options;
-  preprocess_only.predictor = {"predictor/oracle", config::ConfigNode::Map(), {}, {}};
-  util::Diagnostics diagnostics;
-  auto composed = pipeline::Pipeline::Compose(preprocess_only, GetPlugins().registry, diagnostics);
-  ASSERT_NE(composed, nullptr) << diagnostics.ToString();
-  auto observation = composed->Preprocess(s.frame);
-  ASSERT_TRUE(observation.ok()) << observation.status().message();
-  s.observation = std::move(observation).value();
-  auto input = nn::BuildNetworkInput(s.observation, s.frame.rgb);
-  ASSERT_TRUE(input.ok()) << input.status().message();
-  s.input = std::move(input).value();
-  s.ok = true;
-}
+using nn_test::GetPlugins;
+using nn_test::LoadConfig;
+using nn_test::MakeNet;
+using nn_test::MakeSample;
+using nn_test::NetConfig;
+using nn_test::Sample;
+using nn_test::SameTensors;
 
 // Built once (the first caller reports a failure; later callers see ok == false).
 const Sample& TinySample() {
@@ -111,15 +45,6 @@ const Sample& TinySample() {
   return *s;
 }
 constexpr const char* kNoSample = "the tiny synthetic sample could not be built (see the first failure)";
-
-bool SameTensors(const std::map<std::string, at::Tensor>& a, const std::map<std::string, at::Tensor>& b) {
-  if (a.size() != b.size()) return false;
-  for (const auto& [name, t] : a) {
-    auto it = b.find(name);
-    if (it == b.end() || !at::equal(t, it->second)) return false;
-  }
-  return true;
-}
 
 std::string TempPath(const std::string& name) {
   return (std::filesystem::temp_directory_path() / ("posevote_network_test_" + std::to_string(::getpid()) + "_" + name))
