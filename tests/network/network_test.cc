@@ -252,6 +252,35 @@ TEST(NetworkForward, GradientsReachEveryParameter) {
   EXPECT_GT(checked, 50);
 }
 
+// Point order: the head's output at point i must belong to input point i (the cloud's column i,
+// the sampled point the targets and the voter use). For the shipped (trained) DFTr-tiny the
+// gradient of point i's outputs with respect to the input cloud is largest at point i itself (its
+// own features reach the head through RandLA's skip connections; other points only through
+// neighbourhoods, pooling and attention). A decoder that put level-0 features back in another
+// order fails this. (An untrained network in eval mode does not have the property: with its
+// initial batch-norm statistics a few points with extreme features win every max pooling.)
+TEST(NetworkForward, EachPointsOutputsDependMostOnItsOwnInputPoint) {
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  auto net = MakeNet(NetConfig("dftr-tiny.yaml"), 2);
+  ASSERT_NE(net, nullptr);
+  const util::Status loaded = net->Load(std::string(POSEVOTE_SOURCE_DIR) + "/models/dftr-synth-tiny.pt");
+  ASSERT_TRUE(loaded.ok()) << loaded.message();
+  net->eval();
+  nn::NetworkInput input = TinySample().input;
+  input.cloud = input.cloud.clone().set_requires_grad(true);
+  const auto out = net->Forward(input);
+  const std::int64_t n = input.cloud.size(2);
+  int checked = 0, own = 0;
+  for (std::int64_t i = 3; i < n; i += n / 16, ++checked) {
+    const at::Tensor g = torch::autograd::grad({out.offsets.select(2, i).sum() + out.seg_logits.select(2, i).sum()},
+                                               {input.cloud}, {}, /*retain_graph=*/true)[0];
+    const std::int64_t strongest = g[0].abs().sum(0).argmax().item<std::int64_t>();
+    own += strongest == i;
+  }
+  EXPECT_GE(checked, 16);
+  EXPECT_GE(own, checked - 3) << "points whose outputs depend most on their own input, of " << checked;
+}
+
 // ---- checkpoints ---------------------------------------------------------------------------
 
 TEST(NetworkCheckpoint, SaveLoadRoundTripsExactly) {
