@@ -271,7 +271,13 @@ TEST(Cli, EvalReportsBadInput) {
 
 // The README's first command ends in `posevote demo`: the shipped DFTr-tiny on a held-out scene.
 // `demo` runs the network, so it exists only in builds with LibTorch (POSEVOTE_WITH_TORCH).
-bool HasDemoCommand() { return Posevote("demo --help").exit_code == 0; }
+// (Asked at compile time: a posevote without `demo` answers `demo --help` with its main help and
+// exit status 0, as CLI11 handles --help before it notices the unknown subcommand.)
+#ifdef POSEVOTE_WITH_TORCH
+constexpr bool HasDemoCommand() { return true; }
+#else
+constexpr bool HasDemoCommand() { return false; }
+#endif
 
 TEST(Cli, DemoRunsTheShippedModelWithTheVoterSwap) {
   if (!HasDemoCommand()) GTEST_SKIP() << "posevote was built without LibTorch";

@@ -13,7 +13,9 @@ namespace posevote::util {
 namespace {
 
 TEST(Allocator, LargeBlocksComeFromTheHeapAfterConfiguring) {
-#if defined(__GLIBC__)
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "a sanitizer's malloc replaces glibc's (no glibc chunk header to read)";
+#elif defined(__GLIBC__)
   ConfigureAllocatorForLargeBuffers();
   void* volatile block = std::malloc(std::size_t{20} << 20);
   ASSERT_NE(block, nullptr);
