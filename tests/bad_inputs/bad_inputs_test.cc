@@ -250,13 +250,15 @@ TEST_P(ConfigCatalogue, IsAnErrorNamingTheFileAndTheField) {
   } else {
     EXPECT_EQ(first->mark.file, file.string()) << all;
   }
-  if (c.line > 0) EXPECT_EQ(first->mark.line, c.line) << all;
+  if (c.line > 0) {
+    EXPECT_EQ(first->mark.line, c.line) << all;
+  }
   EXPECT_NE(first->message.find(c.message_part), std::string::npos)
       << "message should hold '" << c.message_part << "': " << all;
 }
 
 INSTANTIATE_TEST_SUITE_P(BadInputs, ConfigCatalogue, ::testing::ValuesIn(ConfigCases()),
-                         [](const ::testing::TestParamInfo<ConfigCase>& info) { return std::string(info.param.name); });
+                         [](const ::testing::TestParamInfo<ConfigCase>& test) { return std::string(test.param.name); });
 
 // ---- everything with a Status --------------------------------------------------------------
 
@@ -813,7 +815,9 @@ TEST_P(StatusCatalogue, HasTheExactCategoryAndNamesTheFileOrField) {
   const util::Status status = c.run(dir.path());
   EXPECT_EQ(status.code(), c.code) << status.ToString();
   // kOk without parts: the pipeline gave no pose at all (Outcome's "N correct poses" is not that).
-  if (c.code == StatusCode::kOk && c.names.empty()) EXPECT_EQ(status.message(), "");
+  if (c.code == StatusCode::kOk && c.names.empty()) {
+    EXPECT_EQ(status.message(), "");
+  }
   for (const std::string& part : c.names) {
     EXPECT_NE(status.message().find(part), std::string::npos)
         << "message should name '" << part << "': " << status.ToString();
@@ -821,7 +825,7 @@ TEST_P(StatusCatalogue, HasTheExactCategoryAndNamesTheFileOrField) {
 }
 
 INSTANTIATE_TEST_SUITE_P(BadInputs, StatusCatalogue, ::testing::ValuesIn(StatusCases()),
-                         [](const ::testing::TestParamInfo<StatusCase>& info) { return std::string(info.param.name); });
+                         [](const ::testing::TestParamInfo<StatusCase>& test) { return std::string(test.param.name); });
 
 // The catalogue keeps its promised size.
 TEST(Catalogue, HasAtLeastFortyCases) { EXPECT_GE(ConfigCases().size() + StatusCases().size(), 40u); }

@@ -19,7 +19,7 @@ namespace {
 
 using geometry::Rigid3d;
 
-Rigid3d RandomPose(std::mt19937_64& rng, double z = 0.6) {
+Rigid3d RandomPoseNear(std::mt19937_64& rng, double z = 0.6) {
   std::normal_distribution<double> normal(0.0, 1.0);
   Rigid3d pose;
   pose.rotation =
@@ -85,9 +85,9 @@ TEST(MssdMspdTest, EqualBruteForceOverSymmetries) {
   const Points3f points = geometry::SampleSurface(geometry::MakeCylinder(0.03, 0.06, 32), 300, 5).value();
   const std::vector<Rigid3d> symmetries = SymmetryTransformations(CylinderInfo(), 0.05);
   for (int trial = 0; trial < 12; ++trial) {
-    const Rigid3d truth = RandomPose(rng);
+    const Rigid3d truth = RandomPoseNear(rng);
     Rigid3d estimate = truth;
-    if (trial % 3 != 0) estimate = RandomPose(rng);  // far
+    if (trial % 3 != 0) estimate = RandomPoseNear(rng);  // far
     std::normal_distribution<double> normal(0.0, 0.01);
     estimate.translation += Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
     // Tolerance: the fast path composes truth·sym once; brute force applies sym then truth.
@@ -104,7 +104,7 @@ TEST(MssdMspdTest, ClosedForms) {
   std::mt19937_64 rng(12);
   const Points3f points = geometry::SampleSurface(geometry::MakeLBlock(0.1, 0.06, 0.03, 0.04), 500, 6).value();
   const std::vector<Rigid3d> identity = {Rigid3d()};
-  const Rigid3d truth = RandomPose(rng);
+  const Rigid3d truth = RandomPoseNear(rng);
   // A pure translation moves every point by Δ: MSSD = ‖Δ‖.
   Rigid3d shifted = truth;
   const Eigen::Vector3d delta(0.004, -0.003, 0.012);

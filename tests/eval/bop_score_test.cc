@@ -6,10 +6,12 @@
 #include <limits>
 #include <vector>
 
+#include "eval_test_constants.h"
+
 namespace posevote::eval {
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using testing::kInf;
 
 TargetErrors Target(int obj_id, std::vector<bool> valid, std::vector<double> scores,
                     std::vector<std::vector<double>> errors) {

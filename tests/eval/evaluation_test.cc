@@ -11,12 +11,14 @@
 
 #include "bop_scene_fixture.h"
 
+#include "eval_test_constants.h"
+
 namespace posevote::eval {
 namespace {
 
 using testing::BopSceneFixture;
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using testing::kInf;
 
 io::BopDataset Open(const BopSceneFixture& fixture) { return io::BopDataset::Open(fixture.root()).value(); }
 

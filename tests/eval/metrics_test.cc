@@ -12,12 +12,14 @@
 
 #include "posevote/geometry/mesh.h"
 
+#include "eval_test_constants.h"
+
 namespace posevote::eval {
 namespace {
 
 using geometry::Rigid3d;
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using testing::kInf;
 
 Rigid3d RandomPose(std::mt19937_64& rng) {
   std::normal_distribution<double> normal(0.0, 1.0);

@@ -8,11 +8,13 @@
 #include <opencv2/core.hpp>
 #include <random>
 
+#include "frame_size.h"
+
 namespace posevote::geometry {
 namespace {
 
-constexpr int kRows = 480;
-constexpr int kCols = 640;
+using testing::kCols;
+using testing::kRows;
 
 cv::Mat Constant(float depth_m) { return cv::Mat(kRows, kCols, CV_32F, cv::Scalar(depth_m)); }
 

@@ -17,11 +17,13 @@
 
 #include "posevote/geometry/depth.h"
 
+#include "frame_size.h"
+
 namespace posevote::geometry {
 namespace {
 
-constexpr int kRows = 480;
-constexpr int kCols = 640;
+using testing::kCols;
+using testing::kRows;
 constexpr float kFx = 572.4114f;  // LineMOD's
 constexpr float kFy = 573.57043f;
 

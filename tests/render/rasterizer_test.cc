@@ -1,5 +1,5 @@
 // The z-buffer rasteriser (render/rasterizer.h) against analytic geometry. Pixel (u, v) is
-// sampled at (u + 0.5, v + 0.5) (bop_toolkit's convention): PixelCentre and PixelRay below.
+// sampled at (u + 0.5, v + 0.5) (bop_toolkit's convention): PixelCentre below, PixelRay in render_test_util.h.
 #include "posevote/render/rasterizer.h"
 
 #include <gtest/gtest.h>
@@ -15,6 +15,8 @@
 #include "posevote/geometry/depth.h"
 #include "posevote/geometry/mesh.h"
 
+#include "render_test_util.h"
+
 namespace posevote::render {
 namespace {
 
@@ -25,8 +27,7 @@ using geometry::TriangleMesh;
 // Dyadic intrinsics: projections of dyadic coordinates are exact, so edges through pixel centres
 // can be tested exactly.
 CameraIntrinsics DyadicCamera() { return {512, 512, 320, 240, 640, 480}; }
-// YCB-Video K1 (anchors §4.1).
-CameraIntrinsics YcbCamera() { return {1066.778, 1067.487, 312.9869, 241.3109, 640, 480}; }
+using testing::YcbCamera;
 
 // Rectangle [x0, x1] × [y0, y1] in the object plane z = 0, two triangles sharing the diagonal.
 TriangleMesh Quad(double x0, double x1, double y0, double y1) {
@@ -66,9 +67,7 @@ Eigen::Vector2d Project(const CameraIntrinsics& camera, const Eigen::Vector3d& x
 
 // Where the rasteriser samples pixel (u, v), and the ray (Z = 1) through that point.
 Eigen::Vector2d PixelCentre(int u, int v) { return {u + 0.5, v + 0.5}; }
-Eigen::Vector3d PixelRay(const CameraIntrinsics& camera, int u, int v) {
-  return {(u + 0.5 - camera.cx) / camera.fx, (v + 0.5 - camera.cy) / camera.fy, 1};
-}
+using testing::PixelRay;
 
 // Signed distance (pixels) of p to a convex polygon, positive inside.
 double SignedDistanceToConvexPolygon(const std::vector<Eigen::Vector2d>& polygon, const Eigen::Vector2d& p) {

@@ -17,6 +17,8 @@
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
 
+#include "render_test_util.h"
+
 namespace posevote::render {
 namespace {
 
@@ -24,13 +26,11 @@ using geometry::CameraIntrinsics;
 using geometry::Rigid3d;
 using geometry::TriangleMesh;
 
-CameraIntrinsics YcbCamera() { return {1066.778, 1067.487, 312.9869, 241.3109, 640, 480}; }
+using testing::YcbCamera;
 
-Eigen::Vector3d PixelRay(const CameraIntrinsics& camera, double u, double v) {
-  return {(u + 0.5 - camera.cx) / camera.fx, (v + 0.5 - camera.cy) / camera.fy, 1};
-}
+using testing::PixelRay;
 
-Rigid3d RandomPose(std::mt19937_64& rng, double min_z, double max_z) {
+Rigid3d RandomPoseInView(std::mt19937_64& rng, double min_z, double max_z) {
   std::normal_distribution<double> normal(0.0, 1.0);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   Rigid3d pose;
@@ -68,7 +68,7 @@ TEST(RayCastTest, BoxDepthIsTheAnalyticSlabIntersection) {
   const TriangleMesh box = geometry::MakeBox(size.x(), size.y(), size.z(), 0.02);
   std::mt19937_64 rng(21);
   for (int trial = 0; trial < 8; ++trial) {
-    const Rigid3d pose = RandomPose(rng, 0.4, 1.2);
+    const Rigid3d pose = RandomPoseInView(rng, 0.4, 1.2);
     const cv::Mat depth = RenderDepth(box, pose, camera).value();
     int covered = 0, grazing = 0;
     double max_error = 0;
@@ -233,7 +233,7 @@ TEST(RayCastTest, MeshesMatchABruteForceRayCastWithVertexColours) {
     std::vector<MeshAppearance> looks(meshes.size());
     std::vector<Points3d> face_normals;
     for (std::size_t m = 0; m < meshes.size(); ++m) {
-      Rigid3d pose = RandomPose(rng, 0.5, 0.8);
+      Rigid3d pose = RandomPoseInView(rng, 0.5, 0.8);
       pose.translation.head<2>() *= 0.3;  // keep them overlapping
       posed.push_back(pose.Apply(meshes[m].vertices.cast<double>()));
       looks[m].vertex_colors.resize(meshes[m].vertices.rows(), 3);
@@ -345,7 +345,7 @@ TEST(RayCastTest, OutputIsIdenticalForAnyThreadCount) {
     meshes.push_back(i % 3 == 0   ? geometry::MakeCylinder(0.04, 0.1, 24, 0.01)
                      : i % 3 == 1 ? geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.01)
                                   : geometry::MakeBox(0.1, 0.07, 0.035, 0.01));
-    poses.push_back(RandomPose(rng, 0.3, 1.0));
+    poses.push_back(RandomPoseInView(rng, 0.3, 1.0));
   }
   std::vector<MeshAppearance> looks(meshes.size());
   std::uniform_int_distribution<int> byte(0, 255);

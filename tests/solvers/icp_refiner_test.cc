@@ -18,7 +18,7 @@ using testing::TranslationError;
 
 using testing::kDegree;
 
-struct Scene {
+struct IcpScene {
   pipeline::ObjectModel model;
   geometry::Rigid3d truth;
   pipeline::VoteInput votes;
@@ -28,8 +28,8 @@ struct Scene {
 // ICP meets no lattice of equally good shifted matches); the observed points are those
 // points posed by the truth: every source point has an exact partner and ICP's optimum is
 // the truth.
-Scene LScene(std::mt19937& rng) {
-  Scene s;
+IcpScene LScene(std::mt19937& rng) {
+  IcpScene s;
   const pipeline::ObjectModel mesh = testing::LShapeModel(0.01f, rng);
   s.model = mesh;
   s.model.faces.resize(0, 3);
@@ -39,7 +39,7 @@ Scene LScene(std::mt19937& rng) {
   return s;
 }
 
-pipeline::RefineInput Input(const Scene& s, const geometry::Rigid3d& initial) {
+pipeline::RefineInput Input(const IcpScene& s, const geometry::Rigid3d& initial) {
   pipeline::RefineInput input;
   input.cam_from_obj = initial;
   input.votes = &s.votes;
@@ -55,7 +55,7 @@ TEST(IcpRefinerTest, BothMethodsRecoverSmallPerturbation) {
     options.max_points = 0;
     const IcpRefiner refiner(options);
     for (int trial = 0; trial < 5; ++trial) {
-      const Scene s = LScene(rng);
+      const IcpScene s = LScene(rng);
       const geometry::Rigid3d initial = Perturb(s.truth, 3 * kDegree, 0.008, rng);
       const auto refined = refiner.Refine(Input(s, initial));
       ASSERT_TRUE(refined.ok()) << method << ": " << refined.status().ToString();
@@ -78,7 +78,7 @@ TEST(IcpRefinerTest, SubsamplingKeepsTheSameRowsOfBothClouds) {
   std::mt19937 rng(32);
   IcpRefinerOptions options;
   options.max_points = 500;
-  const Scene s = LScene(rng);
+  const IcpScene s = LScene(rng);
   const auto refined = IcpRefiner(options).Refine(Input(s, Perturb(s.truth, 2 * kDegree, 0.005, rng)));
   ASSERT_TRUE(refined.ok()) << refined.status().ToString();
   EXPECT_NE(refined->report.find("500 source / 500 target"), std::string::npos) << refined->report;
@@ -90,7 +90,7 @@ TEST(IcpRefinerTest, SubsamplingKeepsTheSameRowsOfBothClouds) {
 
 TEST(IcpRefinerTest, BadInputIsAStatusNotAPose) {
   std::mt19937 rng(33);
-  const Scene s = LScene(rng);
+  const IcpScene s = LScene(rng);
   const IcpRefiner refiner({});
   auto code = [](const util::Result<pipeline::RefineResult>& r) { return r.status().code(); };
 
