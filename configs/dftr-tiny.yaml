@@ -32,9 +32,10 @@ predictor:
     head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [256, 128, 64]}}
 voter: {type: voter/wvwv, params: {top_k: 80}}
 solver: {type: solver/kabsch}
-# Training recipe of the shipped model models/dftr-synth-tiny.pt (docs/training.md has the
-# exact commands): 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames, 160×120),
-# one learning-rate triangle, about 55 minutes on the shared 2-core machine.
+# Training recipe of the shipped model models/dftr-synth-tiny.pt (README and docs/training.md have
+# the exact commands): these 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames,
+# 160×120), one learning-rate triangle, then `--resume --epochs 16` (the triangle stretched over
+# 16 epochs); about 2 hours on the shared 2-core machine.
 train:
   epochs: 2
   batch_size: 2
