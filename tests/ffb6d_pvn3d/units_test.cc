@@ -18,20 +18,12 @@
 #include "backbones/pointnet2_grouping.h"
 #include "fusion/ffb6d.h"
 
+#include "../fusion/stage_shape.h"
+
 namespace posevote {
 namespace {
 
-nn::StageShape Stage(const std::string& name, int image_channels, int height, int width, int point_channels,
-                     int points) {
-  nn::StageShape s;
-  s.stage = name;
-  s.image_channels = image_channels;
-  s.image_height = height;
-  s.image_width = width;
-  s.point_channels = point_channels;
-  s.num_points = points;
-  return s;
-}
+using nn_test::Stage;
 
 // The exchange of ffb6d.h written with explicit loops over batch, points and pixels, using the
 // module's own four layers (so only the gathers, the max-pool and the concatenation order are

@@ -20,6 +20,8 @@
 #include "posevote/config/node.h"
 #include "posevote/plugin/loader.h"
 
+#include "stage_shape.h"
+
 namespace posevote {
 namespace {
 
@@ -29,17 +31,7 @@ using fusion::DftrFusion;
 using fusion::DftrOptions;
 using fusion::DftrVariant;
 
-nn::StageShape Stage(const std::string& name, int image_channels, int height, int width, int point_channels,
-                     int points) {
-  nn::StageShape shape;
-  shape.stage = name;
-  shape.image_channels = image_channels;
-  shape.image_height = height;
-  shape.image_width = width;
-  shape.point_channels = point_channels;
-  shape.num_points = points;
-  return shape;
-}
+using nn_test::Stage;
 
 double MaxAbsDiff(const at::Tensor& a, const at::Tensor& b) {
   return (a.to(at::kDouble) - b.to(at::kDouble)).abs().max().item<double>();
