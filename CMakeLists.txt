@@ -13,7 +13,7 @@ endif()
 option(POSEVOTE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(POSEVOTE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(POSEVOTE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
-option(POSEVOTE_UNITY_TESTS "Compile each test binary's sources in unity batches (faster full builds)" ON)
+option(POSEVOTE_UNITY_BUILD "Compile each target's sources in unity batches of 8 (faster full builds)" ON)
 option(POSEVOTE_TSAN "Build with ThreadSanitizer" OFF)
 option(POSEVOTE_FUZZ "Build the libFuzzer targets under fuzz/ (clang; ASan + UBSan everywhere)" OFF)
 option(POSEVOTE_WITH_TORCH "Build the LibTorch parts (nn library, learned plugins, doctor's torch report)" ON)
@@ -50,6 +50,15 @@ set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI2 ON)
 find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search features registration io)
 if(POSEVOTE_WITH_TORCH)
   find_package(Torch REQUIRED)
+endif()
+
+# Unity builds: up to 8 of a target's sources compiled as one translation unit. The heavy headers
+# (Eigen, OpenCV, PCL, Ceres, nlohmann-json, GoogleTest, LibTorch) are then parsed and their common
+# templates instantiated once per batch instead of once per file (docs/reliability.md, "CI cost").
+# File-local names (anonymous namespaces, statics) are therefore kept distinct within a target.
+if(POSEVOTE_UNITY_BUILD)
+  set(CMAKE_UNITY_BUILD ON)
+  set(CMAKE_UNITY_BUILD_BATCH_SIZE 8)
 endif()
 
 add_subdirectory(core)

@@ -49,7 +49,7 @@ constexpr const char* kShippedWeights = "models/dftr-synth-tiny.pt";
 // the training recipes use seeds below 1 000 000).
 constexpr int kDemoFirstSeed = 1000000;
 
-struct Args {
+struct DemoArgs {
   std::string out = "posevote-demo";
   int frames = 4;
   int seed = kDemoFirstSeed;
@@ -90,7 +90,7 @@ struct VoterRun {
   std::vector<ObjectScore> scores;
 };
 
-int RunDemo(const Args& args) {
+int RunDemo(const DemoArgs& args) {
   const bool learned = args.predictor == "learned";
   std::vector<std::string> overrides = args.overrides;
   std::string weights = args.weights;
@@ -207,7 +207,7 @@ int RunDemo(const Args& args) {
 }  // namespace
 
 void AddDemoCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<DemoArgs>();
   CLI::App* cmd = app.add_subcommand("demo", "the main job: a held-out synthetic scene through WVWV, then MeanShift");
   cmd->add_option("--out", args->out, "folder for the overlay PNGs")->capture_default_str();
   cmd->add_option("--frames", args->frames, "number of held-out synthetic frames")->capture_default_str()->check(CLI::Range(1, 1000));

@@ -16,11 +16,11 @@
 namespace posevote::apps {
 
 void AddDoctorCommand(CLI::App& app, int* exit_code) {
-  struct Args {
+  struct DoctorArgs {
     bool json = false;
     int matmul_n = 512;
   };
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<DoctorArgs>();
   CLI::App* cmd = app.add_subcommand("doctor", "print library versions, the BLAS in use, thread counts, matmul speed");
   cmd->add_flag("--json", args->json, "machine-readable output");
   cmd->add_option("--matmul-size", args->matmul_n, "size n of the n×n float32 matmul probe")->check(CLI::Range(16, 4096));

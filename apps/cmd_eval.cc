@@ -32,7 +32,7 @@ namespace posevote::apps {
 
 namespace {
 
-struct Args {
+struct EvalArgs {
   std::string dataset;
   std::string split = "test";
   std::string results;
@@ -57,7 +57,7 @@ nlohmann::json AverageRecallJson(const eval::AverageRecall& ar) {
   return {{"thresholds", ar.thresholds}, {"recalls", ar.recalls}, {"mean", ar.mean}};
 }
 
-nlohmann::json ReportJson(const Args& args, const std::string& models_dir, const eval::EvaluationOptions& options,
+nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, const eval::EvaluationOptions& options,
                           const eval::EvaluationReport& report, const eval::AccuracyCurve& add_s_curve,
                           const eval::AccuracyCurve& add_or_adds_curve) {
   nlohmann::json vsd = nlohmann::json::array();
@@ -145,7 +145,7 @@ nlohmann::json ReportJson(const Args& args, const std::string& models_dir, const
 
 // Scores `results`, prints the table and writes the JSON and the PNG. Shared by every source of
 // results (a CSV now; the pipeline run of `--config` later).
-int ScoreAndReport(const Args& args, const io::BopDataset& dataset, const std::string& models_dir,
+int ScoreAndReport(const EvalArgs& args, const io::BopDataset& dataset, const std::string& models_dir,
                    const std::vector<io::BopResult>& results, const nlohmann::json& run_info = nullptr,
                    const std::vector<std::pair<int, int>>& images = {}) {
   eval::EvaluationOptions options;
@@ -253,7 +253,7 @@ std::string FileNameWord(const std::string& text) {
 
 // --config: the pipeline over every image of the split → BOP'19 results, written as CSV, with
 // the per-stage times in `run_info`.
-util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, const io::BopDataset& dataset,
+util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const EvalArgs& args, const io::BopDataset& dataset,
                                                               nlohmann::json& run_info,
                                                               std::vector<std::pair<int, int>>& scored_images) {
   namespace fs = std::filesystem;
@@ -321,7 +321,7 @@ util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const Args& args, 
   return results;
 }
 
-int RunEval(const Args& args) {
+int RunEval(const EvalArgs& args) {
   if (args.results.empty() == args.config.empty()) {
     std::cerr << "error: eval: give either --results FILE.csv (score a results file) or --config FILE (run a "
                  "pipeline over the split and score it)\n";
@@ -366,7 +366,7 @@ int RunEval(const Args& args) {
 }  // namespace
 
 void AddEvalCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<EvalArgs>();
   CLI::App* cmd =
       app.add_subcommand("eval", "score a pipeline (--config) or BOP'19 results (--results) on a BOP dataset split (ADD(-S) AUC, VSD/MSSD/MSPD AR)");
   cmd->add_option("--dataset", args->dataset, "BOP dataset root")->required();

@@ -45,7 +45,7 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-struct Args {
+struct RunArgs {
   std::string config;
   std::string rgb, depth, camera, objects;
   double depth_scale = 0;  // 0: the camera file's, else 1
@@ -99,7 +99,7 @@ bool WriteJson(const json& j, const std::string& path) {
 
 // --- one frame ------------------------------------------------------------------------------
 
-util::Result<pipeline::Frame> ReadFrame(const Args& args) {
+util::Result<pipeline::Frame> ReadFrame(const RunArgs& args) {
   auto camera = io::ReadBopCamera(args.camera);
   if (!camera.ok()) return camera.status();
   pipeline::Frame frame;
@@ -130,7 +130,7 @@ util::Result<pipeline::Frame> ReadFrame(const Args& args) {
   return frame;
 }
 
-int RunFrame(const Args& args) {
+int RunFrame(const RunArgs& args) {
   auto pipeline = ComposePipelineOrReport(args.config, args.overrides);
   if (pipeline == nullptr) return kExitUsage;
   auto frame = ReadFrame(args);
@@ -197,7 +197,7 @@ json SummaryJson(const ScoreSummary& s) {
           {"vote_ms_mean", s.vote_ms_mean}};
 }
 
-int RunDataset(const Args& args) {
+int RunDataset(const RunArgs& args) {
   struct Run {
     std::string voter;
     std::unique_ptr<pipeline::Pipeline> pipeline;
@@ -319,7 +319,7 @@ int RunDataset(const Args& args) {
   return kExitOk;
 }
 
-int RunCommand(const Args& args) {
+int RunCommand(const RunArgs& args) {
   const bool frame_mode = !args.rgb.empty() || !args.depth.empty() || !args.camera.empty();
   if (frame_mode == !args.dataset.empty()) {
     std::cerr << "error: run needs either --rgb, --depth and --camera (one frame) or --dataset (a BOP split)\n";
@@ -335,7 +335,7 @@ int RunCommand(const Args& args) {
 }  // namespace
 
 void AddRunCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<RunArgs>();
   CLI::App* cmd = app.add_subcommand("run", "run a pipeline config on one RGB-D frame, or score it over a BOP split");
   cmd->add_option("--config", args->config, "pipeline config")->required()->check(CLI::ExistingFile);
   cmd->add_option("--rgb", args->rgb, "colour image (PNG/JPEG)")->check(CLI::ExistingFile);

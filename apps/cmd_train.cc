@@ -17,6 +17,7 @@
 #include "posevote/nn/trainer.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/util/progress.h"
+#include "posevote/util/timer.h"
 
 namespace posevote::apps {
 
@@ -24,13 +25,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Args {
+struct TrainArgs {
   std::string config;
   std::string dataset;
   std::string split = "train";
   std::string out;
   int epochs = 0;  // 0 = the config's train.epochs
   bool resume = false;
+  std::string recalibrate_bn;  // weights to recalibrate instead of training
   std::vector<std::string> overrides;
 };
 
@@ -72,7 +74,49 @@ void WriteLossChart(const fs::path& steps_csv, const fs::path& png) {
   cv::imwrite(png.string(), DrawLineChart({total, seg, kp, ctr}, "posevote train: loss per step", "step", "loss"));
 }
 
-int RunTrain(const Args& args) {
+// --recalibrate-bn: the weights' BatchNorm statistics recomputed over the training split (no
+// training), written to OUT/recalibrated.pt, then the validation AUC of the result.
+int RecalibrateOnly(const TrainArgs& args, const pipeline::TrainOptions& train_options,
+                    const pipeline::PreprocessOptions& preprocess, nn::Network& net, const nn::TrainableModel& model,
+                    const nn::TrainingSet& train, const nn::TrainerCallbacks& cb) {
+  if (train_options.bn_recalibration_batches < 1) {
+    std::cerr << "error: " << args.config << ": train.bn_recalibration_batches: --recalibrate-bn needs >= 1 batches, got "
+              << train_options.bn_recalibration_batches << " (e.g. --set train.bn_recalibration_batches=100)\n";
+    return kExitUsage;
+  }
+  if (util::Status loaded = net.Load(args.recalibrate_bn); !loaded.ok()) {
+    std::cerr << "error: " << loaded.message() << "\n";
+    return kExitFailure;
+  }
+  const util::Stopwatch clock;
+  if (util::Status st = nn::RecalibrateBatchNorm(model, train, preprocess, train_options.bn_recalibration_batches,
+                                                 train_options.batch_size, static_cast<std::uint64_t>(train_options.seed));
+      !st.ok()) {
+    std::cerr << "error: " << st.message() << "\n";
+    return kExitFailure;
+  }
+  std::error_code ec;
+  fs::create_directories(args.out, ec);
+  const fs::path out = fs::path(args.out) / "recalibrated.pt";
+  if (util::Status saved = net.Save(out.string()); !saved.ok()) {
+    std::cerr << "error: " << saved.message() << "\n";
+    return kExitFailure;
+  }
+  std::cout << "BatchNorm statistics of " << args.recalibrate_bn << " recomputed over "
+            << train_options.bn_recalibration_batches << " batches of " << train_options.batch_size << " in "
+            << Fixed(clock.ElapsedSeconds(), 1) << " s: " << out.string() << "\n";
+  if (cb.validate) {
+    auto auc = cb.validate(out.string(), 0);
+    if (!auc.ok()) {
+      std::cerr << "error: validation: " << auc.status().message() << "\n";
+      return kExitFailure;
+    }
+    std::cout << "validation ADD-S AUC " << Fixed(auc.value(), 2) << "\n";
+  }
+  return kExitOk;
+}
+
+int RunTrain(const TrainArgs& args) {
   auto loaded = LoadConfigOrReport(args.config, args.overrides);
   if (!loaded) return kExitUsage;
   pipeline::PipelineOptions options = loaded->options;
@@ -182,6 +226,7 @@ int RunTrain(const Args& args) {
       return ValidationAuc(*composed, val);
     };
   }
+  if (!args.recalibrate_bn.empty()) return RecalibrateOnly(args, options.train, options.preprocess, *net, model, train, cb);
   std::signal(SIGINT, [](int) { g_stop = true; });
   auto summary = trainer.value()->Run(args.resume, cb);
   std::signal(SIGINT, SIG_DFL);
@@ -200,7 +245,7 @@ int RunTrain(const Args& args) {
 }  // namespace
 
 void AddTrainCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<TrainArgs>();
   CLI::App* cmd = app.add_subcommand("train", "train a config's predictor/learned network on a BOP dataset's train split");
   cmd->add_option("--config", args->config, "pipeline config with predictor/learned and a train: section")
       ->required()
@@ -210,6 +255,11 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--out", args->out, "output folder: checkpoints, logs, loss curves")->required();
   cmd->add_option("--epochs", args->epochs, "epochs in total (overrides train.epochs)")->check(CLI::Range(1, 100000));
   cmd->add_flag("--resume", args->resume, "continue the run in --out from its last checkpoint");
+  cmd->add_option("--recalibrate-bn", args->recalibrate_bn,
+                  "no training: recompute these weights' BatchNorm statistics over the training split "
+                  "(train.bn_recalibration_batches batches), write OUT/recalibrated.pt and validate it")
+      ->check(CLI::ExistingFile)
+      ->excludes("--resume");
   cmd->add_option("--set", args->overrides, "override a config value (repeatable)")->take_all();
   cmd->callback([args, exit_code] { *exit_code = RunTrain(*args); });
 }

@@ -22,7 +22,7 @@ namespace posevote::apps {
 
 namespace {
 
-struct Args {
+struct VoteBenchArgs {
   std::string config;
   std::string voters = "wvwv,meanshift,ransac";
   std::vector<double> noise_deg;
@@ -57,7 +57,7 @@ struct Cell {
   std::vector<ObjectScore> scores;
 };
 
-int RunVoteBench(const Args& args) {
+int RunVoteBench(const VoteBenchArgs& args) {
   auto base = LoadConfigOrReport(args.config, args.overrides);
   if (!base) return kExitUsage;
   PluginContext& ctx = Plugins();
@@ -223,7 +223,7 @@ int RunVoteBench(const Args& args) {
 }  // namespace
 
 void AddVoteBenchCommand(CLI::App& app, int* exit_code) {
-  auto args = std::make_shared<Args>();
+  auto args = std::make_shared<VoteBenchArgs>();
   CLI::App* cmd = app.add_subcommand("vote-bench", "voter swap experiment: the same inputs through each voter");
   cmd->add_option("--config", args->config, "pipeline config (its predictor makes the fields)")->required();
   cmd->add_option("--voters", args->voters, "comma-separated voters (wvwv,meanshift,ransac or voter/... keys)")

@@ -27,12 +27,6 @@ void WriteText(const fs::path& path, const std::string& text) {
   std::ofstream(path) << text;
 }
 
-std::string Id6(int id) {
-  char buffer[16];
-  std::snprintf(buffer, sizeof(buffer), "%06d", id);
-  return buffer;
-}
-
 // A BOP dataset without images: camera.json, models_info.json and, per scene,
 // scene_camera.json and scene_gt.json with `images_per_scene` entries each.
 class SyntheticDataset {
@@ -70,7 +64,7 @@ class SyntheticDataset {
         }
         gts += "]" + separator;
       }
-      const fs::path scene_path = root_ / "test" / Id6(scene);
+      const fs::path scene_path = root_ / "test" / BopId(scene);
       WriteText(scene_path / "scene_camera.json", cameras + "}\n");
       WriteText(scene_path / "scene_gt.json", gts + "}\n");
     }

@@ -4,14 +4,6 @@ function(posevote_add_test)
   cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${T_NAME} ${T_SOURCES})
   posevote_warnings(${T_NAME})
-  if(POSEVOTE_UNITY_TESTS)
-    # A unity build: up to 8 of the binary's sources compiled as one translation unit. The
-    # heavy headers (GoogleTest, Eigen, OpenCV, PCL, nlohmann-json, LibTorch) are then parsed
-    # and their common templates instantiated once per batch instead of once per file, which
-    # roughly thirds the test build (docs/reliability.md, "CI cost"). Test files therefore keep
-    # their file-local helpers' names distinct within a binary.
-    set_target_properties(${T_NAME} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 8)
-  endif()
   target_link_libraries(${T_NAME} PRIVATE posevote_core GTest::gtest GTest::gtest_main ${T_LIBS})
   target_compile_definitions(${T_NAME} PRIVATE
     POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -90,13 +90,6 @@ constexpr std::size_t InterpWeightSlot(int level) { return InterpIndexSlot(level
 constexpr std::size_t kGeometrySlots = 5 + kLevels * kScales + 2 * kLevels;
 constexpr std::size_t FeatureSlot(int level) { return kGeometrySlots + static_cast<std::size_t>(level); }
 
-std::string Shape(const at::Tensor& t) {
-  if (!t.defined()) return "undefined";
-  std::ostringstream os;
-  os << t.sizes() << " " << t.scalar_type();
-  return os.str();
-}
-
 }  // namespace
 
 using pn2::FeaturePropagation;
@@ -238,7 +231,7 @@ util::Status PointNet2Backbone::CheckInput(const nn::NetworkInput& input) const 
   const at::Tensor& cloud = input.cloud;
   if (!cloud.defined() || cloud.dim() != 3 || cloud.size(1) != 9 || cloud.size(2) != n ||
       cloud.scalar_type() != at::kFloat) {
-    return util::InvalidArgument(std::string(kKey) + ": input cloud is " + Shape(cloud) + ", expected B×9×" +
+    return util::InvalidArgument(std::string(kKey) + ": input cloud is " + nn::TensorText(cloud) + ", expected B×9×" +
                                  std::to_string(n) + " float (the point count it was bound to)");
   }
   return util::Status::Ok();

@@ -205,13 +205,6 @@ std::vector<nn::StageShape> RandlaBackbone::Stages() const { return stages_; }
 
 namespace {
 
-std::string Shape(const at::Tensor& t) {
-  if (!t.defined()) return "undefined";
-  std::ostringstream os;
-  os << t.sizes() << " " << t.scalar_type();
-  return os.str();
-}
-
 // t is batch × rows × cols of `type`; else an error naming the field.
 util::Status CheckTensor(const at::Tensor& t, int64_t batch, int64_t rows, int64_t cols, at::ScalarType type,
                          const std::string& field, const std::string& why) {
@@ -219,7 +212,7 @@ util::Status CheckTensor(const at::Tensor& t, int64_t batch, int64_t rows, int64
       t.scalar_type() == type) {
     return util::Status::Ok();
   }
-  return util::InvalidArgument(std::string(RandlaBackbone::kKey) + ": input " + field + " is " + Shape(t) +
+  return util::InvalidArgument(std::string(RandlaBackbone::kKey) + ": input " + field + " is " + nn::TensorText(t) +
                                ", expected " + std::to_string(batch) + "×" + std::to_string(rows) + "×" +
                                std::to_string(cols) + " " + std::string(c10::toString(type)) + why);
 }
@@ -230,7 +223,7 @@ util::Status RandlaBackbone::CheckInput(const nn::NetworkInput& input) const {
   const RandlaOptions& o = options_;
   const int64_t n = level_points_.empty() ? 0 : level_points_[0];
   if (!input.cloud.defined() || input.cloud.dim() != 3) {
-    return util::InvalidArgument(std::string(kKey) + ": input cloud is " + Shape(input.cloud) + ", expected B×9×" +
+    return util::InvalidArgument(std::string(kKey) + ": input cloud is " + nn::TensorText(input.cloud) + ", expected B×9×" +
                                  std::to_string(n) + " float");
   }
   const int64_t batch = input.cloud.size(0);

@@ -57,9 +57,11 @@ void InitTransformerWeights(tnn::Module& module) {
   }
 }
 
-std::string StageLabel(const nn::StageShape& shape) { return "fusion/dftr at stage '" + shape.stage + "'"; }
-
 }  // namespace
+
+std::string StageLabel(std::string_view key, const nn::StageShape& shape) {
+  return std::string(key) + " at stage '" + shape.stage + "'";
+}
 
 std::string ShapeText(const at::Tensor& t) {
   if (!t.defined()) return "undefined";
@@ -233,7 +235,7 @@ config::OptionsSchema<DftrOptions> DftrSchema() {
 DftrFusion::DftrFusion(const DftrOptions& options) : options_(options) {}
 
 util::Result<nn::StageShape> DftrFusion::Bind(const nn::StageShape& input) {
-  const std::string label = StageLabel(input);
+  const std::string label = StageLabel("fusion/dftr", input);
   if (util::Status status = options_.Validate(); !status.ok()) {
     return util::InvalidArgument(label + ": " + status.message());
   }
@@ -271,7 +273,7 @@ std::pair<at::Tensor, at::Tensor> DftrFusion::Fuse(const at::Tensor& image_featu
       point_features.defined() && point_features.dim() == 3 && point_features.size(1) == bound_.point_channels &&
       point_features.size(2) == bound_.num_points && (!image_ok || point_features.size(0) == image_features.size(0));
   if (!image_ok || !points_ok) {
-    throw std::invalid_argument(StageLabel(bound_) + ": bound to image features B×" +
+    throw std::invalid_argument(StageLabel("fusion/dftr", bound_) + ": bound to image features B×" +
                                 std::to_string(bound_.image_channels) + "×" + std::to_string(bound_.image_height) +
                                 "×" + std::to_string(bound_.image_width) + " and point features B×" +
                                 std::to_string(bound_.point_channels) + "×" + std::to_string(bound_.num_points) +

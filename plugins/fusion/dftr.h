@@ -38,6 +38,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 
 #include "posevote/config/schema.h"
@@ -54,6 +55,9 @@ at::Tensor ChunkedAttention(const at::Tensor& q, const at::Tensor& k, const at::
 
 // "2×64×19200", or "undefined": tensor sizes for error messages of the fusion plugins.
 std::string ShapeText(const at::Tensor& t);
+
+// "fusion/dftr at stage 'ds3'": who an error of a bound fusion module is about.
+std::string StageLabel(std::string_view key, const nn::StageShape& shape);
 
 enum class DftrVariant { kPaper, kReleased };
 

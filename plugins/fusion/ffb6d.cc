@@ -9,8 +9,6 @@ namespace posevote::fusion {
 
 namespace {
 
-std::string StageLabel(const nn::StageShape& shape) { return "fusion/ffb6d at stage '" + shape.stage + "'"; }
-
 // "ds2" → (true, 2), "up0" → (false, 0); false for anything else.
 bool ParseStage(const std::string& stage, bool& encoder, int& index) {
   if (stage.size() < 3 || (!stage.starts_with("ds") && !stage.starts_with("up"))) return false;
@@ -54,7 +52,7 @@ config::OptionsSchema<Ffb6dOptions> Ffb6dSchema() { return {}; }
 Ffb6dFusion::Ffb6dFusion(const Ffb6dOptions& /*options*/) {}
 
 util::Result<nn::StageShape> Ffb6dFusion::Bind(const nn::StageShape& input) {
-  const std::string label = StageLabel(input);
+  const std::string label = StageLabel("fusion/ffb6d", input);
   bool encoder = true;
   int index = 0;
   if (!ParseStage(input.stage, encoder, index) || input.stage == "up3") {
@@ -79,7 +77,7 @@ util::Result<nn::StageShape> Ffb6dFusion::Bind(const nn::StageShape& input) {
 std::pair<at::Tensor, at::Tensor> Ffb6dFusion::Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
                                                     const nn::NetworkInput& input) {
   PV_CHECK_MSG(!module_.is_empty(), "fusion/ffb6d: Fuse before Bind");
-  const std::string label = StageLabel(bound_);
+  const std::string label = StageLabel("fusion/ffb6d", bound_);
   const bool image_ok = image_features.defined() && image_features.dim() == 4 &&
                         image_features.size(1) == bound_.image_channels &&
                         image_features.size(2) == bound_.image_height && image_features.size(3) == bound_.image_width;

@@ -1,5 +1,6 @@
 #include "solvers/icp_refiner.h"
 
+#include <pcl/console/print.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/registration/correspondence_estimation.h>
@@ -10,6 +11,7 @@
 #include <algorithm>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <utility>
 #include <vector>
@@ -210,7 +212,14 @@ config::OptionsSchema<IcpRefinerOptions> IcpRefinerSchema() {
 }
 
 IcpRefiner::IcpRefiner(const IcpRefinerOptions& options)
-    : options_(options), options_status_(options.Validate()), point_to_plane_(options.method == "point_to_plane") {}
+    : options_(options), options_status_(options.Validate()), point_to_plane_(options.method == "point_to_plane") {
+  // PCL prints "Not enough correspondences found" to stderr for every ICP that cannot pair its
+  // points. Refine reports that as a Status (the pipeline names the stage and the object), so
+  // PCL's console is silenced (L_ALWAYS) when the first ICP refiner is made; the level is a
+  // process-wide PCL setting.
+  static std::once_flag quiet;
+  std::call_once(quiet, [] { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); });
+}
 
 util::Result<pipeline::RefineResult> IcpRefiner::Refine(const pipeline::RefineInput& input) const {
   PV_RETURN_IF_ERROR(options_status_);

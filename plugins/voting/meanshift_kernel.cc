@@ -13,7 +13,7 @@ namespace {
 typedef float Float8 __attribute__((vector_size(32)));
 typedef int Int8 __attribute__((vector_size(32)));
 
-constexpr int kBlock = 256;  // data points per float partial sum
+constexpr int kSumBlock = 256;  // data points per float partial sum
 
 // Vectors go in and out by reference: passing them by value would change with the ISA (-Wpsabi).
 [[gnu::always_inline]] inline void Load8(const float* p, Float8& v) { __builtin_memcpy(&v, p, sizeof(v)); }
@@ -53,8 +53,8 @@ template <bool kMultiplicity>
   for (int k = 0; k < num_queries; ++k) {
     const Float8 x = Float8{} + qx[k], y = Float8{} + qy[k], z = Float8{} + qz[k];
     double sw = 0, sx = 0, sy = 0, sz = 0;
-    for (int begin = 0; begin < num_data; begin += kBlock) {
-      const int end = std::min(begin + kBlock, num_data);
+    for (int begin = 0; begin < num_data; begin += kSumBlock) {
+      const int end = std::min(begin + kSumBlock, num_data);
       Float8 aw{}, ax{}, ay{}, az{};
       for (int j = begin; j < end; j += kShiftLanes) {
         Float8 ex, ey, ez;

@@ -348,5 +348,64 @@ TEST(TrainerTest, ResumeWithoutStateIsAnError) {
   fs::remove_all(dir);
 }
 
+// Precise BN: the running statistics become the plain average of the per-batch statistics the
+// BatchNorm layer saw (recomputed here from the recorded inputs through the layer before it),
+// the momentum is restored, and no parameter moves.
+TEST(TrainerTest, RecalibrateBatchNormAveragesTheBatchStatistics) {
+  const TrainingSet set = SmallSet(5);
+  TrainableModel model = MakeModel(3);
+  torch::nn::BatchNorm1dImpl* bn = nullptr;
+  torch::nn::Conv1dImpl* conv = nullptr;
+  for (const auto& item : model.module->named_modules()) {
+    if (auto* b = item.value()->as<torch::nn::BatchNorm1dImpl>()) bn = b;
+    if (item.key() == "c1") conv = item.value()->as<torch::nn::Conv1dImpl>();
+  }
+  ASSERT_NE(bn, nullptr);
+  ASSERT_NE(conv, nullptr);
+  {
+    torch::NoGradGuard no_grad;
+    bn->running_mean.fill_(5);  // as if training had left them anywhere
+    bn->running_var.fill_(7);
+  }
+  std::vector<at::Tensor> parameters;
+  for (const at::Tensor& p : model.module->parameters()) parameters.push_back(p.detach().clone());
+  std::vector<at::Tensor> clouds;
+  const auto forward = model.forward;
+  model.forward = [&clouds, forward](const NetworkInput& in) {
+    clouds.push_back(in.cloud.clone());
+    return forward(in);
+  };
+  const util::Status st = RecalibrateBatchNorm(model, set, SmallPreprocess(), 3, 2, 9);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  ASSERT_EQ(clouds.size(), 3u);
+
+  torch::NoGradGuard no_grad;
+  at::Tensor mean_sum = torch::zeros({32}), var_sum = torch::zeros({32});
+  for (const at::Tensor& cloud : clouds) {
+    EXPECT_EQ(cloud.size(0), 2);
+    at::Tensor x = cloud.clone();
+    x.narrow(1, 3, 3).div_(255.0);
+    const at::Tensor flat = conv->forward(x).transpose(0, 1).reshape({32, -1});  // channel × (B·N)
+    mean_sum += flat.mean(1);
+    var_sum += flat.var(1, /*unbiased=*/true);
+  }
+  EXPECT_TRUE(torch::allclose(bn->running_mean, mean_sum / 3, 1e-4, 1e-5)) << bn->running_mean - mean_sum / 3;
+  EXPECT_TRUE(torch::allclose(bn->running_var, var_sum / 3, 1e-4, 1e-5)) << bn->running_var - var_sum / 3;
+  EXPECT_EQ(bn->num_batches_tracked.item<std::int64_t>(), 3);
+  ASSERT_TRUE(bn->options.momentum().has_value());
+  EXPECT_DOUBLE_EQ(*bn->options.momentum(), 0.1);
+  EXPECT_TRUE(model.module->is_training());
+  const std::vector<at::Tensor> after = model.module->parameters();
+  ASSERT_EQ(after.size(), parameters.size());
+  for (std::size_t i = 0; i < after.size(); ++i) EXPECT_TRUE(torch::equal(after[i], parameters[i])) << i;
+}
+
+TEST(TrainerTest, RecalibrateBatchNormRejectsNoBatches) {
+  const TrainingSet set = SmallSet(1);
+  const util::Status st = RecalibrateBatchNorm(MakeModel(1), set, SmallPreprocess(), 0, 2, 1);
+  EXPECT_EQ(st.code(), util::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("batches >= 1"), std::string::npos) << st.message();
+}
+
 }  // namespace
 }  // namespace posevote::nn

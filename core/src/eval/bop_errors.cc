@@ -6,6 +6,7 @@
 #include <limits>
 #include <numbers>
 
+#include "common.h"
 #include "posevote/io/bop_writer.h"
 #include "posevote/render/rasterizer.h"
 #include "posevote/util/check.h"
@@ -13,7 +14,7 @@
 namespace posevote::eval {
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using internal::kInf;
 
 Eigen::Vector3d Point(const Points3f& points, Eigen::Index i) { return points.row(i).cast<double>().transpose(); }
 

@@ -3,17 +3,12 @@
 #include <algorithm>
 #include <numeric>
 
+#include "common.h"
 #include "posevote/util/check.h"
 
 namespace posevote::eval {
-namespace {
 
-double Mean(const std::vector<double>& values) {
-  if (values.empty()) return 0;
-  return std::accumulate(values.begin(), values.end(), 0.0) / static_cast<double>(values.size());
-}
-
-}  // namespace
+using internal::Mean;
 
 std::vector<double> BopFractionList() {
   std::vector<double> values;

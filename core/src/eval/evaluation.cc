@@ -11,6 +11,7 @@
 #include <tuple>
 
 #include "../geometry/parallel_for.h"
+#include "common.h"
 #include "posevote/eval/metrics.h"
 #include "posevote/render/rasterizer.h"
 #include "posevote/util/check.h"
@@ -18,7 +19,8 @@
 namespace posevote::eval {
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using internal::kInf;
+using internal::Mean;
 
 using Matrix = std::vector<std::vector<double>>;  // [estimate][GT instance]
 
@@ -163,11 +165,6 @@ TargetErrors Errors(const TargetData& t, const Matrix& errors) {
   out.scores = t.scores;
   out.errors = errors;
   return out;
-}
-
-double Mean(const std::vector<double>& values) {
-  if (values.empty()) return 0;
-  return std::accumulate(values.begin(), values.end(), 0.0) / static_cast<double>(values.size());
 }
 
 }  // namespace

@@ -40,12 +40,6 @@ constexpr double kMetresPerMillimetre = 0.001;
 // A BOP rotation written with 6+ significant digits is orthonormal far better than this.
 constexpr double kRotationTolerance = 1e-3;
 
-std::string Id6(int id) {
-  char buffer[16];
-  std::snprintf(buffer, sizeof(buffer), "%06d", id);
-  return buffer;
-}
-
 // A JSON key or folder name that is a non-negative decimal integer (a BOP id), or -1.
 int ParseId(std::string_view text) {
   if (text.empty() || text.size() > 9 ||
@@ -271,6 +265,12 @@ std::vector<int> ListIdFolders(const fs::path& folder) {
 }
 
 }  // namespace
+
+std::string BopId(int id) {
+  char buffer[16];
+  std::snprintf(buffer, sizeof(buffer), "%06d", id);
+  return buffer;
+}
 
 // --- Scenes --------------------------------------------------------------------------------
 // (In a named namespace: BopDataset::Impl holds them, and it has external linkage.)
@@ -583,7 +583,7 @@ struct BopDataset::Impl {
   }
   FileProblem UnknownScene(int scene_id) const {
     return FileProblem::At(StatusCode::kNotFound, (root / options.split).string(), 0, 0, "",
-                           "no scene " + Id6(scene_id) + " in this split");
+                           "no scene " + BopId(scene_id) + " in this split");
   }
   Checked<const ImageSlot*> Image(int scene_id, int im_id) const;
   Checked<BopFrame> Load(int scene_id, const ImageSlot& slot, const BopFrameOptions& options) const;
@@ -660,7 +660,7 @@ void OpenInto(BopDataset::Impl& impl, std::vector<FileProblem>& problems) {
   for (const int scene_id : impl.scene_ids) {
     auto slot = std::make_unique<SceneSlot>();
     slot->scene_id = scene_id;
-    slot->path = split_path / Id6(scene_id);
+    slot->path = split_path / BopId(scene_id);
     impl.scenes.emplace(scene_id, std::move(slot));
   }
 }
@@ -673,9 +673,9 @@ const BopDatasetOptions& BopDataset::options() const { return impl_->options; }
 const BopCamera& BopDataset::camera() const { return impl_->camera; }
 fs::path BopDataset::camera_path() const { return impl_->camera_path; }
 const std::map<int, BopModelInfo>& BopDataset::model_infos() const { return impl_->models; }
-fs::path BopDataset::ModelPath(int obj_id) const { return impl_->models_path / ("obj_" + Id6(obj_id) + ".ply"); }
+fs::path BopDataset::ModelPath(int obj_id) const { return impl_->models_path / ("obj_" + BopId(obj_id) + ".ply"); }
 const std::vector<int>& BopDataset::scene_ids() const { return impl_->scene_ids; }
-fs::path BopDataset::ScenePath(int scene_id) const { return split_path() / Id6(scene_id); }
+fs::path BopDataset::ScenePath(int scene_id) const { return split_path() / BopId(scene_id); }
 
 util::Result<MeshData> BopDataset::LoadModel(int obj_id) const {
   if (impl_->models.count(obj_id) == 0) {
@@ -701,7 +701,7 @@ Checked<const ImageSlot*> BopDataset::Impl::Image(int scene_id, int im_id) const
   if (scene->failure) return *scene->failure;
   const ImageSlot* slot = scene->Find(im_id);
   if (slot == nullptr) {
-    return FileProblem::At(StatusCode::kNotFound, (root / options.split / Id6(scene_id) / "scene_camera.json").string(),
+    return FileProblem::At(StatusCode::kNotFound, (root / options.split / BopId(scene_id) / "scene_camera.json").string(),
                            0, 0, "\"" + std::to_string(im_id) + "\"", "no such image in this scene");
   }
   if (slot->problem) return scene->problems[*slot->problem];
@@ -716,8 +716,8 @@ util::Result<BopImageInfo> BopDataset::ImageInfo(int scene_id, int im_id) const 
 
 Checked<BopFrame> BopDataset::Impl::Load(int scene_id, const ImageSlot& slot,
                                          const BopFrameOptions& frame_options) const {
-  const fs::path scene_path = root / options.split / Id6(scene_id);
-  const std::string stem = Id6(slot.info.im_id);
+  const fs::path scene_path = root / options.split / BopId(scene_id);
+  const std::string stem = BopId(slot.info.im_id);
   BopFrame frame;
   frame.info = slot.info;
   // The size of the first image read; every further image must match it.
@@ -759,7 +759,7 @@ Checked<BopFrame> BopDataset::Impl::Load(int scene_id, const ImageSlot& slot,
                                     std::tuple{frame_options.masks_visib, "mask_visib", &frame.masks_visib}}) {
     if (!wanted) continue;
     for (std::size_t g = 0; g < slot.info.ground_truth.size(); ++g) {
-      const fs::path path = scene_path / dir / (stem + "_" + Id6(static_cast<int>(g)) + ".png");
+      const fs::path path = scene_path / dir / (stem + "_" + BopId(static_cast<int>(g)) + ".png");
       if (!Exists(path)) return MissingImage(path, "");
       Checked<cv::Mat> image = ReadImage(path, cv::IMREAD_GRAYSCALE);
       if (!image.ok()) return image.problem();
@@ -925,7 +925,7 @@ namespace {
 
 void ValidateImages(const BopDataset::Impl& impl, int scene_id, const SceneData& scene,
                     const BopValidateOptions& options, util::Diagnostics& diagnostics) {
-  const fs::path scene_path = impl.root / impl.options.split / Id6(scene_id);
+  const fs::path scene_path = impl.root / impl.options.split / BopId(scene_id);
   for (const ImageSlot& slot : scene.images) {
     if (slot.problem) continue;  // already reported with the scene's problems
     if (options.decode_images) {
@@ -935,7 +935,7 @@ void ValidateImages(const BopDataset::Impl& impl, int scene_id, const SceneData&
       continue;
     }
     if (!options.check_image_files) continue;
-    const std::string stem = Id6(slot.info.im_id);
+    const std::string stem = BopId(slot.info.im_id);
     if (const auto [path, found] = FindImage(scene_path, kColorDirs, stem, kColorExts); !found) {
       MissingImage(path, ".jpg, .jpeg, .tif and gray/").AddTo(diagnostics);
     }
@@ -944,7 +944,7 @@ void ValidateImages(const BopDataset::Impl& impl, int scene_id, const SceneData&
     }
     for (std::size_t g = 0; options.check_masks && g < slot.info.ground_truth.size(); ++g) {
       for (const char* dir : {"mask", "mask_visib"}) {
-        const fs::path path = scene_path / dir / (stem + "_" + Id6(static_cast<int>(g)) + ".png");
+        const fs::path path = scene_path / dir / (stem + "_" + BopId(static_cast<int>(g)) + ".png");
         if (!Exists(path)) MissingImage(path, "").AddTo(diagnostics);
       }
     }

@@ -22,12 +22,6 @@ using internal::FormatScaledDouble;
 
 namespace {
 
-std::string Id6(int id) {
-  char buffer[16];
-  std::snprintf(buffer, sizeof(buffer), "%06d", id);
-  return buffer;
-}
-
 // Millimetre text of a metre value.
 std::string Mm(double metres) { return FormatScaledDouble(metres, 3); }
 
@@ -172,7 +166,7 @@ util::Status WriteBopModelsInfo(const fs::path& path, const std::map<int, BopMod
 util::Status WriteBopModel(const fs::path& models_dir, int obj_id, const MeshData& mesh_m, const cv::Mat& texture_rgb) {
   if (obj_id < 0) return util::InvalidArgument("WriteBopModel: negative object id " + std::to_string(obj_id));
   PV_RETURN_IF_ERROR(MakeDirs(models_dir));
-  PV_RETURN_IF_ERROR(WritePly(models_dir / ("obj_" + Id6(obj_id) + ".ply"), mesh_m, PlyFormat::kAscii, 1000.0));
+  PV_RETURN_IF_ERROR(WritePly(models_dir / ("obj_" + BopId(obj_id) + ".ply"), mesh_m, PlyFormat::kAscii, 1000.0));
   if (!mesh_m.texture_file.empty() && !texture_rgb.empty()) {
     if (texture_rgb.type() != CV_8UC3) {
       return util::InvalidArgument("WriteBopModel: object " + std::to_string(obj_id) + ": texture must be CV_8UC3");
@@ -276,13 +270,13 @@ cv::Mat DepthToBopPng(const cv::Mat& depth_m, double depth_scale) {
 util::Result<BopSceneWriter> BopSceneWriter::Create(const fs::path& root, const std::string& split, int scene_id) {
   if (scene_id < 0) return util::InvalidArgument("BopSceneWriter: negative scene id " + std::to_string(scene_id));
   if (split.empty()) return util::InvalidArgument("BopSceneWriter: empty split name");
-  const fs::path path = root / split / Id6(scene_id);
+  const fs::path path = root / split / BopId(scene_id);
   PV_RETURN_IF_ERROR(MakeDirs(path));
   return BopSceneWriter(path);
 }
 
 util::Status BopSceneWriter::AddImage(const BopImageInfo& info, const BopImageData& data) {
-  const std::string where = (path_ / "rgb" / (Id6(info.im_id) + ".png")).string() + ": ";
+  const std::string where = (path_ / "rgb" / (BopId(info.im_id) + ".png")).string() + ": ";
   if (info.im_id < 0 || images_.count(info.im_id) != 0) {
     return util::InvalidArgument(where + "image id " + std::to_string(info.im_id) + " is negative or repeated");
   }
@@ -313,7 +307,7 @@ util::Status BopSceneWriter::AddImage(const BopImageInfo& info, const BopImageDa
     return util::InvalidArgument(where + "gt info on some instances only");
   }
 
-  const std::string stem = Id6(info.im_id);
+  const std::string stem = BopId(info.im_id);
   if (data.rgb.channels() == 3) {
     PV_RETURN_IF_ERROR(MakeDirs(path_ / "rgb"));
     cv::Mat bgr;
@@ -331,7 +325,7 @@ util::Status BopSceneWriter::AddImage(const BopImageInfo& info, const BopImageDa
     if (masks->empty()) continue;
     PV_RETURN_IF_ERROR(MakeDirs(path_ / dir));
     for (std::size_t g = 0; g < masks->size(); ++g) {
-      PV_RETURN_IF_ERROR(WriteMask(path_ / dir / (stem + "_" + Id6(static_cast<int>(g)) + ".png"), (*masks)[g]));
+      PV_RETURN_IF_ERROR(WriteMask(path_ / dir / (stem + "_" + BopId(static_cast<int>(g)) + ".png"), (*masks)[g]));
     }
   }
   BopImageInfo& kept = images_[info.im_id];

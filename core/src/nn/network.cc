@@ -40,7 +40,7 @@ util::Result<std::unique_ptr<Interface>> CreateComponent(const plugin::Registry&
   return std::move(created).value();
 }
 
-std::string FusionStage(const config::ComponentConfig& c) {
+std::string FusionStageName(const config::ComponentConfig& c) {
   if (c.extra.is_map()) {
     if (const config::ConfigNode* at = c.extra.Find("at"); at != nullptr && at->is_scalar()) return at->scalar();
   }
@@ -209,7 +209,7 @@ util::Result<std::unique_ptr<Network>> Network::Create(const NetworkConfig& conf
   for (std::size_t f = 0; f < config.fusion.size(); ++f) {
     const config::ComponentConfig& c = config.fusion[f];
     const std::string name = "fusion[" + std::to_string(f) + "] (" + c.type + ")";
-    const std::string at = FusionStage(c);
+    const std::string at = FusionStageName(c);
     std::size_t stage_index = net->stages_.size();
     for (std::size_t i = 0; i < net->stages_.size(); ++i) {
       if (net->stages_[i].stage == at) stage_index = i;

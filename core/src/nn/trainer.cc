@@ -7,6 +7,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <mutex>
 #include <numeric>
@@ -168,6 +169,20 @@ util::Result<Batch> MakeBatch(const std::vector<Sample>& samples, int num_keypoi
   return Batch{std::move(input).value(), {labels, offsets}};
 }
 
+// Each BatchNorm layer's momentum while its statistics are recomputed, restored on destruction.
+template <typename Impl>
+bool CollectBatchNorm(torch::nn::Module& m, std::vector<std::function<void()>>& restore) {
+  auto* bn = m.as<Impl>();
+  if (bn == nullptr) return false;
+  if (bn->options.track_running_stats()) {
+    const auto momentum = bn->options.momentum();
+    restore.push_back([bn, momentum] { bn->options.momentum(momentum); });
+    bn->reset_running_stats();
+    bn->options.momentum(c10::nullopt);  // cumulative average: factor 1 / num_batches_tracked
+  }
+  return true;
+}
+
 // Prepares the batches of one epoch in background threads; Next() hands them out in order.
 class EpochLoader {
  public:
@@ -250,6 +265,51 @@ nlohmann::json EpochJson(const EpochRecord& e) {
 constexpr const char* kStepsHeader = "epoch,step,lr,total,seg,kp,ctr,grad_norm,seconds";
 
 }  // namespace
+
+util::Status RecalibrateBatchNorm(const TrainableModel& model, const TrainingSet& data,
+                                  const pipeline::PreprocessOptions& preprocess, int batches, int batch_size,
+                                  std::uint64_t seed) {
+  if (batches < 1 || batch_size < 1) {
+    return util::InvalidArgument("BatchNorm recalibration needs batches >= 1 and batch_size >= 1, got " +
+                                 std::to_string(batches) + " and " + std::to_string(batch_size));
+  }
+  if (data.size() == 0) return util::InvalidArgument("BatchNorm recalibration needs at least one frame");
+  std::vector<std::function<void()>> restore;
+  for (const auto& child : model.module->modules(/*include_self=*/true)) {
+    if (CollectBatchNorm<torch::nn::BatchNorm1dImpl>(*child, restore)) continue;
+    if (CollectBatchNorm<torch::nn::BatchNorm2dImpl>(*child, restore)) continue;
+    CollectBatchNorm<torch::nn::BatchNorm3dImpl>(*child, restore);
+  }
+  const std::size_t total = static_cast<std::size_t>(batches) * static_cast<std::size_t>(batch_size);
+  util::Status status = util::Status::Ok();
+  {
+    torch::NoGradGuard no_grad;
+    model.module->train();
+    for (int b = 0; b < batches && status.ok(); ++b) {
+      std::vector<Sample> samples;
+      for (int j = 0; j < batch_size && status.ok(); ++j) {
+        const std::size_t slot = static_cast<std::size_t>(b) * static_cast<std::size_t>(batch_size) + j;
+        const std::size_t index = slot * data.size() / std::max(total, data.size());  // spread, in order
+        auto sample = PrepareSample(data, index % data.size(), preprocess, {}, false, model.num_keypoints,
+                                    Mix(seed, slot + 1, 0xB4));
+        if (!sample.ok()) {
+          status = sample.status();
+        } else {
+          samples.push_back(std::move(sample).value());
+        }
+      }
+      if (!status.ok()) break;
+      auto batch = MakeBatch(samples, model.num_keypoints, model.num_classes);
+      if (!batch.ok()) {
+        status = batch.status();
+      } else {
+        model.forward(batch.value().input);
+      }
+    }
+  }
+  for (const auto& r : restore) r();
+  return status;
+}
 
 // ---- Trainer -------------------------------------------------------------------------------
 
@@ -447,6 +507,11 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     const double n = static_cast<double>(per_epoch);
     record.total /= n, record.seg /= n, record.kp /= n, record.ctr /= n;
 
+    if (opt.bn_recalibration_batches > 0) {
+      PV_RETURN_IF_ERROR(RecalibrateBatchNorm(m.model, *m.data, m.preprocess, opt.bn_recalibration_batches,
+                                              opt.batch_size,
+                                              Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(epoch), 0xB4)));
+    }
     // Checkpoint, then validation on the saved weights.
     const fs::path weights = ckpt_dir / (EpochName(epoch) + ".pt");
     PV_RETURN_IF_ERROR(m.model.save(weights.string()));

@@ -71,6 +71,9 @@ config::OptionsSchema<TrainOptions> MakeTrainSchema() {
   s.Add("prefetch", &TrainOptions::prefetch).Range(1, 64).Help("batches prepared ahead");
   s.Add("val_fraction", &TrainOptions::val_fraction).Range(0, 0.9).Help("frames held out for validation");
   s.Add("max_val_frames", &TrainOptions::max_val_frames).Range(0, 100000).Help("validation frames per epoch (cap)");
+  s.Add("bn_recalibration_batches", &TrainOptions::bn_recalibration_batches)
+      .Range(0, 100000)
+      .Help("after each epoch, recompute BatchNorm statistics over this many un-augmented training batches (0 = off)");
   s.AddNested("loss", &TrainOptions::loss, MakeLossSchema()).Help("loss weights (DFTr of_l1_loss + focal)");
   s.AddNested("augment", &TrainOptions::augment, MakeAugmentSchema()).Help("training augmentation");
   return s;

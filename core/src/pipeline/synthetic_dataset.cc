@@ -357,12 +357,6 @@ util::Status LoadExtraModels(const SyntheticDatasetOptions& options, std::vector
   return util::Status::Ok();
 }
 
-std::string Id6(int id) {
-  char buffer[16];
-  std::snprintf(buffer, sizeof(buffer), "%06d", id);
-  return buffer;
-}
-
 }  // namespace
 
 std::vector<SyntheticModel> BuiltInSyntheticModels() {
@@ -449,7 +443,7 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(const fs::path& r
     keypoints.method = "fps";
     keypoints.first = "center";
     PV_RETURN_IF_ERROR(
-        io::WriteKeypointsJson(root / "models" / ("obj_" + Id6(model.obj_id) + "_keypoints.json"), keypoints));
+        io::WriteKeypointsJson(root / "models" / ("obj_" + io::BopId(model.obj_id) + "_keypoints.json"), keypoints));
   }
   PV_RETURN_IF_ERROR(io::WriteBopModelsInfo(root / "models" / "models_info.json", infos));
 

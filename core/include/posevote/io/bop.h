@@ -206,6 +206,10 @@ class BopDataset {
   std::unique_ptr<Impl> impl_;
 };
 
+// A BOP id as the format's folder and file names write it: six digits, zero-padded
+// (BopId(42) == "000042"; scene folders, obj_NNNNNN.ply, mask files).
+std::string BopId(int id);
+
 // Reads a test-targets file: a JSON list of {"scene_id", "im_id", "obj_id", "inst_count"}
 // (bop19) or {"scene_id", "im_id"} (bop24). Errors name the file and the key ("[3].obj_id").
 util::Result<std::vector<BopTarget>> ReadBopTargets(const std::filesystem::path& path);

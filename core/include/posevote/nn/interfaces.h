@@ -36,6 +36,9 @@ class Module;
 
 namespace posevote::nn {
 
+// "[2, 9, 2048] Float", or "undefined": a tensor's sizes and element type for error messages.
+std::string TensorText(const at::Tensor& t);
+
 // One batch of network inputs, built from Observations (the reference loader's dict, anchors
 // §1.1). Level i of the point pyramid has N_i points; level 0 is the sampled cloud.
 struct NetworkInput {

@@ -136,6 +136,19 @@ util::Result<Sample> PrepareSample(const TrainingSet& data, std::size_t index, c
 // with c = floor(1 + s/(2·up)) − 1 (PyTorch's CyclicLR, mode "triangular").
 double CyclicLearningRate(std::int64_t step, std::int64_t step_size_up, double base_lr, double max_lr);
 
+// Precise BatchNorm: resets the running mean and variance of every torch BatchNorm1d/2d/3d
+// under model.module and recomputes them as the plain (cumulative) average over `batches`
+// forward passes in train mode without gradients, on the un-augmented frames spread evenly over
+// `data` (batch_size each, the training batch size, so that the per-batch statistics are those
+// training normalised with). Each layer's momentum is restored afterwards; the module is left in
+// train mode. Training's exponential running averages at momentum 0.1 follow the last ~10
+// batches, which at batch 2 makes evaluation swing from checkpoint to checkpoint. Errors: a
+// frame that fails to load or preprocess (the statistics are then those of the batches before
+// it); kInvalidArgument for batches or batch_size < 1 or an empty `data`.
+util::Status RecalibrateBatchNorm(const TrainableModel& model, const TrainingSet& data,
+                                  const pipeline::PreprocessOptions& preprocess, int batches, int batch_size,
+                                  std::uint64_t seed);
+
 class Trainer {
  public:
   // `data` must outlive the trainer. Errors: kInvalidArgument for an empty training set or a

@@ -61,6 +61,10 @@ struct TrainOptions {
   int prefetch = 4;               // batches prepared ahead
   double val_fraction = 0.1;      // held-out fraction of the frames (the last ones)
   int max_val_frames = 50;        // cap on validation frames per epoch
+  // After each epoch, every BatchNorm layer's running statistics are recomputed as the plain
+  // average over this many un-augmented training batches (precise BN); 0 = keep training's
+  // exponential running averages, as the reference does.
+  int bn_recalibration_batches = 0;
   LossOptions loss;
   AugmentOptions augment;
 };
