@@ -30,7 +30,10 @@ predictor:
       - {at: up0, type: fusion/dftr, params: {dim: 64, heads: 2, layers: 1, variant: paper}}
     final_fusion: {type: fusion/densefusion, params: {width: 0.25}}
     head: {type: head/keypoint_offsets, params: {keypoints: 8, widths: [256, 128, 64]}}
-voter: {type: voter/wvwv, params: {top_k: 80}}
+# WVWV with Huber IRLS on the point-to-line distances (posevote's robust option; the paper's plain
+# weighted least squares is `robust: {loss: none}`), chosen on the validation split
+# data/synth-val (seed 3 000 000): docs/training.md.
+voter: {type: voter/wvwv, params: {top_k: 80, robust: {loss: huber, scale_m: 0.02}}}
 solver: {type: solver/kabsch}
 # Training recipe of the shipped model models/dftr-synth-tiny.pt (README and docs/training.md have
 # the exact commands): these 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames,
