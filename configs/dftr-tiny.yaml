@@ -38,7 +38,8 @@ solver: {type: solver/kabsch}
 # Training recipe of the shipped model models/dftr-synth-tiny.pt (README and docs/training.md have
 # the exact commands): these 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames,
 # 160×120), one learning-rate triangle, then `--resume --epochs 16` (the triangle stretched over
-# 16 epochs); about 2 hours on the shared 2-core machine.
+# 16 epochs), then `--resume --epochs 24 --set train.max_lr=3e-4`, of which epoch 18 was best on
+# a validation split; 2 h 16 min of training on the shared 2-core machine.
 train:
   epochs: 2
   batch_size: 2
