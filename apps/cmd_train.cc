@@ -76,14 +76,10 @@ void WriteLossChart(const fs::path& steps_csv, const fs::path& png) {
 
 // --recalibrate-bn: the weights' BatchNorm statistics recomputed over the training split (no
 // training), written to OUT/recalibrated.pt, then the validation AUC of the result.
+// train.bn_recalibration_batches >= 1 is checked by RunTrain.
 int RecalibrateOnly(const TrainArgs& args, const pipeline::TrainOptions& train_options,
                     const pipeline::PreprocessOptions& preprocess, nn::Network& net, const nn::TrainableModel& model,
                     const nn::TrainingSet& train, const nn::TrainerCallbacks& cb) {
-  if (train_options.bn_recalibration_batches < 1) {
-    std::cerr << "error: " << args.config << ": train.bn_recalibration_batches: --recalibrate-bn needs >= 1 batches, got "
-              << train_options.bn_recalibration_batches << " (e.g. --set train.bn_recalibration_batches=100)\n";
-    return kExitUsage;
-  }
   if (util::Status loaded = net.Load(args.recalibrate_bn); !loaded.ok()) {
     std::cerr << "error: " << loaded.message() << "\n";
     return kExitFailure;
@@ -126,6 +122,11 @@ int RunTrain(const TrainArgs& args) {
     return kExitUsage;
   }
   if (args.epochs > 0) options.train.epochs = args.epochs;
+  if (!args.recalibrate_bn.empty() && options.train.bn_recalibration_batches < 1) {
+    std::cerr << "error: " << args.config << ": train.bn_recalibration_batches: --recalibrate-bn needs >= 1 batches, got "
+              << options.train.bn_recalibration_batches << " (e.g. --set train.bn_recalibration_batches=100)\n";
+    return kExitUsage;
+  }
   PluginContext& ctx = Plugins();
   nn::SetComponentRegistry(&ctx.registry);
 

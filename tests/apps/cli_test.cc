@@ -538,6 +538,19 @@ TEST(TrainCli, NonLearnedPredictorIsRefused) {
   EXPECT_FALSE(std::filesystem::exists("/tmp/posevote_train_cli_unused"));
 }
 
+TEST(TrainCli, RecalibrateBnNeedsBatches) {
+  const std::string weights = std::string(POSEVOTE_SOURCE_DIR) + "/models/dftr-synth-tiny.pt";
+  const CliRun r = Posevote("train --config " + Config("dftr-tiny.yaml") + " --dataset " +
+                            (std::string(POSEVOTE_SOURCE_DIR) + "/tests") + " --out /tmp/x --recalibrate-bn " + weights);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "train.bn_recalibration_batches")) << r.output;
+  const CliRun both = Posevote("train --config " + Config("dftr-tiny.yaml") + " --dataset " +
+                               (std::string(POSEVOTE_SOURCE_DIR) + "/tests") + " --out /tmp/x --resume --recalibrate-bn " +
+                               weights + " --set train.bn_recalibration_batches=10");
+  EXPECT_EQ(both.exit_code, 2) << both.output;
+  EXPECT_TRUE(Contains(both.output, "--recalibrate-bn")) << both.output;
+}
+
 TEST(TrainCli, BadEpochsAndTrainKeysAreUsageErrors) {
   const CliRun r = Posevote("train --config " + Config("oracle.yaml") + " --dataset " + (std::string(POSEVOTE_SOURCE_DIR) + "/tests") +
                             " --out /tmp/x --epochs 0");
