@@ -30,7 +30,8 @@ typedef float Float8 __attribute__((vector_size(32)));
 typedef int Int4 __attribute__((vector_size(16)));
 typedef int Int8 __attribute__((vector_size(32)));
 
-constexpr int kFiniteCheckBlock = 64;  // votes per finiteness check (a multiple of every lane count)
+// Votes per block: one finiteness check, one conversion to double (a multiple of every lane count).
+constexpr int kVoteBlock = 64;
 
 template <typename T>
 constexpr int LanesOf() {
@@ -250,7 +251,7 @@ LineMoments ToMoments(const Sums<T>& total, const Sums<double>& rest) {
   return m;
 }
 
-// The votes indices[0..n) of one field: vector groups in blocks of kFiniteCheckBlock, a block with a
+// The votes indices[0..n) of one field: vector groups in blocks of kVoteBlock, a block with a
 // non-finite sum redone masked, the last n mod lanes masked.
 template <typename Isa, bool kWeighted, RobustLoss kLoss>
 LineMoments AccumulateIndexedBody(const LineField& field, const int* indices, int n, const LineReweighting& rw) {
@@ -260,8 +261,8 @@ LineMoments AccumulateIndexedBody(const LineField& field, const int* indices, in
   Sums<Vec> total;
   Sums<double> rest;
   const int vector_end = n / kLanes * kLanes;
-  for (int begin = 0; begin < vector_end; begin += kFiniteCheckBlock) {
-    const int end = std::min(begin + kFiniteCheckBlock, vector_end);
+  for (int begin = 0; begin < vector_end; begin += kVoteBlock) {
+    const int end = std::min(begin + kVoteBlock, vector_end);
     Sums<Vec> block;
     for (int k = begin; k < end; k += kLanes) {
       Vec x, y, z, a, b, c, conf;
@@ -341,7 +342,7 @@ void AddMaskedLoss(const LineField& field, int begin, int end, RobustLoss loss, 
   }
 }
 
-// The sweep: blocks of kFiniteCheckBlock points, each converted once into double (centred) and then added
+// The sweep: blocks of kVoteBlock points, each converted once into double (centred) and then added
 // to every active field.
 template <typename Isa>
 void SweepBody(const float* points, int num_points, const double origin[3], std::vector<LineSweep>& sweeps) {
@@ -357,10 +358,10 @@ void SweepBody(const float* points, int num_points, const double origin[3], std:
     fields[f].weights = sweeps[f].weights;
     for (int d = 0; d < 3; ++d) fields[f].origin[d] = origin[d];
   }
-  alignas(64) double bx[kFiniteCheckBlock], by[kFiniteCheckBlock], bz[kFiniteCheckBlock];
+  alignas(64) double bx[kVoteBlock], by[kVoteBlock], bz[kVoteBlock];
   const int vector_end = num_points / kLanes * kLanes;
-  for (int begin = 0; begin < vector_end; begin += kFiniteCheckBlock) {
-    const int count = std::min(kFiniteCheckBlock, vector_end - begin);
+  for (int begin = 0; begin < vector_end; begin += kVoteBlock) {
+    const int count = std::min(kVoteBlock, vector_end - begin);
     for (int k = 0; k < count; k += kLanes) {
       Vec x, y, z;
       LoadRows<Isa>(points + 3 * (begin + k), x, y, z);

@@ -169,7 +169,8 @@ util::Result<Batch> MakeBatch(const std::vector<Sample>& samples, int num_keypoi
   return Batch{std::move(input).value(), {labels, offsets}};
 }
 
-// Each BatchNorm layer's momentum while its statistics are recomputed, restored on destruction.
+// If `m` is an `Impl` BatchNorm layer: resets its statistics, switches it to a cumulative average
+// and adds to `restore` what puts its momentum back. False for any other module.
 template <typename Impl>
 bool CollectBatchNorm(torch::nn::Module& m, std::vector<std::function<void()>>& restore) {
   auto* bn = m.as<Impl>();
@@ -281,32 +282,26 @@ util::Status RecalibrateBatchNorm(const TrainableModel& model, const TrainingSet
     CollectBatchNorm<torch::nn::BatchNorm3dImpl>(*child, restore);
   }
   const std::size_t total = static_cast<std::size_t>(batches) * static_cast<std::size_t>(batch_size);
-  util::Status status = util::Status::Ok();
-  {
+  const auto forward_passes = [&]() -> util::Status {
     torch::NoGradGuard no_grad;
     model.module->train();
-    for (int b = 0; b < batches && status.ok(); ++b) {
+    for (int b = 0; b < batches; ++b) {
       std::vector<Sample> samples;
-      for (int j = 0; j < batch_size && status.ok(); ++j) {
+      for (int j = 0; j < batch_size; ++j) {
         const std::size_t slot = static_cast<std::size_t>(b) * static_cast<std::size_t>(batch_size) + j;
         const std::size_t index = slot * data.size() / std::max(total, data.size());  // spread, in order
         auto sample = PrepareSample(data, index % data.size(), preprocess, {}, false, model.num_keypoints,
                                     Mix(seed, slot + 1, 0xB4));
-        if (!sample.ok()) {
-          status = sample.status();
-        } else {
-          samples.push_back(std::move(sample).value());
-        }
+        if (!sample.ok()) return sample.status();
+        samples.push_back(std::move(sample).value());
       }
-      if (!status.ok()) break;
       auto batch = MakeBatch(samples, model.num_keypoints, model.num_classes);
-      if (!batch.ok()) {
-        status = batch.status();
-      } else {
-        model.forward(batch.value().input);
-      }
+      if (!batch.ok()) return batch.status();
+      model.forward(batch.value().input);
     }
-  }
+    return util::Status::Ok();
+  };
+  const util::Status status = forward_passes();
   for (const auto& r : restore) r();
   return status;
 }
@@ -508,9 +503,9 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     record.total /= n, record.seg /= n, record.kp /= n, record.ctr /= n;
 
     if (opt.bn_recalibration_batches > 0) {
+      const std::uint64_t seed = Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(epoch), 0xB4);
       PV_RETURN_IF_ERROR(RecalibrateBatchNorm(m.model, *m.data, m.preprocess, opt.bn_recalibration_batches,
-                                              opt.batch_size,
-                                              Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(epoch), 0xB4)));
+                                              opt.batch_size, seed));
     }
     // Checkpoint, then validation on the saved weights.
     const fs::path weights = ckpt_dir / (EpochName(epoch) + ".pt");

@@ -1,4 +1,3 @@
-#include <cstdio>
 #include <system_error>
 
 #include "posevote/geometry/keypoints.h"
@@ -13,9 +12,7 @@ Frame ToFrame(const io::BopFrame& bop_frame) {
   frame.rgb = bop_frame.rgb;
   frame.depth = bop_frame.depth;
   frame.camera = info.camera;
-  char id[32];
-  std::snprintf(id, sizeof(id), "%06d/%06d", info.scene_id, info.im_id);
-  frame.frame_id = id;
+  frame.frame_id = io::BopId(info.scene_id) + "/" + io::BopId(info.im_id);
   for (const io::BopGroundTruth& gt : info.ground_truth) frame.ground_truth.push_back({gt.obj_id, gt.cam_from_obj});
   if (!bop_frame.masks_visib.empty() && bop_frame.masks_visib.size() == info.ground_truth.size()) {
     frame.label_map = cv::Mat::zeros(bop_frame.masks_visib[0].size(), CV_32SC1);
@@ -37,9 +34,7 @@ util::Result<ObjectModel> ToObjectModel(const io::MeshData& mesh, const io::BopM
   }
   ObjectModel model;
   model.obj_id = info.obj_id;
-  char name[32];
-  std::snprintf(name, sizeof(name), "obj_%06d", info.obj_id);
-  model.name = name;
+  model.name = "obj_" + io::BopId(info.obj_id);
   model.vertices = mesh.vertices;
   model.faces = mesh.faces;
   model.diameter = info.diameter_m;
@@ -56,12 +51,11 @@ util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir
   if (!infos.ok()) return infos.status();
   ObjectSet objects;
   for (const auto& [obj_id, info] : infos.value()) {
-    char stem[32];
-    std::snprintf(stem, sizeof(stem), "obj_%06d", obj_id);
-    const fs::path model_path = models_dir / (std::string(stem) + ".ply");
+    const std::string stem = "obj_" + io::BopId(obj_id);
+    const fs::path model_path = models_dir / (stem + ".ply");
     auto mesh = io::ReadPly(model_path, {0.001, true});
     if (!mesh.ok()) return mesh.status();
-    const fs::path kp_path = models_dir / (std::string(stem) + "_keypoints.json");
+    const fs::path kp_path = models_dir / (stem + "_keypoints.json");
     io::KeypointSet keypoints;
     std::error_code ec;
     if (fs::exists(kp_path, ec)) {
