@@ -43,6 +43,8 @@ find_package(CLI11 REQUIRED)
 find_package(nanoflann REQUIRED)
 find_package(Ceres 2.1 REQUIRED)
 find_package(OpenMP REQUIRED)
+# zlib: deflated members of torch.save zip archives (io/torch_file).
+find_package(ZLIB REQUIRED)
 # PCL's optional VTK/OpenNI support is not used; disabling it keeps VTK and Qt off link lines.
 set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
 set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI ON)

@@ -18,7 +18,7 @@ target_link_libraries(posevote_core
   PUBLIC Eigen3::Eigen opencv_core
   PRIVATE yaml-cpp ${CMAKE_DL_LIBS} OpenMP::OpenMP_CXX nanoflann::nanoflann opencv_imgproc opencv_imgcodecs
     # io: PLY decoding (PCL) and the BOP JSON files; geometry: PCL integral-image normals.
-    pcl_io pcl_common pcl_features nlohmann_json::nlohmann_json)
+    pcl_io pcl_common pcl_features nlohmann_json::nlohmann_json ZLIB::ZLIB)
 # The normals port is bit-exact to the reference and the kNN ties are exact only without FMA
 # contraction (a no-op on baseline x86-64; it keeps them exact if someone adds -march flags).
 set_source_files_properties(src/geometry/normals.cc src/geometry/pyramid.cc

@@ -19,6 +19,7 @@
 #include "posevote/io/keypoints.h"
 #include "posevote/io/ply.h"
 #include "posevote/io/results.h"
+#include "posevote/io/torch_file.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/plugin/loader.h"
@@ -311,7 +312,38 @@ util::Status RunPluginSearchPath(std::string_view data) {
   return loader.LoadFolders(search_path, registry);
 }
 
-constexpr std::array<Entry, 13> kEntries = {{
+// A torch.save file (zip or legacy) with small budgets, so that a claimed size cannot make the
+// fuzzer spend its memory: every tensor found must lie inside its storage, and the state_dict
+// lookup must agree with the tree.
+util::Status RunTorchFile(std::string_view data) {
+  io::TorchReadLimits limits;
+  limits.max_inflated_bytes = std::uint64_t{64} << 20;
+  limits.max_values = std::uint64_t{1} << 20;
+  auto file = io::ParseTorchFile(std::vector<std::uint8_t>(data.begin(), data.end()), "fuzz.pth", limits);
+  if (!file.ok()) return file.status();
+  const io::TorchFile& f = **file;
+  PV_CHECK(f.root != nullptr);
+  for (const io::TorchTensor& t : f.tensors) {
+    PV_CHECK(t.storage >= 0 && static_cast<std::size_t>(t.storage) < f.storages.size());
+    PV_CHECK(t.shape.size() == t.strides.size());
+    const io::TorchStorage& s = f.storages[static_cast<std::size_t>(t.storage)];
+    PV_CHECK(s.begin + s.nbytes <= s.buffer->size());
+    if (t.numel() == 0) continue;
+    std::int64_t last = t.offset;
+    for (std::size_t d = 0; d < t.shape.size(); ++d) last += (t.shape[d] - 1) * t.strides[d];
+    PV_CHECK(static_cast<std::size_t>(last + 1) * static_cast<std::size_t>(io::TorchDTypeSize(t.dtype)) <= s.nbytes);
+    // Touch the last element: ASan finds a wrong bound here.
+    volatile std::uint8_t byte = s.data()[static_cast<std::size_t>(last) * static_cast<std::size_t>(io::TorchDTypeSize(t.dtype))];
+    (void)byte;
+  }
+  auto view = io::FindStateDict(f);
+  if (view.ok()) {
+    for (const auto& [name, tensor] : view->tensors) PV_CHECK(tensor != nullptr);
+  }
+  return util::Status();
+}
+
+constexpr std::array<Entry, 14> kEntries = {{
     {"yaml", "YAML text (ParseYamlString, EmitYaml round trip)", RunYaml},
     {"config", "pipeline config YAML, then --set override lines", RunConfig},
     {"bop_camera", "camera.json", RunBopCamera},
@@ -326,6 +358,7 @@ constexpr std::array<Entry, 13> kEntries = {{
     {"keypoints_json", "posevote keypoints JSON", RunKeypointsJson},
     {"keypoints_text", "reference keypoints text (x y z rows)", RunKeypointsText},
     {"plugin_search_path", "POSEVOTE_PLUGIN_PATH value, then config plugin_path lines", RunPluginSearchPath},
+    {"torch_file", "a torch.save checkpoint (zip or legacy format)", RunTorchFile},
 }};
 
 }  // namespace

@@ -8,11 +8,14 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config
   libeigen3-dev libopencv-dev libpcl-dev libceres-dev libyaml-cpp-dev
   libbenchmark-dev libgtest-dev libgmock-dev libtorch-dev libnanoflann-dev libcli11-dev
-  libspdlog-dev nlohmann-json3-dev libtbb-dev
+  libspdlog-dev nlohmann-json3-dev libtbb-dev zlib1g-dev
   # OpenBLAS: torch's sgemm must not bind to ATLAS (pulled in by Ceres); see docs/blas.md.
   libopenblas0-pthread libopenblas-dev
   # Plotting for the PNG charts (vote-bench, training curves).
   gnuplot-nox
+  # Real PyTorch writes the checkpoint files the torch.save reader is tested on
+  # (tests/torch_file/make_torch_files.py, run by ctest).
+  python3-torch python3-numpy
 )
 
 missing=()

@@ -232,14 +232,24 @@ util::Result<Network::ImportReport> Network::ImportReferenceStateDict(const std:
   std::vector<std::string> others;
   if (util::Status s = DictTensors(state, where, entries, &others); !s.ok()) return s;
   if (entries.empty()) return util::ParseError(where + ": holds no tensors");
+  auto report = ImportReferenceTensors(entries, where, allow_partial);
+  if (!report.ok()) return report.status();
+  for (const std::string& o : others) report->skipped.push_back(o + " (not a tensor)");
+  return report;
+}
 
+util::Result<Network::ImportReport> Network::ImportReferenceTensors(
+    const std::vector<std::pair<std::string, at::Tensor>>& entries, const std::string& where, bool allow_partial) {
   ImportReport report;
-  for (const std::string& o : others) report.skipped.push_back(o + " (not a tensor)");
   std::map<std::string, at::Tensor> ours = NamedTensors();
   std::map<std::string, std::pair<std::string, at::Tensor>> assigned;  // ours → (reference name, tensor)
   for (const auto& [raw_name, t] : entries) {
     std::string name = raw_name;
     if (name.starts_with("module.")) name = name.substr(7);  // DataParallel
+    if (const std::string reason = ReferenceNameSkipped(name); !reason.empty()) {
+      report.skipped.push_back(raw_name + " (" + reason + ")");
+      continue;
+    }
     const std::vector<std::string> candidates = ReferenceNameCandidates(name);
     if (candidates.empty()) {
       report.unexpected.push_back(raw_name);

@@ -31,7 +31,8 @@
 // PVN3D code (`torch.save(model.state_dict())`, or a dict holding it under "model_state" /
 // "state_dict") is renamed by the table in docs/network.md (ReferenceNameCandidates: the first
 // meaning of a name that this network has) and copied in; every missing, unexpected or
-// shape-mismatched tensor is reported by name.
+// shape-mismatched tensor is reported by name, and the tensors of modules the reference builds but
+// never uses (ReferenceNameSkipped) are listed as skipped.
 //
 // Ownership: a Network owns its components; module() shares the root module (the components'
 // modules are registered under it). Thread-safety: Forward in eval mode under NoGradGuard may run
@@ -162,6 +163,10 @@ class Network {
   // Summary) and nothing is copied; with it the matching tensors are copied and the report says
   // what was not. Errors name the file (kIoError / kParseError as for Load).
   util::Result<ImportReport> ImportReferenceStateDict(const std::string& path, bool allow_partial = false);
+  // The same on tensors already read, named as in the reference state_dict (`module.` prefixes
+  // allowed); `where` names their source in errors.
+  util::Result<ImportReport> ImportReferenceTensors(const std::vector<std::pair<std::string, at::Tensor>>& entries,
+                                                    const std::string& where, bool allow_partial = false);
 
  private:
   Network() = default;
@@ -195,6 +200,10 @@ std::string ReferenceNameMap(const std::string& reference_name);
 // FFB6D network and DFTr's wrapper at ds3/up0 in a DFTr one. Empty when there is none. The import
 // uses the first candidate this network has.
 std::vector<std::string> ReferenceNameCandidates(const std::string& reference_name);
+// Why a reference tensor has no counterpart on purpose: a module the reference builds but whose
+// output none of its forward's results depends on (PVN3D's cnn.model.feats.fc, .final_seg,
+// .classifier); "" for every other name. The import lists such tensors as skipped, with the reason.
+std::string ReferenceNameSkipped(const std::string& reference_name);
 
 // The registry predictor/learned creates its components from: the one set with
 // SetComponentRegistry, else (first use) a process-wide registry filled by a plugin::Loader from
