@@ -15,6 +15,7 @@ void AddSynthCommand(CLI::App& app, int* exit_code);    // synth
 void AddKeypointsCommand(CLI::App& app, int* exit_code);  // keypoints
 void AddEvalCommand(CLI::App& app, int* exit_code);     // eval
 void AddRunCommand(CLI::App& app, int* exit_code);      // run
+void AddWeightsCommand(CLI::App& app, int* exit_code);  // weights inspect, weights import (torch)
 #ifdef POSEVOTE_WITH_TORCH
 void AddTrainCommand(CLI::App& app, int* exit_code);    // train
 #endif

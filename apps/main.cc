@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   posevote::apps::AddKeypointsCommand(app, &exit_code);
   posevote::apps::AddEvalCommand(app, &exit_code);
   posevote::apps::AddRunCommand(app, &exit_code);
+  posevote::apps::AddWeightsCommand(app, &exit_code);
 #ifdef POSEVOTE_WITH_TORCH
   posevote::apps::AddDemoCommand(app, &exit_code);  // runs the shipped network
   posevote::apps::AddTrainCommand(app, &exit_code);

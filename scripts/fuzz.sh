@@ -21,7 +21,7 @@ fi
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   targets=(yaml config bop_camera bop_scene_camera bop_scene_gt bop_scene_gt_info bop_models_info bop_targets
-           ply results keypoints_json keypoints_text plugin_search_path)
+           ply results keypoints_json keypoints_text plugin_search_path torch_file)
 fi
 # Only the targets asked for (config and plugin_search_path also build the plugins).
 nice -n "$nice_level" cmake --build "$build_dir" --parallel "$(nproc)" --target "${targets[@]/#/fuzz_}" || exit 2
@@ -37,7 +37,10 @@ for target in "${targets[@]}"; do
   mkdir -p "$corpus" "$crashes"
   log=$build_dir/fuzz_$target.log
   start=$(date +%s)
-  nice -n "$nice_level" "$build_dir/bin/fuzz_$target" -runs="$runs" -max_total_time="$max_seconds" -max_len=4096 \
+  # torch.save files: the seeds are up to 28 KB (a training checkpoint), so longer inputs.
+  max_len=4096
+  if [ "$target" = torch_file ]; then max_len=65536; fi
+  nice -n "$nice_level" "$build_dir/bin/fuzz_$target" -runs="$runs" -max_total_time="$max_seconds" -max_len="$max_len" \
     -timeout=10 -rss_limit_mb=4096 \
     -artifact_prefix="$crashes/" -print_final_stats=1 "$corpus" "fuzz/corpus/$target" >"$log" 2>&1
   rc=$?

@@ -569,3 +569,58 @@ TEST(Cli, UnknownCommandIsAUsageError) {
 }
 
 }  // namespace
+
+namespace {
+
+std::string TorchFixture(const std::string& name) {
+  return std::string(POSEVOTE_SOURCE_DIR) + "/tests/torch_file/data/" + name;
+}
+
+TEST(Cli, WeightsInspectListsWhatACheckpointHolds) {
+  const CliRun r = Posevote("weights inspect " + TorchFixture("train_checkpoint.pth"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "torch.save zip format, pickle protocol 2")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "state_dict: 'model_state', 30 tensors")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "'ds_fuse_r2p_pre_layers.0.normlayer.bn.running_var': tensor float32 [6]")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "'epoch': int 3")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "'lr': float 0.01")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "'loss_scale': float 1.0")) << r.output;
+  const CliRun cut = Posevote("weights inspect --max-items 3 " + TorchFixture("train_checkpoint.pth"));
+  EXPECT_TRUE(Contains(cut.output, "… 15 more (--max-items 0 shows all)")) << cut.output;  // the optimizer state
+  EXPECT_TRUE(Contains(cut.output, "'rgbd_seg_layer.1.bias'")) << cut.output;  // the state_dict is never cut
+
+  const CliRun legacy = Posevote("weights inspect " + TorchFixture("values_legacy.pth"));
+  ASSERT_EQ(legacy.exit_code, 0) << legacy.output;
+  EXPECT_TRUE(Contains(legacy.output, "legacy format")) << legacy.output;
+  EXPECT_TRUE(Contains(legacy.output, "'namespace': object argparse.Namespace")) << legacy.output;
+
+  const CliRun bad = Posevote("weights inspect " + Config("oracle.yaml"));
+  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_TRUE(Contains(bad.output, "oracle.yaml: not a file torch.save wrote")) << bad.output;
+}
+
+TEST(Cli, WeightsImportRefusesAnIncompleteStrictImport) {
+  if (!HasDemoCommand()) GTEST_SKIP() << "posevote was built without LibTorch";
+  const auto out = std::filesystem::temp_directory_path() / "posevote_cli_weights_import.pt";
+  std::filesystem::remove(out);
+  const CliRun r = Posevote("weights import --config " + Config("dftr-tiny.yaml") + " --reference " +
+                            TorchFixture("train_checkpoint.pth") + " --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Contains(r.output, "does not match this network")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "missing (no reference tensor)")) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(out));
+
+  const CliRun partial = Posevote("weights import --allow-partial --config " + Config("dftr-tiny.yaml") +
+                                  " --reference " + TorchFixture("train_checkpoint.pth") + " --out " + out.string());
+  EXPECT_EQ(partial.exit_code, 0) << partial.output;
+  EXPECT_TRUE(Contains(partial.output, "partial import")) << partial.output;
+  EXPECT_TRUE(Contains(partial.output, "also in the checkpoint (not needed): epoch: int 3")) << partial.output;
+  EXPECT_TRUE(std::filesystem::exists(out));
+  std::filesystem::remove(out);
+
+  const CliRun usage = Posevote("weights import --config " + Config("oracle.yaml") + " --reference " +
+                                TorchFixture("state_dict.pth") + " --out " + out.string());
+  EXPECT_EQ(usage.exit_code, 2) << usage.output;
+}
+
+}  // namespace

@@ -118,19 +118,19 @@ std::vector<WeightsCase> Cases() {
   using Via = WeightsCase::Via;
   const auto fixed = [](std::string b) { return [b]() -> std::optional<std::string> { return b; }; };
   return {
-      {"missing_file", StatusCode::kNotFound, {"no such file"}, [] { return std::optional<std::string>(); }},
-      {"empty_file", StatusCode::kParseError, {"not a torch archive"}, fixed("")},
+      {"missing_file", StatusCode::kNotFound, {"file not found"}, [] { return std::optional<std::string>(); }},
+      {"empty_file", StatusCode::kParseError, {"not a file torch.save wrote"}, fixed("")},
       {"text_file",
        StatusCode::kParseError,
-       {"not a torch archive", "no zip header"},
+       {"not a file torch.save wrote", "expected a zip archive"},
        fixed("weights: this is not a checkpoint\n")},
       {"truncated_to_half",
        StatusCode::kParseError,
-       {"not a torch archive"},
+       {"damaged zip archive", "truncated"},
        [] { return std::optional<std::string>(GoodCheckpoint().substr(0, GoodCheckpoint().size() / 2)); }},
       {"truncated_by_one_byte",
        StatusCode::kParseError,
-       {"not a torch archive"},
+       {"damaged zip archive", "truncated"},
        [] { return std::optional<std::string>(GoodCheckpoint().substr(0, GoodCheckpoint().size() - 1)); }},
       {"damaged_data",
        StatusCode::kParseError,
@@ -209,7 +209,7 @@ std::vector<WeightsCase> Cases() {
       // The same files given to the pipeline: predictor/learned loads them at composition.
       {"pipeline_truncated_weights",
        StatusCode::kParseError,
-       {"not a torch archive"},
+       {"damaged zip archive", "truncated"},
        [] { return std::optional<std::string>(GoodCheckpoint().substr(0, 1000)); },
        Via::kPipeline},
       {"pipeline_weights_of_other_config",
@@ -232,7 +232,7 @@ std::vector<WeightsCase> Cases() {
       // tensors is refused by name.
       {"reference_import_of_text",
        StatusCode::kParseError,
-       {"not a torch archive"},
+       {"not a file torch.save wrote"},
        fixed("not a state dict"),
        Via::kReferenceImport},
   };

@@ -113,11 +113,10 @@ TEST(Pvn3dNetwork, FullConfigHasThePointNet2StageTable) {
   EXPECT_EQ(tensors.at("head.kp_ofst_layer.6.weight").sizes(), (c10::IntArrayRef{256, 512, 1}));
   EXPECT_EQ(tensors.at("head.kp_ofst_layer.9.weight").sizes(), (c10::IntArrayRef{24, 256, 1}));
   EXPECT_EQ(tensors.at("head.ctr_ofst_layer.9.weight").sizes(), (c10::IntArrayRef{3, 128, 1}));
-  // FFB6D's README gives PVN3D 39.2 M parameters (anchors §3.9, rounded; how it counted, e.g.
-  // whether PSPNet's unused final_seg/classifier are in, is not stated). Ours: 38 599 924.
-  std::printf("PVN3D paper size: %lld parameters (FFB6D README: 39.2 M)\n",
-              static_cast<long long>(net->num_parameters()));
-  EXPECT_NEAR(static_cast<double>(net->num_parameters()), 39.2e6, 0.02 * 39.2e6);
+  // The reference PVN3D's state_dict holds 39 185 800 parameters (FFB6D's README rounds it to
+  // 39.2 M); 585 876 of them are modules its forward never uses (the ResNet's ImageNet fc, PSPNet's
+  // final_seg and classifier: docs/network.md, "PVN3D's parameter count"), so ours has the rest.
+  EXPECT_EQ(net->num_parameters(), 39'185'800 - 513'000 - 1'430 - 71'446);
 }
 
 TEST(TinyNetworks, StagesHaveTheScaledLayout) {
@@ -392,18 +391,18 @@ std::string ToReferenceName(const std::string& ours) {
   for (const auto& [from, to] : common) {
     if (ours.starts_with(from)) return to + ours.substr(from.size());
   }
-  auto unwrap_bn = [](const std::string& rest) {  // our component "bn" → pt_utils "bn.bn"
+  auto unwrap_bn = [](const std::string& rest) {  // our component "bn" → pytorch_utils' "normlayer.bn"
     std::string out;
     for (std::size_t start = 0;;) {
       const std::size_t dot = rest.find('.', start);
       const std::string part = rest.substr(start, dot == std::string::npos ? std::string::npos : dot - start);
-      out += (part == "bn" && dot != std::string::npos) ? "bn.bn" : part;
+      out += (part == "bn" && dot != std::string::npos) ? "normlayer.bn" : part;
       if (dot == std::string::npos) return out;
       out += '.';
       start = dot + 1;
     }
   };
-  if (ours.starts_with("fusion.")) {  // fusion.ds2.r2p_pre.bn.weight → ds_fuse_r2p_pre_layers.2.bn.bn.weight
+  if (ours.starts_with("fusion.")) {  // fusion.ds2.r2p_pre.bn.weight → ds_fuse_r2p_pre_layers.2.normlayer.bn.weight
     const std::string stage = ours.substr(7, 3);
     const std::size_t dot = ours.find('.', 11);
     const std::string layer = ours.substr(11, dot - 11);  // r2p_pre
@@ -413,7 +412,7 @@ std::string ToReferenceName(const std::string& ours) {
   return "";
 }
 
-// PVN3D's names: cnn.model.<ours>, pointnet2.*, rgbd_feat.*, SEG_layer / KpOf_layer / CtrOf_layer.
+// PVN3D's names: cnn.model.<ours>, pointnet2.*, rgbd_feat.*, SEG_layer / KpOF_layer / CtrOf_layer.
 std::string ToPvn3dName(const std::string& ours) {
   if (ours.starts_with("rgb_backbone.")) return "cnn.model." + ours.substr(13);
   if (ours.starts_with("final_fusion.")) return "rgbd_feat." + ours.substr(13);
@@ -422,15 +421,15 @@ std::string ToPvn3dName(const std::string& ours) {
 }
 
 std::string HeadName(const std::string& ours, bool pvn3d) {
-  // head.<layer>.<j>.x, j = 3i (conv) or 3i + 1 (batch norm) ← <layer>.i.conv.x / .i.bn.bn.x
+  // head.<layer>.<j>.x, j = 3i (conv) or 3i + 1 (batch norm) ← <layer>.i.conv.x / .i.normlayer.bn.x
   const std::string rest = ours.substr(5);
   const std::size_t a = rest.find('.'), b = rest.find('.', a + 1);
   const int j = std::stoi(rest.substr(a + 1, b - a - 1));
   std::string layer = rest.substr(0, a);
   if (pvn3d) {
-    layer = layer == "rgbd_seg_layer" ? "SEG_layer" : layer == "kp_ofst_layer" ? "KpOf_layer" : "CtrOf_layer";
+    layer = layer == "rgbd_seg_layer" ? "SEG_layer" : layer == "kp_ofst_layer" ? "KpOF_layer" : "CtrOf_layer";
   }
-  return layer + "." + std::to_string(j / 3) + (j % 3 == 0 ? ".conv" : ".bn.bn") + rest.substr(b);
+  return layer + "." + std::to_string(j / 3) + (j % 3 == 0 ? ".conv" : ".normlayer.bn") + rest.substr(b);
 }
 
 c10::Dict<std::string, at::Tensor> ReferenceDict(const Network& net, bool pvn3d, std::map<std::string, at::Tensor>& values) {
@@ -475,14 +474,15 @@ TEST(ReferenceImport, Ffb6dAndPvn3dStateDictsImportEveryTensor) {
 
 TEST(ReferenceImport, FusionListNamesMapToTheNetworkThatHasThem) {
   // The same reference name means DFTr's wrapper at ds3 or FFB6D's module at ds0.
-  EXPECT_EQ(nn::ReferenceNameMap("ds_fuse_r2p_pre_layers.0.bn.bn.weight"), "fusion.ds3.rgb_pre.bn.weight");
-  EXPECT_EQ(nn::ReferenceNameCandidates("ds_fuse_r2p_pre_layers.0.bn.bn.weight"),
+  EXPECT_EQ(nn::ReferenceNameMap("ds_fuse_r2p_pre_layers.0.normlayer.bn.weight"), "fusion.ds3.rgb_pre.bn.weight");
+  EXPECT_EQ(nn::ReferenceNameCandidates("ds_fuse_r2p_pre_layers.0.normlayer.bn.weight"),
             (std::vector<std::string>{"fusion.ds3.rgb_pre.bn.weight", "fusion.ds0.r2p_pre.bn.weight"}));
   EXPECT_EQ(nn::ReferenceNameCandidates("up_fuse_p2r_fuse_layers.2.conv.weight"),
             (std::vector<std::string>{"fusion.up2.p2r_fuse.conv.weight"}));
-  EXPECT_EQ(nn::ReferenceNameMap("pointnet2.SA_modules.1.mlps.0.layer2.bn.bn.running_var"),
+  EXPECT_EQ(nn::ReferenceNameMap("pointnet2.SA_modules.1.mlps.0.layer2.normlayer.bn.running_var"),
             "point_backbone.SA_modules.1.mlps.0.layer2.bn.running_var");
-  EXPECT_EQ(nn::ReferenceNameMap("KpOf_layer.2.bn.bn.weight"), "head.kp_ofst_layer.7.weight");
+  EXPECT_EQ(nn::ReferenceNameMap("KpOF_layer.2.normlayer.bn.weight"), "head.kp_ofst_layer.7.weight");
+  EXPECT_EQ(nn::ReferenceNameMap("KpOf_layer.2.normlayer.bn.weight"), "");  // PVN3D spells it KpOF
   EXPECT_EQ(nn::ReferenceNameMap("rgbd_feat.conv4.bias"), "final_fusion.conv4.bias");
   EXPECT_TRUE(nn::ReferenceNameCandidates("ds_fuse_r2p_pre_layers.x.conv.weight").empty());
 }
@@ -494,7 +494,7 @@ TEST(ReferenceImport, MissingUnexpectedAndMismatchedFfb6dTensorsAreNamed) {
   c10::Dict<std::string, at::Tensor> dict = ReferenceDict(*net, false, values);
   EXPECT_EQ(dict.erase("module.up_fuse_r2p_fuse_layers.1.conv.weight"), 1u);                          // missing
   dict.insert("module.ds_fuse_p2r_pre_layers.9.conv.weight", torch::zeros({3}));                     // unexpected
-  dict.insert_or_assign("module.ds_fuse_p2r_fuse_layers.2.bn.bn.bias", torch::zeros({5}));           // wrong shape
+  dict.insert_or_assign("module.ds_fuse_p2r_fuse_layers.2.normlayer.bn.bias", torch::zeros({5}));    // wrong shape
   const std::string path = TempPath("reference_bad.pth");
   WriteDict(path, dict);
   auto partial = net->ImportReferenceStateDict(path, /*allow_partial=*/true);
@@ -504,7 +504,7 @@ TEST(ReferenceImport, MissingUnexpectedAndMismatchedFfb6dTensorsAreNamed) {
   ASSERT_EQ(partial->unexpected.size(), 1u);
   EXPECT_NE(partial->unexpected[0].find("ds_fuse_p2r_pre_layers.9.conv.weight"), std::string::npos);
   ASSERT_EQ(partial->mismatched.size(), 1u);
-  EXPECT_NE(partial->mismatched[0].find("ds_fuse_p2r_fuse_layers.2.bn.bn.bias"), std::string::npos);
+  EXPECT_NE(partial->mismatched[0].find("ds_fuse_p2r_fuse_layers.2.normlayer.bn.bias"), std::string::npos);
   std::filesystem::remove(path);
 }
 

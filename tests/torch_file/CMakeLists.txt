@@ -10,3 +10,27 @@ set_tests_properties(torch_files_small PROPERTIES FIXTURES_SETUP torch_files_sma
 posevote_add_test(NAME torch_file_test SOURCES torch_file_test.cc LIBS ZLIB::ZLIB)
 target_compile_definitions(torch_file_test PRIVATE POSEVOTE_TORCH_FILES_DIR="${POSEVOTE_TORCH_FILES_DIR}/small")
 set_tests_properties(torch_file_test PROPERTIES FIXTURES_REQUIRED torch_files_small)
+
+# torch_import_test (torch builds): full-size reference checkpoints written by PyTorch (the
+# torch_files_full fixture, ~1.2 GB, removed again by torch_files_full_cleanup) imported strictly
+# into the networks of configs/dftr.yaml (released variant), ffb6d.yaml and pvn3d.yaml.
+if(POSEVOTE_WITH_TORCH)
+  set(keys ${PROJECT_SOURCE_DIR}/tests/data/reference_keys)
+  set(full ${POSEVOTE_TORCH_FILES_DIR}/full)
+  set(make /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/make_torch_files.py from-keys)
+  string(REPLACE ";" " " make_text "${make}")
+  add_test(NAME torch_files_full COMMAND sh -c
+    "mkdir -p ${full} && ${make_text} ${keys}/dftr_released.tsv ${full}/dftr_released.pth && ${make_text} ${keys}/ffb6d.tsv ${full}/ffb6d.pth && ${make_text} ${keys}/ffb6d.tsv ${full}/ffb6d_dp_half.pth --bare --dataparallel --half && ${make_text} ${keys}/pvn3d.tsv ${full}/pvn3d.pth --legacy")
+  add_test(NAME torch_files_full_cleanup COMMAND ${CMAKE_COMMAND} -E rm -rf ${full})
+  set_tests_properties(torch_files_full PROPERTIES FIXTURES_SETUP torch_files_full ENVIRONMENT PYTHONDONTWRITEBYTECODE=1)
+  set_tests_properties(torch_files_full_cleanup PROPERTIES FIXTURES_CLEANUP torch_files_full)
+  posevote_add_test(NAME torch_import_test SOURCES torch_import_test.cc LIBS posevote_nn ZLIB::ZLIB)
+  target_compile_definitions(torch_import_test PRIVATE POSEVOTE_TORCH_FILES_DIR="${POSEVOTE_TORCH_FILES_DIR}")
+  target_include_directories(torch_import_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/network)
+  set_tests_properties(torch_import_test PROPERTIES FIXTURES_REQUIRED torch_files_full RESOURCE_LOCK torch_files_full)
+  foreach(family backbones fusion heads learned)
+    if(TARGET posevote_${family})
+      add_dependencies(torch_import_test posevote_${family})
+    endif()
+  endforeach()
+endif()

@@ -27,10 +27,12 @@ elements (bool as one byte) and crc32 is zlib's.
           values_legacy.pth     the same in the legacy format
           values_deflated.pth   values_p2.pth re-zipped by Python's zipfile with deflate
 
-    make_torch_files.py from-keys KEYS.tsv OUT.pth
+    make_torch_files.py from-keys KEYS.tsv OUT.pth [--legacy] [--bare] [--dataparallel] [--half]
         A full-size training checkpoint whose model_state has exactly the names, dtypes and shapes of
         KEYS.tsv (tests/data/reference_keys/), seeded values, an Adam optimizer_state after one step
-        and an amp entry, as the references' training scripts write it.
+        and an amp entry, as the references' training scripts write it. --legacy: the PyTorch < 1.6
+        format; --bare: torch.save(state_dict) alone; --dataparallel: "module." names;
+        --half: float16 tensors (model.half()).
 """
 import argparse
 import collections
@@ -218,7 +220,13 @@ def make_small(out_dir):
             torch.load(os.path.join(out_dir, name))
 
 
-def make_from_keys(keys_path, out):
+# Modules the references register twice, so that state_dict() saves them under two names with one
+# storage: the FFB6D class (DFTr's and FFB6D's) puts PSPNet's `final` both in cnn_up_stages[2] and,
+# after up_3, in cnn_up_stages[3].
+SHARED = {'cnn_up_stages.3.1.': 'cnn_up_stages.2.0.'}
+
+
+def make_from_keys(keys_path, out, legacy=False, bare=False, dataparallel=False, half=False):
     torch.manual_seed(1234)
     state = collections.OrderedDict()
     with open(keys_path) as f:
@@ -228,11 +236,26 @@ def make_from_keys(keys_path, out):
             name, dtype, shape = line.rstrip('\n').split('\t')
             dims = [] if shape == 'scalar' else [int(d) for d in shape.split('x')]
             dt = DTYPES[dtype]
-            if dt.is_floating_point:
+            alias = next((name.replace(a, b, 1) for a, b in SHARED.items() if name.startswith(a)), None)
+            if alias in state:
+                state[name] = state[alias]
+            elif dt.is_floating_point:
                 state[name] = torch.randn(dims, dtype=dt)
             else:
                 state[name] = torch.randint(0, 1000, dims, dtype=dt)
-    params = [t for n, t in state.items() if t.dtype.is_floating_point and 'running_' not in n]
+    if half:
+        state = collections.OrderedDict((n, t.half() if t.is_floating_point() else t) for n, t in state.items())
+        for a, b in SHARED.items():  # .half() made two tensors of the shared module
+            for n in list(state):
+                if n.startswith(a) and n.replace(a, b, 1) in state:
+                    state[n] = state[n.replace(a, b, 1)]
+    if dataparallel:
+        state = collections.OrderedDict(('module.' + n, t) for n, t in state.items())
+    kwargs = {'_use_new_zipfile_serialization': False} if legacy else {}
+    if bare:
+        write(state, out, **kwargs)
+        return
+    params = list({id(t): t for n, t in state.items() if t.dtype.is_floating_point and 'running_' not in n}.values())
     for p in params:
         p.requires_grad_(True)
     optimizer = torch.optim.Adam(params, lr=1e-3)
@@ -243,7 +266,7 @@ def make_from_keys(keys_path, out):
         p.requires_grad_(False)
     ckpt = {'epoch': 9, 'it': 123456, 'best_prec': 0.5, 'model_state': state,
             'optimizer_state': optimizer.state_dict(), 'amp': amp_state()}
-    write(ckpt, out)
+    write(ckpt, out, **kwargs)
 
 
 def main():
@@ -254,11 +277,13 @@ def main():
     p = sub.add_parser('from-keys')
     p.add_argument('keys')
     p.add_argument('out')
+    for flag in ('--legacy', '--bare', '--dataparallel', '--half'):
+        p.add_argument(flag, action='store_true')
     args = parser.parse_args()
     if args.command == 'small':
         make_small(args.out_dir)
     else:
-        make_from_keys(args.keys, args.out)
+        make_from_keys(args.keys, args.out, args.legacy, args.bare, args.dataparallel, args.half)
     return 0
 
 

@@ -14,7 +14,7 @@
 #include <optional>
 #include <unordered_map>
 
-#include "io/text_file.h"
+#include "text_file.h"
 #include "posevote/util/strings.h"
 
 namespace posevote::io {
@@ -1409,7 +1409,11 @@ std::string PickleValue::Describe(const TorchFile& file) const {
     case Kind::kBool: return boolean ? "bool True" : "bool False";
     case Kind::kInt: return "int " + std::to_string(integer);
     case Kind::kBigInt: return "int " + text;
-    case Kind::kFloat: return "float " + internal::FormatDouble(real);
+    case Kind::kFloat: {
+      std::string text = internal::FormatDouble(real);  // as Python's repr: 1.0, not 1
+      if (text.find_first_of(".en") == std::string::npos) text += ".0";
+      return "float " + text;
+    }
     case Kind::kString: return "str " + tfile::Quote(text);
     case Kind::kBytes: return "bytes (" + std::to_string(text.size()) + ")";
     case Kind::kList:

@@ -9,10 +9,19 @@
 // reference's own submodules (PSPNet: feats.*, psp.*, up_1.*, final.*; RandLA-Net: fc0.*,
 // dilated_res_blocks.*, decoder_blocks.*; DFTr.py inside the block; DenseFusion's conv2_rgb, ...),
 // so a rule maps the reference *prefix* that the FFB6D-style composition introduced
-// (cnn_ds_stages.2.1 = layer4, ds_dftr_layer.0 = the block at ds3, ...) and keeps the rest. The
-// pt_utils wrappers of the reference (Conv2d = conv + BatchNorm2d wrapper) store their batch norm
-// as `bn.bn.*`; our ConvBnRelu modules have it as `bn.*` (rules marked kUnwrapBn); the heads'
-// pt_utils.Seq layers become flat Sequential indices (kSeq).
+// (cnn_ds_stages.2.1 = layer4, ds_dftr_layer.0 = the block at ds3, ...) and keeps the rest.
+//
+// Batch norms inside conv wrappers: the pt_utils Conv1d/Conv2d of DFTr's and FFB6D's
+// models/pytorch_utils.py and of PVN3D's etw_pytorch_utils add their BatchNorm wrapper as
+// `normlayer` (`<conv>.normlayer.bn.*`); RandLA-Net's own pytorch_utils adds it as `bn`
+// (`<conv>.bn.bn.*`, kept as is: our randla modules hold the same wrapper). Our ConvBnRelu modules
+// (fusion blocks, PointNet++ layers) have the batch norm as `bn.*`, so the rules marked kUnwrapBn /
+// kUnwrapAllBn turn either wrapper into `bn.`; the heads' pt_utils.Seq layers become flat
+// Sequential indices (kSeq).
+//
+// Tensors of modules that a reference builds but whose forward never uses them (PVN3D's ResNet
+// `fc`, Modified_PSPNet's `final_seg` and `classifier`) have no counterpart: ReferenceNameSkipped
+// names them and says why, and the import lists them as skipped.
 #include <array>
 #include <string>
 #include <string_view>
@@ -25,12 +34,12 @@ namespace posevote::nn {
 namespace {
 
 enum class Inner {
-  kKeep,      // the rest of the name is the same on both sides
-  kUnwrapBn,  // a pt_utils Conv (conv + BatchNorm wrapper): "bn.bn.x" → "bn.x"
+  kKeep,         // the rest of the name is the same on both sides
+  kUnwrapBn,     // a pt_utils Conv (conv + BatchNorm wrapper): "normlayer.bn.x" / "bn.bn.x" → "bn.x"
   kUnwrapAllBn,  // pt_utils wrappers anywhere in the rest (PointNet++'s SharedMLP layers):
-                 // every "bn.bn." → "bn."
-  kSeq,       // a pt_utils.Seq of Conv1d wrappers: "i.conv.x" → "3i.x", "i.bn.bn.x" → "3i+1.x"
-              // (our heads are flat Sequentials of Conv1d, BatchNorm1d, ReLU triples)
+                 // every "normlayer.bn." / "bn.bn." segment → "bn."
+  kSeq,          // a pt_utils.Seq of Conv1d wrappers: "i.conv.x" → "3i.x", "i.normlayer.bn.x" → "3i+1.x"
+                 // (our heads are flat Sequentials of Conv1d, BatchNorm1d, ReLU triples)
 };
 
 struct Rule {
@@ -59,7 +68,7 @@ constexpr std::array kRules = {
     Rule{"cnn_up_stages.3.0.", "rgb_backbone.up_3.", kKeep},
     Rule{"cnn_up_stages.3.1.", "rgb_backbone.final.", kKeep},  // `final` again: the shared module
     // PVN3D's ModifiedResnet keeps the PSPNet whole as cnn.model. (its final.0 is the 64→128 conv of
-    // backbone/resnet34_psp `final: pvn3d`; KpOf_layer's 256-wide layer is head `kp_widths`, kSeq as the rest).
+    // backbone/resnet34_psp `final: pvn3d`; KpOF_layer's 256-wide layer is head `kp_widths`, kSeq as the rest).
     Rule{"cnn.model.", "rgb_backbone.", kKeep},
     // ---- point branch: RandLA-Net regrouped (rndla_*_stages) or whole (rndla.*) ----
     Rule{"rndla_pre_stages.", "point_backbone.fc0.", kKeep},
@@ -86,15 +95,62 @@ constexpr std::array kRules = {
     Rule{"ctr_ofst_layer.", "head.ctr_ofst_layer.", kSeq},
     Rule{"kp_ofst_score_layer.", "head.kp_ofst_score_layer.", kSeq},
     Rule{"ctr_ofst_score_layer.", "head.ctr_ofst_score_layer.", kSeq},
-    // PVN3D (pvn3d.py): DenseFusion as rgbd_feat, the heads as SEG_layer / KpOf_layer / CtrOf_layer.
+    // PVN3D (pvn3d.py): DenseFusion as rgbd_feat, the heads as SEG_layer / KpOF_layer / CtrOf_layer.
     Rule{"rgbd_feat.", "final_fusion.", kKeep},
     Rule{"SEG_layer.", "head.rgbd_seg_layer.", kSeq},
-    Rule{"KpOf_layer.", "head.kp_ofst_layer.", kSeq},
+    Rule{"KpOF_layer.", "head.kp_ofst_layer.", kSeq},
+    // The spelling of posevote's rules before issue 15 (tests/ffb6d_pvn3d writes it); no
+    // reference state_dict has it.
     Rule{"CtrOf_layer.", "head.ctr_ofst_layer.", kSeq},
 };
 
+// The reference's names of a conv wrapper's batch norm (file comment), each → "bn.".
+constexpr std::array<std::string_view, 2> kBnWrappers = {"normlayer.bn.", "bn.bn."};
+
+// "normlayer.bn.x" / "bn.bn.x" → "bn.x"; false (unchanged) when `rest` starts with neither.
+bool UnwrapLeadingBn(std::string& rest) {
+  for (std::string_view wrapper : kBnWrappers) {
+    if (rest.starts_with(wrapper)) {
+      rest.replace(0, wrapper.size(), "bn.");
+      return true;
+    }
+  }
+  return false;
+}
+
+// The same at every segment: "mlps.0.layer2.normlayer.bn.x" → "mlps.0.layer2.bn.x".
+void UnwrapEveryBn(std::string& rest) {
+  for (std::size_t at = 0;;) {
+    for (std::string_view wrapper : kBnWrappers) {
+      if (std::string_view(rest).substr(at).starts_with(wrapper)) {
+        rest.replace(at, wrapper.size(), "bn.");
+        break;
+      }
+    }
+    const std::size_t dot = rest.find('.', at);
+    if (dot == std::string::npos) return;
+    at = dot + 1;
+  }
+}
+
+// Modules a reference builds (so its state_dict holds them) but whose output no result of its
+// forward depends on; the reasons cite the reference code (docs/network.md, "Skipped modules").
+struct Skipped {
+  std::string_view from;  // reference prefix (with the trailing '.')
+  std::string_view reason;
+};
+constexpr std::array kSkipped = {
+    Skipped{"cnn.model.feats.fc.",
+            "PVN3D: the ResNet-34's ImageNet classifier, never called (lib/extractors.py ResNet.forward returns "
+            "layer4's features; its self.fc call is commented out)"},
+    Skipped{"cnn.model.final_seg.",
+            "PVN3D: Modified_PSPNet's segmentation map, computed but dropped by PVN3D.forward (rgb_seg is unused)"},
+    Skipped{"cnn.model.classifier.",
+            "PVN3D: Modified_PSPNet's classifier, never called (lib/pspnet.py Modified_PSPNet.forward)"},
+};
+
 // FFB6D's fusion modules (ffb6d.py): {ds,up}_fuse_{r2p,p2r}_{pre,fuse}_layers.<i>.rest →
-// fusion.{ds,up}<i>.{r2p,p2r}_{pre,fuse}.rest with the pt_utils "bn.bn." → "bn."; "" otherwise.
+// fusion.{ds,up}<i>.{r2p,p2r}_{pre,fuse}.rest with the pt_utils "normlayer.bn." → "bn."; "" otherwise.
 std::string Ffb6dFusionName(const std::string& name) {
   for (const char* part : {"ds", "up"}) {
     for (const char* direction : {"r2p", "p2r"}) {
@@ -106,7 +162,7 @@ std::string Ffb6dFusionName(const std::string& name) {
         const std::string index = name.substr(from.size(), dot - from.size());
         if (index.find_first_not_of("0123456789") != std::string::npos) return "";
         std::string rest = name.substr(dot + 1);
-        if (rest.starts_with("bn.bn.")) rest.erase(0, 3);
+        UnwrapLeadingBn(rest);
         if (rest.empty()) return "";
         return "fusion." + std::string(part) + index + "." + direction + "_" + layer + "." + rest;
       }
@@ -120,17 +176,14 @@ std::string Ffb6dFusionName(const std::string& name) {
 std::string ReferenceNameMap(const std::string& reference_name) {
   const Rule* best = nullptr;
   for (const Rule& rule : kRules) {
-    if (reference_name.starts_with(rule.from) && (best == nullptr || rule.from.size() > best->from.size())) best = &rule;
+    if (reference_name.starts_with(rule.from) && (best == nullptr || rule.from.size() > best->from.size())) {
+      best = &rule;
+    }
   }
   if (best == nullptr) return "";
   std::string rest = reference_name.substr(best->from.size());
-  if (best->inner == Inner::kUnwrapBn && rest.starts_with("bn.bn.")) rest.erase(0, 3);
-  if (best->inner == Inner::kUnwrapAllBn) {
-    if (rest.starts_with("bn.bn.")) rest.erase(0, 3);
-    for (std::size_t at = rest.find(".bn.bn."); at != std::string::npos; at = rest.find(".bn.bn.", at + 1)) {
-      rest.erase(at + 1, 3);
-    }
-  }
+  if (best->inner == Inner::kUnwrapBn) UnwrapLeadingBn(rest);
+  if (best->inner == Inner::kUnwrapAllBn) UnwrapEveryBn(rest);
   if (best->inner == Inner::kSeq) {
     const std::size_t dot = rest.find('.');
     if (dot == std::string::npos || dot == 0) return "";
@@ -139,11 +192,11 @@ std::string ReferenceNameMap(const std::string& reference_name) {
       if (rest[i] < '0' || rest[i] > '9') return "";
       layer = layer * 10 + (rest[i] - '0');
     }
-    const std::string inner = rest.substr(dot + 1);
+    std::string inner = rest.substr(dot + 1);
     if (inner.starts_with("conv.")) {
       rest = std::to_string(3 * layer) + inner.substr(4);
-    } else if (inner.starts_with("bn.bn.")) {
-      rest = std::to_string(3 * layer + 1) + inner.substr(5);
+    } else if (UnwrapLeadingBn(inner)) {
+      rest = std::to_string(3 * layer + 1) + inner.substr(2);
     } else {
       return "";
     }
@@ -159,6 +212,13 @@ std::vector<std::string> ReferenceNameCandidates(const std::string& reference_na
     out.push_back(std::move(ffb6d));
   }
   return out;
+}
+
+std::string ReferenceNameSkipped(const std::string& reference_name) {
+  for (const Skipped& skipped : kSkipped) {
+    if (reference_name.starts_with(skipped.from)) return std::string(skipped.reason);
+  }
+  return "";
 }
 
 }  // namespace posevote::nn

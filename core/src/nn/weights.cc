@@ -1,9 +1,9 @@
 // Network checkpoints, the reference state_dict import and the component registry (network.h).
-#include <torch/script.h>
 #include <torch/serialize.h>
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 
+#include "posevote/io/torch_file.h"
 #include "posevote/nn/network.h"
 #include "posevote/plugin/loader.h"
 #include "posevote/util/diagnostics.h"
@@ -28,66 +29,43 @@ std::string ShapeText(const at::Tensor& t) {
   return "[" + util::Join(dims, ", ") + "]";
 }
 
-util::Result<std::vector<char>> ReadBytes(const std::string& path, const std::string& what) {
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) {
-    return util::NotFound(what + " '" + path + "': no such file");
+at::ScalarType ScalarTypeOf(io::TorchDType dtype) {
+  switch (dtype) {
+    case io::TorchDType::kFloat32: return at::kFloat;
+    case io::TorchDType::kFloat64: return at::kDouble;
+    case io::TorchDType::kFloat16: return at::kHalf;
+    case io::TorchDType::kBFloat16: return at::kBFloat16;
+    case io::TorchDType::kInt8: return at::kChar;
+    case io::TorchDType::kInt16: return at::kShort;
+    case io::TorchDType::kInt32: return at::kInt;
+    case io::TorchDType::kInt64: return at::kLong;
+    case io::TorchDType::kUInt8: return at::kByte;
+    case io::TorchDType::kBool: return at::kBool;
+    case io::TorchDType::kComplex64: return at::kComplexFloat;
+    case io::TorchDType::kComplex128: return at::kComplexDouble;
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return util::IoError(what + " '" + path + "': cannot open for reading");
-  std::vector<char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) return util::IoError(what + " '" + path + "': read error");
-  return bytes;
+  return at::kFloat;
 }
 
-// torch::pickle_load on a torch.save / pickle_save archive. The archive is a zip file; torch's
-// reader aborts on some malformed inputs instead of throwing, so the zip end record is checked
-// first.
-util::Result<c10::IValue> UnpickleFile(const std::string& path, const std::string& what) {
-  auto bytes = ReadBytes(path, what);
-  if (!bytes.ok()) return bytes.status();
-  const std::vector<char>& b = *bytes;
-  const auto not_archive = [&](const std::string& why) {
-    return util::ParseError(what + " '" + path + "': not a torch archive (" + why +
-                            "); expected a file written by torch.save or posevote");
-  };
-  if (b.size() < 22) return not_archive(std::to_string(b.size()) + " bytes");
-  if (!(b[0] == 'P' && b[1] == 'K' && b[2] == 3 && b[3] == 4)) return not_archive("no zip header");
-  // The end-of-central-directory record sits in the last 22 + 65535 bytes.
-  bool found_end = false;
-  const std::size_t lowest = b.size() > 22 + 65535 ? b.size() - 22 - 65535 : 0;
-  for (std::size_t i = b.size() - 22 + 1; i-- > lowest;) {
-    if (b[i] == 'P' && b[i + 1] == 'K' && b[i + 2] == 5 && b[i + 3] == 6) {
-      found_end = true;
-      break;
-    }
-  }
-  if (!found_end) return not_archive("truncated: no zip end record");
-  try {
-    return torch::pickle_load(b);
-  } catch (const std::exception& e) {
-    std::string msg = e.what();
-    if (const auto nl = msg.find('\n'); nl != std::string::npos) msg.resize(nl);
-    return not_archive(msg);
-  }
+}  // namespace
+
+at::Tensor TensorFromRecord(const io::TorchFile& file, const io::TorchTensor& record) {
+  const io::TorchStorage& storage = file.storages[static_cast<std::size_t>(record.storage)];
+  at::Tensor bytes = at::empty({static_cast<std::int64_t>(storage.nbytes)}, at::kByte);
+  if (storage.nbytes > 0) std::memcpy(bytes.data_ptr(), storage.data(), storage.nbytes);
+  return bytes.view(ScalarTypeOf(record.dtype)).as_strided(record.shape, record.strides, record.offset).clone();
 }
 
-// {string: tensor} entries of a generic dict (non-tensor values are reported in `others`).
-util::Status DictTensors(const c10::IValue& value, const std::string& where,
-                         std::vector<std::pair<std::string, at::Tensor>>& out, std::vector<std::string>* others) {
-  if (!value.isGenericDict()) return util::ParseError(where + " is not a dict (it is " + value.tagKind() + ")");
-  for (const auto& entry : value.toGenericDict()) {
-    if (!entry.key().isString()) return util::ParseError(where + " has a key that is not a string");
-    const std::string key = entry.key().toStringRef();
-    if (entry.value().isTensor()) {
-      out.emplace_back(key, entry.value().toTensor());
-    } else if (others != nullptr) {
-      others->push_back(key);
-    } else {
-      return util::ParseError(where + "['" + key + "'] is not a tensor");
-    }
-  }
-  return util::Status();
+namespace {
+
+// A floating tensor holding NaN or Inf: the file is damaged or its training diverged.
+bool NotFinite(const at::Tensor& t) {
+  return (t.is_floating_point() || t.is_complex()) && t.numel() > 0 && !at::isfinite(t).all().item<bool>();
+}
+
+util::Status NotFiniteError(const std::string& where, const std::string& name) {
+  return util::InvalidArgument(where + ": tensor '" + name +
+                               "' holds NaN or Inf (the first such tensor; a damaged file or a diverged training run)");
 }
 
 // The first top-level key whose YAML differs between two config texts ("" if none).
@@ -148,31 +126,31 @@ util::Status Network::Save(const std::string& path) const {
 }
 
 util::Status Network::Load(const std::string& path) {
-  auto value = UnpickleFile(path, "checkpoint");
-  if (!value.ok()) return value.status();
+  auto file = io::ReadTorchFile(path);
+  if (!file.ok()) return file.status();
   const std::string where = "checkpoint '" + path + "'";
-  if (!value->isGenericDict()) return util::ParseError(where + ": not a posevote checkpoint (top level is not a dict)");
-  const c10::impl::GenericDict dict = value->toGenericDict();
-  auto get = [&](const std::string& key) -> const c10::IValue* {
-    auto it = dict.find(key);
-    return it == dict.end() ? nullptr : &it->value();
-  };
-  const c10::IValue* format = get("format");
-  if (format == nullptr || !format->isString() || format->toStringRef() != kFormat) {
+  const io::PickleValue* root = (*file)->root;
+  if (!root->is_dict()) return util::ParseError(where + ": not a posevote checkpoint (top level is " + root->Describe(**file) + ")");
+  const io::PickleValue* format = root->Find("format");
+  if (format == nullptr || !format->is_string() || format->text != kFormat) {
     return util::ParseError(where + ": not a posevote checkpoint (no format '" + std::string(kFormat) +
-                            "'; for a reference PyTorch state_dict use the reference import)");
+                            "'; for a reference PyTorch checkpoint use weights_format: reference or posevote weights import)");
   }
-  const c10::IValue* config = get("config");
-  const c10::IValue* tensors = get("tensors");
-  if (config == nullptr || !config->isString() || tensors == nullptr) {
-    return util::ParseError(where + ": malformed (needs 'config' text and 'tensors')");
+  const io::PickleValue* config = root->Find("config");
+  const io::PickleValue* tensors = root->Find("tensors");
+  if (config == nullptr || !config->is_string() || tensors == nullptr || !tensors->is_dict()) {
+    return util::ParseError(where + ": malformed (needs 'config' text and a 'tensors' dict)");
   }
-  if (config->toStringRef() != config_text_ && config->toStringRef() != ConfigTextAs(config->toStringRef())) {
-    return util::InvalidArgument(where + " belongs to a different network: " +
-                                 FirstDifference(config->toStringRef(), config_text_));
+  if (config->text != config_text_ && config->text != ConfigTextAs(config->text)) {
+    return util::InvalidArgument(where + " belongs to a different network: " + FirstDifference(config->text, config_text_));
   }
   std::vector<std::pair<std::string, at::Tensor>> entries;
-  if (util::Status s = DictTensors(*tensors, where + " 'tensors'", entries, nullptr); !s.ok()) return s;
+  for (const auto& [key, value] : tensors->entries) {
+    if (!key->is_string()) return util::ParseError(where + " 'tensors' has a key that is not a string");
+    if (value->kind != io::PickleValue::Kind::kTensor) return util::ParseError(where + " 'tensors'['" + key->text + "'] is not a tensor");
+    entries.emplace_back(key->text, TensorFromRecord(**file, (*file)->tensors[static_cast<std::size_t>(value->index)]));
+    if (NotFinite(entries.back().second)) return NotFiniteError(where, key->text);
+  }
   std::map<std::string, at::Tensor> ours = NamedTensors();
   std::vector<std::string> missing, unexpected, mismatched;
   std::set<std::string> seen;
@@ -204,6 +182,9 @@ util::Status Network::Load(const std::string& path) {
 
 std::string Network::ImportReport::Summary() const {
   std::ostringstream s;
+  if (!format.empty()) s << "format: " << format << "\n";
+  if (!state_dict_at.empty()) s << "state_dict: " << state_dict_at << "\n";
+  for (const std::string& e : other_entries) s << "also in the checkpoint (not needed): " << e << "\n";
   for (const std::string& n : missing) s << "missing (no reference tensor): " << n << "\n";
   for (const std::string& n : unexpected) s << "unexpected (no counterpart): " << n << "\n";
   for (const std::string& n : mismatched) s << "shape mismatch: " << n << "\n";
@@ -213,28 +194,22 @@ std::string Network::ImportReport::Summary() const {
 }
 
 util::Result<Network::ImportReport> Network::ImportReferenceStateDict(const std::string& path, bool allow_partial) {
-  auto value = UnpickleFile(path, "state_dict");
-  if (!value.ok()) return value.status();
+  auto file = io::ReadTorchFile(path);
+  if (!file.ok()) return file.status();
   const std::string where = "state_dict '" + path + "'";
-  c10::IValue state = *value;
-  // Training checkpoints of the reference code wrap the state dict.
-  if (state.isGenericDict()) {
-    for (const char* key : {"model_state", "state_dict", "model"}) {
-      auto dict = state.toGenericDict();
-      auto it = dict.find(std::string(key));
-      if (it != dict.end() && it->value().isGenericDict()) {
-        state = it->value();
-        break;
-      }
-    }
-  }
+  auto view = io::FindStateDict(**file);
+  if (!view.ok()) return view.status();
   std::vector<std::pair<std::string, at::Tensor>> entries;
-  std::vector<std::string> others;
-  if (util::Status s = DictTensors(state, where, entries, &others); !s.ok()) return s;
-  if (entries.empty()) return util::ParseError(where + ": holds no tensors");
+  for (const auto& [name, record] : view->tensors) {
+    entries.emplace_back(name, TensorFromRecord(**file, *record));
+    if (NotFinite(entries.back().second)) return NotFiniteError(where, name);
+  }
   auto report = ImportReferenceTensors(entries, where, allow_partial);
   if (!report.ok()) return report.status();
-  for (const std::string& o : others) report->skipped.push_back(o + " (not a tensor)");
+  for (const std::string& o : view->not_tensors) report->skipped.push_back(o + " (not a tensor)");
+  report->format = (*file)->format + ", pickle protocol " + std::to_string((*file)->protocol);
+  report->state_dict_at = view->where.empty() ? "the top level" : "'" + view->where + "'";
+  report->other_entries = view->others;
   return report;
 }
 

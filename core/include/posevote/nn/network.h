@@ -56,7 +56,16 @@
 #include "posevote/plugin/registry.h"
 #include "posevote/util/status.h"
 
+namespace posevote::io {
+struct TorchFile;
+struct TorchTensor;
+}  // namespace posevote::io
+
 namespace posevote::nn {
+
+// A dense CPU tensor of a tensor record that io::ReadTorchFile read (dtype, shape and values as
+// in the file; the strided view copied out of its storage).
+at::Tensor TensorFromRecord(const io::TorchFile& file, const io::TorchTensor& record);
 
 // The components and the shapes they are bound to.
 struct NetworkConfig {
@@ -155,6 +164,9 @@ class Network {
     std::vector<std::string> unexpected;   // reference names that map to nothing of ours
     std::vector<std::string> mismatched;   // "ref → ours: ref shape [..] vs ours [..]"
     std::vector<std::string> skipped;      // reference names deliberately ignored (num_batches_tracked, ...)
+    std::string format;                    // "zip, pickle protocol 2" (file imports)
+    std::string state_dict_at;             // "'model_state'" or "the top level" (file imports)
+    std::vector<std::string> other_entries;  // the checkpoint's other entries: "epoch: int 3", …
     bool complete() const { return missing.empty() && unexpected.empty() && mismatched.empty(); }
     std::string Summary() const;           // one line per problem, then counts
   };
