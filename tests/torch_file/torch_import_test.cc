@@ -86,11 +86,6 @@ struct Case {
   std::size_t skipped = 0;
 };
 
-const std::string kReleased =
-    "predictor.params.fusion=["
-    "{at: ds3, type: fusion/dftr, params: {dim: 2048, heads: 2, layers: 1, variant: released}}, "
-    "{at: up0, type: fusion/dftr, params: {dim: 512, heads: 2, layers: 1, variant: released}}]";
-
 void ExpectImportBitExact(const Case& c) {
   SCOPED_TRACE(c.file);
   const fs::path path = kFull / c.file;
@@ -133,7 +128,7 @@ void ExpectImportBitExact(const Case& c) {
 }
 
 TEST(TorchImport, ReleasedDftrTrainingCheckpoint) {
-  ExpectImportBitExact({"dftr_released.pth", "dftr.yaml", {kReleased}, "zip, pickle protocol 2", "'model_state'",
+  ExpectImportBitExact({"dftr_released.pth", "dftr-released.yaml", {}, "zip, pickle protocol 2", "'model_state'",
                         "model_state/", false, 2});
 }
 
