@@ -1,5 +1,5 @@
 # The posevote command line.
-add_executable(posevote main.cc cli_util.cc experiment.cc cmd_config.cc cmd_doctor.cc cmd_vote_bench.cc cmd_synth.cc cmd_eval.cc cmd_run.cc cmd_weights.cc)
+add_executable(posevote main.cc cli_util.cc experiment.cc cmd_config.cc cmd_doctor.cc cmd_vote_bench.cc cmd_synth.cc cmd_eval.cc cmd_run.cc cmd_weights.cc cmd_demo.cc)
 posevote_warnings(posevote)
 target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json
@@ -21,12 +21,13 @@ if(POSEVOTE_WITH_TORCH)
     message(FATAL_ERROR "OpenBLAS not found: run scripts/install-deps.sh (package libopenblas-dev)")
   endif()
   target_link_libraries(posevote PRIVATE -Wl,--no-as-needed ${POSEVOTE_OPENBLAS_LIBRARY} -Wl,--as-needed posevote_nn)
-  # The demo runs the shipped DFTr-tiny: its config is configs/dftr-tiny.yaml, embedded here.
-  file(READ ${PROJECT_SOURCE_DIR}/configs/dftr-tiny.yaml POSEVOTE_DEMO_CONFIG)
-  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/dftr-tiny.yaml)
-  configure_file(demo_config.h.in ${CMAKE_CURRENT_BINARY_DIR}/demo_config.h @ONLY)
-  target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-  target_sources(posevote PRIVATE cmd_train.cc cmd_demo.cc)
+  target_sources(posevote PRIVATE cmd_train.cc)
   target_compile_definitions(posevote PRIVATE POSEVOTE_WITH_TORCH=1)
 endif()
+# The demo runs the shipped DFTr-tiny (torch builds; `--predictor oracle` everywhere): its config
+# is configs/dftr-tiny.yaml, embedded here.
+file(READ ${PROJECT_SOURCE_DIR}/configs/dftr-tiny.yaml POSEVOTE_DEMO_CONFIG)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/dftr-tiny.yaml)
+configure_file(demo_config.h.in ${CMAKE_CURRENT_BINARY_DIR}/demo_config.h @ONLY)
+target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 install(TARGETS posevote RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,13 +1,15 @@
 // demo: the main job on an embedded default. A held-out synthetic scene goes through the
-// pipeline with WVWV, then through the same pipeline with MeanShift (the voter swap, one config
-// line apart); prints a per-object table and writes overlay PNGs.
+// pipeline with WVWV, and MeanShift re-votes the same fields of the same forward pass (the voter
+// swap; pipeline/experiment.h); every figure comes from eval::EvaluateBopResults; prints a table
+// per instance and per voter and writes overlay PNGs. `--predictor oracle` needs no LibTorch.
 //
 // The fields come from the shipped DFTr-tiny model (predictor/learned, models/dftr-synth-tiny.pt,
 // trained by `posevote train` on `posevote synth` data: docs/training.md); `--predictor oracle`
 // swaps in ground-truth fields degraded by noise. The held-out scene is written by the same
 // generator as the training data, with a seed the training never used.
-#include <filesystem>
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <thread>
 #include <tuple>
 #include <iostream>
@@ -19,7 +21,10 @@
 #include "experiment.h"
 #include "posevote/config/node.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/nn/trainer.h"
+#include "posevote/eval/evaluation.h"
+#include "posevote/io/bop.h"
+#include "posevote/pipeline/dataset.h"
+#include "posevote/pipeline/experiment.h"
 #include "posevote/pipeline/synthetic_dataset.h"
 #include "demo_config.h"
 
@@ -67,6 +72,25 @@ std::string FindShippedWeights() {
   return {};
 }
 
+// Keeps every frame and its outcome for the overlays, drawn once the poses are scored.
+class OverlayKeeper : public pipeline::ExperimentSink {
+ public:
+  explicit OverlayKeeper(int count) : count_(count) {}
+  struct Kept {
+    pipeline::Frame frame;
+    pipeline::ExperimentFrame outcome;
+  };
+  util::Status OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) override {
+    if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
+    return util::Status();
+  }
+  const std::vector<Kept>& kept() const { return kept_; }
+
+ private:
+  int count_;
+  std::vector<Kept> kept_;
+};
+
 // The keypoint count of the held-out dataset's keypoint files (`posevote synth` writes FPS 8 +
 // center, which is also what DFTr-tiny's head predicts).
 constexpr int kDemoKeypoints = 8;
@@ -84,14 +108,15 @@ std::pair<int, int> DemoImageSize(const pipeline::PipelineOptions& options) {
   return {width, height};
 }
 
-struct VoterRun {
-  std::string label;
-  std::unique_ptr<pipeline::Pipeline> pipeline;
-  std::vector<ObjectScore> scores;
-};
-
 int RunDemo(const DemoArgs& args) {
   const bool learned = args.predictor == "learned";
+#ifndef POSEVOTE_WITH_TORCH
+  if (learned) {
+    std::cerr << "error: demo: this posevote was built without LibTorch, so it cannot run the shipped network; "
+                 "--predictor oracle runs the demo on ground-truth fields\n";
+    return kExitUsage;
+  }
+#endif
   std::vector<std::string> overrides = args.overrides;
   std::string weights = args.weights;
   if (learned) {
@@ -103,32 +128,28 @@ int RunDemo(const DemoArgs& args) {
     }
     overrides.insert(overrides.begin(), "predictor.params.weights=" + weights);
   }
+  // One pipeline (one forward pass per frame); MeanShift re-votes its fields.
   PluginContext& ctx = Plugins();
-  std::vector<VoterRun> runs;
-  for (const auto& [label, swap] : std::vector<std::pair<std::string, std::string>>{
-           {"wvwv", ""}, {"meanshift", "voter={type: voter/meanshift}"}}) {
+  const ConfigLoader load = [&](const std::vector<std::string>& extra) -> std::optional<pipeline::LoadedConfig> {
     util::Diagnostics diagnostics;
     auto root = learned ? config::ParseYamlString(kDemoConfig, kDemoConfigName, diagnostics)
                         : config::ParseYamlString(kOracleConfig, kOracleConfigName, diagnostics);
-    std::vector<std::string> run_overrides = overrides;
-    if (!swap.empty()) run_overrides.push_back(swap);
+    std::vector<std::string> all = overrides;
+    all.insert(all.end(), extra.begin(), extra.end());
     std::optional<pipeline::LoadedConfig> loaded;
-    if (root) {
-      loaded = pipeline::LoadPipelineConfigTree(std::move(*root), "", run_overrides, ctx.loader, ctx.registry, diagnostics);
-    }
-    std::unique_ptr<pipeline::Pipeline> composed;
-    if (loaded) composed = pipeline::Pipeline::Compose(loaded->options, ctx.registry, diagnostics);
+    if (root) loaded = pipeline::LoadPipelineConfigTree(std::move(*root), "", all, ctx.loader, ctx.registry, diagnostics);
     PrintDiagnostics(diagnostics, std::cerr);
-    if (composed == nullptr) return kExitUsage;
-    runs.push_back({label, std::move(composed), {}});
-  }
+    return loaded;
+  };
+  auto composed = ComposeExperiment(load, {"voter/meanshift"});
+  if (!composed) return kExitUsage;
 
   // The held-out scene: `posevote synth`'s generator at the network's input size, seed >= 1e6.
   pipeline::SyntheticDatasetOptions synth;
   synth.num_scenes = 1;
   synth.frames_per_scene = args.frames;
   synth.seed = static_cast<std::uint64_t>(args.seed);
-  std::tie(synth.width, synth.height) = DemoImageSize(runs[0].pipeline->options());
+  std::tie(synth.width, synth.height) = DemoImageSize(composed->pipeline->options());
   synth.num_threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const fs::path data_root = fs::path(args.out) / "heldout";
   std::error_code ec;
@@ -138,14 +159,21 @@ int RunDemo(const DemoArgs& args) {
     std::cerr << "error: demo: synthesising the held-out scene: " << generated.status().ToString() << "\n";
     return kExitFailure;
   }
-  auto data = nn::TrainingSet::Open(data_root, "test", kDemoKeypoints);
-  if (!data.ok()) {
-    std::cerr << "error: demo: " << data.status().ToString() << "\n";
+  auto source = pipeline::SplitSource::Open(data_root, "test", kDemoKeypoints);
+  if (!source.ok()) {
+    std::cerr << "error: demo: " << source.status().ToString() << "\n";
     return kExitFailure;
   }
-  const pipeline::ObjectSet& objects = data.value().objects();
+  io::BopDatasetOptions dataset_options;
+  dataset_options.split = "test";
+  auto dataset = io::BopDataset::Open(data_root, dataset_options);
+  if (!dataset.ok()) {
+    std::cerr << "error: demo: " << dataset.status().ToString() << "\n";
+    return kExitFailure;
+  }
+  const pipeline::ObjectSet& objects = source.value().objects();
 
-  std::cout << "posevote demo: " << data.value().size() << " held-out synthetic frame(s) " << synth.width << "x"
+  std::cout << "posevote demo: " << source.value().size() << " held-out synthetic frame(s) " << synth.width << "x"
             << synth.height << " (seed " << args.seed << ", written to " << data_root.string() << "), "
             << objects.size() << " objects\n";
   if (learned) {
@@ -153,52 +181,82 @@ int RunDemo(const DemoArgs& args) {
   } else {
     std::cout << "fields: predictor/oracle (ground truth + 8 deg angular noise, 20 % outliers), not a network\n";
   }
-  std::cout << "voters: voter/wvwv, then voter/meanshift (one config line apart), solver/kabsch\n\n";
+  std::cout << "voters: " << composed->pipeline->options().voter.type
+            << ", then voter/meanshift re-voting the same fields of the same forward pass; solver/kabsch\n\n";
 
-  std::vector<std::vector<std::string>> rows;
-  std::vector<std::string> images;
-  for (std::size_t i = 0; i < data.value().size(); ++i) {
-    auto frame = data.value().LoadFrame(i);
-    if (!frame.ok()) {
-      std::cerr << "error: demo: " << frame.status().ToString() << "\n";
+  OverlayKeeper kept(static_cast<int>(source.value().size()));
+  std::vector<pipeline::ExperimentSink*> sinks = {&kept};
+  auto run = pipeline::RunExperiment(*composed->pipeline, composed->compare, source.value(), {}, sinks);
+  if (!run.ok()) {
+    std::cerr << "error: demo: " << run.status().ToString() << "\n";
+    return kExitFailure;
+  }
+  const pipeline::ExperimentReport& report = run.value();
+  if (report.refused_frames > 0) std::cout << RefusalSummary(report) << "\n";
+  const std::vector<std::string> labels = {"wvwv", "meanshift"};
+  std::vector<eval::EvaluationReport> scores;
+  eval::EvaluationOptions base;
+  base.vsd = false;
+  for (std::size_t v = 0; v < report.voters.size(); ++v) {
+    auto evaluated = eval::EvaluateBopResults(dataset.value(), report.voters[v].results,
+                                              ScoringOptions(report, v, objects, base));
+    if (!evaluated.ok()) {
+      std::cerr << "error: demo: " << evaluated.status().ToString() << "\n";
       return kExitFailure;
     }
-    const std::string frame_name = "frame" + std::to_string(i);
-    for (VoterRun& run : runs) {
-      auto result = run.pipeline->Run(frame.value(), objects);
-      if (!result.ok()) {
-        std::cerr << "error: frame " << frame.value().frame_id << " (" << run.label << "): " << result.status().ToString()
-                  << "\n";
-        return kExitFailure;
-      }
-      const std::vector<ObjectScore> scores =
-          ScoreFrame(result.value().poses, frame.value(), objects, result.value().prediction.has_center);
-      for (const ObjectScore& s : scores) {
-        rows.push_back({frame.value().frame_id, s.name, run.label, s.ok ? Fixed(s.add_s_mm, 2) : s.status,
-                        s.ok ? (s.correct ? "yes" : "no") : "-", s.ok ? Fixed(s.keypoint_error_mm, 2) : "-",
-                        s.ok ? Fixed(s.vote_ms, 3) : "-"});
-      }
-      run.scores.insert(run.scores.end(), scores.begin(), scores.end());
-      const std::string image = (fs::path(args.out) / (frame_name + "_" + run.label + ".png")).string();
-      cv::imwrite(image, DrawOverlay(frame.value(), result.value().poses, scores, objects,
-                                     "posevote demo: " + run.label + " (" + frame.value().frame_id + ")"));
-      images.push_back(image);
+    scores.push_back(std::move(evaluated).value());
+  }
+  // One row per ground-truth instance and voter.
+  std::vector<std::vector<std::string>> rows;
+  for (std::size_t v = 0; v < scores.size(); ++v) {
+    for (const eval::InstanceScore& s : scores[v].instance_scores) {
+      const auto model = objects.find(s.obj_id);
+      const bool found = std::isfinite(s.add_s_m);
+      rows.push_back({io::BopId(s.scene_id) + "/" + io::BopId(s.im_id), model != objects.end() ? model->second.name : "?",
+                      labels[v], found ? Fixed(1e3 * s.add_s_m, 2) : "not found",
+                      found ? (s.add_or_adds_correct ? "HIT" : "miss") : "miss",
+                      std::isfinite(s.keypoint_error_m) ? Fixed(1e3 * s.keypoint_error_m, 2) : "-"});
     }
   }
-  std::cout << FormatTable({"frame", "object", "voter", "ADD-S mm", "ADD(-S)<0.1d", "kp err mm", "vote ms"}, rows);
-
+  std::cout << FormatTable({"frame", "object", "voter", "ADD-S mm", "ADD(-S)<0.1d", "kp err mm"}, rows);
   std::vector<std::vector<std::string>> summary;
-  for (const VoterRun& run : runs) {
-    const ScoreSummary s = Summarise(run.scores);
-    summary.push_back({run.label, std::to_string(s.trials), Fixed(s.add_s_auc, 2), Fixed(s.add_or_adds_auc, 2),
-                       Fixed(100 * s.accuracy, 1), Fixed(s.keypoint_error_mean_mm, 2), Fixed(s.vote_ms_mean, 3)});
+  for (std::size_t v = 0; v < scores.size(); ++v) {
+    const eval::EvaluationReport& r = scores[v];
+    summary.push_back({labels[v], std::to_string(r.instances), Fixed(r.add_s_auc_all, 2), Fixed(r.add_or_adds_auc_all, 2),
+                       Fixed(100 * r.add_or_adds_accuracy, 1),
+                       r.keypoint_instances > 0 ? Fixed(1e3 * r.keypoint_error_mean_m, 2) : "-",
+                       Fixed(MeanVoteMs(report.voters[v]), 3)});
   }
   std::cout << "\n"
             << FormatTable({"voter", "objects", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm", "vote ms"},
                            summary);
-  const double wvwv_ms = Summarise(runs[0].scores).vote_ms_mean, ms_ms = Summarise(runs[1].scores).vote_ms_mean;
+  const double wvwv_ms = MeanVoteMs(report.voters[0]), ms_ms = MeanVoteMs(report.voters[1]);
   std::cout << "\nMeanShift / WVWV voting time: "
             << (wvwv_ms > 0 ? Fixed(ms_ms / wvwv_ms, 1) + "x" : std::string("n/a (no object was detected)")) << "\n";
+
+  // Overlays: each frame and voter; the scorer says which estimates are correct.
+  std::vector<std::string> images;
+  for (const OverlayKeeper::Kept& k : kept.kept()) {
+    for (std::size_t v = 0; v < report.voters.size(); ++v) {
+      std::vector<int> verdicts;
+      for (const pipeline::PoseEstimate& p : k.outcome.poses[v]) {
+        int verdict = -1;
+        for (const eval::InstanceScore& s : scores[v].instance_scores) {
+          if (s.scene_id != k.outcome.scene_id || s.im_id != k.outcome.im_id || s.obj_id != p.obj_id) continue;
+          verdict = p.status.ok() && s.add_or_adds_correct && s.add_or_adds_result >= 0 &&
+                            report.voters[v].results[static_cast<std::size_t>(s.add_or_adds_result)].cam_from_obj.translation ==
+                                p.cam_from_obj.translation
+                        ? 1
+                        : 0;
+        }
+        verdicts.push_back(verdict);
+      }
+      const std::string image = (fs::path(args.out) / ("frame" + std::to_string(k.outcome.index) + "_" + labels[v] + ".png")).string();
+      cv::imwrite(image, DrawOverlay(k.frame, k.outcome.poses[v], verdicts, objects,
+                                     "posevote demo: " + labels[v] + " (" + k.outcome.frame_id + ")"));
+      images.push_back(image);
+    }
+  }
   std::cout << "\noverlays (green: correct pose, red: miss; yellow crosses: voted keypoints, blue circles: true):\n";
   for (const auto& image : images) std::cout << "  " << image << "\n";
   return kExitOk;

@@ -2,14 +2,20 @@
 // per-object table and totals on the terminal, a JSON file with every figure, and a PNG of the
 // accuracy–threshold curve behind the YCB-Video AUC (docs/metrics.md).
 //
-// The estimates come from one of two sources, both scored by ScoreAndReport:
+// The estimates come from one of two sources, both scored by eval::EvaluateBopResults:
 //   --results FILE.csv   a BOP'19 results CSV (any method's; bop_toolkit's format);
-//   --config FILE        posevote runs that pipeline end to end over the split (progress bar),
-//                        writes its estimates as a BOP'19 CSV (OUT/posevote-CONFIG_DATASET-SPLIT.csv,
-//                        the file name bop_toolkit's scripts parse; or --csv FILE), scores them,
-//                        and reports the per-stage time (preprocess, predict, mask_filter, vote,
-//                        solve, refine) mean and p95 over the frames.
+//   --config FILE        RunSplitEval (apps/experiment.h; `run --dataset` is the same command):
+//                        the experiment runner takes the pipeline over the split (progress bar),
+//                        --compare-voter re-votes the same fields, each voter's estimates go to a
+//                        BOP'19 CSV (OUT/posevote-CONFIG[-VOTER]_DATASET-SPLIT.csv, the file name
+//                        bop_toolkit's scripts parse; or --csv FILE for the first), are scored, and
+//                        the per-stage time (preprocess, predict, mask_filter, vote, solve, refine)
+//                        mean and p95 is reported. Refused frames are counted misses, reported
+//                        grouped by reason; --fail-fast stops at the first; all refused: exit 1.
+#include <algorithm>
 #include <cctype>
+#include <set>
+#include <tuple>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -26,28 +32,17 @@
 #include "posevote/io/bop.h"
 #include "posevote/io/results.h"
 #include "posevote/pipeline/dataset.h"
+#include "posevote/pipeline/experiment.h"
+#include "posevote/util/files.h"
 #include "posevote/util/progress.h"
 
 namespace posevote::apps {
 
 namespace {
 
-struct EvalArgs {
-  std::string dataset;
-  std::string split = "test";
+// --results FILE.csv, or the split run of SplitEvalArgs (--config).
+struct EvalArgs : SplitEvalArgs {
   std::string results;
-  std::string config;                  // --config: run this pipeline instead of reading --results
-  std::vector<std::string> overrides;  // --set, with --config
-  std::string csv;                     // --config: where the estimates go (default under --out)
-  int max_frames = 0;                  // --config: at most N images (0 = all)
-  int keypoints = 8;                   // --config: keypoints per object without a keypoints file
-  std::string json;
-  std::string out = "posevote-eval";
-  std::string models_dir;  // empty: models_eval when it has models_info.json, else models
-  std::string targets = "test_targets_bop19.json";
-  std::vector<int> symmetric;
-  bool no_vsd = false;
-  int threads = 0;
 };
 
 // +∞ (a missed instance) as JSON null.
@@ -57,7 +52,7 @@ nlohmann::json AverageRecallJson(const eval::AverageRecall& ar) {
   return {{"thresholds", ar.thresholds}, {"recalls", ar.recalls}, {"mean", ar.mean}};
 }
 
-nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, const eval::EvaluationOptions& options,
+nlohmann::json ReportJson(const SplitEvalArgs& args, const std::string& results_file, const std::string& models_dir, const eval::EvaluationOptions& options,
                           const eval::EvaluationReport& report, const eval::AccuracyCurve& add_s_curve,
                           const eval::AccuracyCurve& add_or_adds_curve) {
   nlohmann::json vsd = nlohmann::json::array();
@@ -85,6 +80,9 @@ nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, c
                        {"add_s_auc", o.add_s_auc},
                        {"add_or_adds_auc", o.add_or_adds_auc},
                        {"add_or_adds_accuracy_01d", o.add_or_adds_accuracy},
+                       {"proj_accuracy", o.proj_accuracy},
+                       {"keypoint_error_mean_m", o.keypoint_error_mean_m},
+                       {"keypoint_instances", o.keypoint_instances},
                        {"ar_vsd", o.ar_vsd},
                        {"ar_mssd", o.ar_mssd},
                        {"ar_mspd", o.ar_mspd},
@@ -102,11 +100,14 @@ nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, c
                          {"visib_fract", s.visib_fract},
                          {"add_s_m", Number(s.add_s_m)},
                          {"add_or_adds_m", Number(s.add_or_adds_m)},
-                         {"add_or_adds_correct", s.add_or_adds_correct}});
+                         {"add_or_adds_correct", s.add_or_adds_correct},
+                         {"proj_px", Number(s.proj_px)},
+                         {"proj_correct", s.proj_correct},
+                         {"keypoint_error_m", Number(s.keypoint_error_m)}});
   }
   return {{"dataset", args.dataset},
           {"split", args.split},
-          {"results", args.results},
+          {"results", results_file},
           {"models_dir", models_dir},
           {"targets", report.targets_from_file ? args.targets : "every GT instance (no targets file)"},
           {"options",
@@ -115,6 +116,7 @@ nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, c
             {"vsd_delta_m", options.vsd_options.delta_m},
             {"vsd_taus", options.vsd_options.taus},
             {"max_sym_disc_step", options.max_sym_disc_step},
+            {"proj_threshold_px", options.proj_threshold_px},
             {"auc_max_threshold_m", options.auc_max_threshold_m}}},
           {"counts",
            {{"images", report.images},
@@ -129,6 +131,9 @@ nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, c
             {"add_or_adds_auc_all", report.add_or_adds_auc_all},
             {"add_or_adds_auc_average", report.add_or_adds_auc_average},
             {"add_or_adds_accuracy_01d", report.add_or_adds_accuracy},
+            {"proj_accuracy", report.proj_accuracy},
+            {"keypoint_error_mean_m", report.keypoint_error_mean_m},
+            {"keypoint_instances", report.keypoint_instances},
             {"ar_vsd", report.bop.ar_vsd},
             {"ar_mssd", report.bop.ar_mssd},
             {"ar_mspd", report.bop.ar_mspd},
@@ -143,102 +148,139 @@ nlohmann::json ReportJson(const EvalArgs& args, const std::string& models_dir, c
           {"instances", instances}};
 }
 
-// Scores `results`, prints the table and writes the JSON and the PNG. Shared by every source of
-// results (a CSV now; the pipeline run of `--config` later).
-int ScoreAndReport(const EvalArgs& args, const io::BopDataset& dataset, const std::string& models_dir,
-                   const std::vector<io::BopResult>& results, const nlohmann::json& run_info = nullptr,
-                   const std::vector<std::pair<int, int>>& images = {}) {
+eval::EvaluationOptions BaseOptions(const SplitEvalArgs& args) {
   eval::EvaluationOptions options;
-  options.images = images;
   options.targets_file = args.targets;
   options.symmetric_obj_ids = args.symmetric;
   options.vsd = !args.no_vsd;
   options.num_threads = args.threads;
-  auto evaluated = eval::EvaluateBopResults(dataset, results, options);
-  if (!evaluated.ok()) {
-    std::cerr << "error: " << evaluated.status().message() << "\n";
-    return kExitFailure;
-  }
-  const eval::EvaluationReport& report = evaluated.value();
+  return options;
+}
 
-  std::cout << "eval: " << args.dataset << " split " << args.split << " (" << models_dir << "): " << report.images
-            << " images, " << report.targets << " targets, " << report.instances << " instances"
+// The per-object table and the totals of one report.
+void PrintReport(const SplitEvalArgs& args, const std::string& models_dir, const eval::EvaluationReport& report,
+                 const std::string& label) {
+  std::cout << "eval" << (label.empty() ? "" : " (" + label + ")") << ": " << args.dataset << " split " << args.split
+            << " (" << models_dir << "): " << report.images << " images, " << report.targets << " targets, "
+            << report.instances << " instances"
             << (report.targets_from_file ? " from " + args.targets : " (no targets file: every GT instance)")
             << "\n      " << report.results_read << " estimates read, " << report.results_scored << " scored, "
             << report.results_unused << " not scored (beyond inst_count, or not a target)\n\n";
+  const bool keypoints = report.keypoint_instances > 0;
   std::vector<std::vector<std::string>> rows;
   auto vsd_cell = [&](double ar) { return report.vsd_computed ? Fixed(100 * ar, 1) : std::string("-"); };
+  auto kp_cell = [&](double m, int n) { return n > 0 ? Fixed(1e3 * m, 1) : std::string("-"); };
   for (const eval::ObjectEvaluation& o : report.objects) {
-    rows.push_back({std::to_string(o.obj_id), o.symmetric ? "yes" : "no", std::to_string(o.instances),
-                    Fixed(o.add_s_auc, 2), Fixed(o.add_or_adds_auc, 2), Fixed(100 * o.add_or_adds_accuracy, 2),
-                    vsd_cell(o.ar_vsd), Fixed(100 * o.ar_mssd, 1), Fixed(100 * o.ar_mspd, 1), Fixed(100 * o.ar, 1)});
+    std::vector<std::string> row = {std::to_string(o.obj_id), o.symmetric ? "yes" : "no", std::to_string(o.instances),
+                                    Fixed(o.add_s_auc, 2), Fixed(o.add_or_adds_auc, 2), Fixed(100 * o.add_or_adds_accuracy, 2),
+                                    Fixed(100 * o.proj_accuracy, 1)};
+    if (keypoints) row.push_back(kp_cell(o.keypoint_error_mean_m, o.keypoint_instances));
+    for (const std::string& c : {vsd_cell(o.ar_vsd), Fixed(100 * o.ar_mssd, 1), Fixed(100 * o.ar_mspd, 1), Fixed(100 * o.ar, 1)}) {
+      row.push_back(c);
+    }
+    rows.push_back(row);
   }
-  rows.push_back({"all (pooled)", "", std::to_string(report.instances), Fixed(report.add_s_auc_all, 2),
-                  Fixed(report.add_or_adds_auc_all, 2), Fixed(100 * report.add_or_adds_accuracy, 2),
-                  vsd_cell(report.bop.ar_vsd), Fixed(100 * report.bop.ar_mssd, 1), Fixed(100 * report.bop.ar_mspd, 1),
-                  Fixed(100 * report.bop.ar, 1)});
-  double mean_vsd = 0, mean_mssd = 0, mean_mspd = 0, mean_ar = 0, mean_acc = 0;
-  int counted = 0;
-  for (const eval::ObjectEvaluation& o : report.objects) {
-    if (o.instances == 0) continue;
-    ++counted;
-    mean_vsd += o.ar_vsd;
-    mean_mssd += o.ar_mssd;
-    mean_mspd += o.ar_mspd;
-    mean_ar += o.ar;
-    mean_acc += o.add_or_adds_accuracy;
+  std::vector<std::string> all = {"all (pooled)", "", std::to_string(report.instances), Fixed(report.add_s_auc_all, 2),
+                                  Fixed(report.add_or_adds_auc_all, 2), Fixed(100 * report.add_or_adds_accuracy, 2),
+                                  Fixed(100 * report.proj_accuracy, 1)};
+  if (keypoints) all.push_back(kp_cell(report.keypoint_error_mean_m, report.keypoint_instances));
+  for (const std::string& c : {vsd_cell(report.bop.ar_vsd), Fixed(100 * report.bop.ar_mssd, 1),
+                               Fixed(100 * report.bop.ar_mspd, 1), Fixed(100 * report.bop.ar, 1)}) {
+    all.push_back(c);
   }
-  if (counted > 0) {
-    const double c = counted;
-    rows.push_back({"average (per object)", "", "", Fixed(report.add_s_auc_average, 2),
-                    Fixed(report.add_or_adds_auc_average, 2), Fixed(100 * mean_acc / c, 2), vsd_cell(mean_vsd / c),
-                    Fixed(100 * mean_mssd / c, 1), Fixed(100 * mean_mspd / c, 1), Fixed(100 * mean_ar / c, 1)});
-  }
-  std::cout << FormatTable({"obj", "sym", "inst", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "AR_VSD %", "AR_MSSD %",
-                            "AR_MSPD %", "AR %"},
-                           rows);
-  std::cout << "\nBOP'19 (pooled): AR = " << Fixed(report.bop.ar, 4) << " = mean(AR_VSD "
+  rows.push_back(all);
+  std::vector<std::string> header = {"obj", "sym", "inst", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "proj<5px %"};
+  if (keypoints) header.push_back("kp err mm");
+  for (const char* h : {"AR_VSD %", "AR_MSSD %", "AR_MSPD %", "AR %"}) header.push_back(h);
+  std::cout << FormatTable(header, rows);
+  std::cout << "average (per object): ADD-S AUC " << Fixed(report.add_s_auc_average, 2) << ", ADD(-S) AUC "
+            << Fixed(report.add_or_adds_auc_average, 2) << "\n";
+  std::cout << "BOP'19 (pooled): AR = " << Fixed(report.bop.ar, 4) << " = mean(AR_VSD "
             << (report.vsd_computed ? Fixed(report.bop.ar_vsd, 4) : std::string("not computed")) << ", AR_MSSD "
-            << Fixed(report.bop.ar_mssd, 4) << ", AR_MSPD " << Fixed(report.bop.ar_mspd, 4) << ")\n";
+            << Fixed(report.bop.ar_mssd, 4) << ", AR_MSPD " << Fixed(report.bop.ar_mspd, 4) << ")\n\n";
+}
 
-  std::vector<double> add_s, add_or_adds;
-  for (const eval::InstanceScore& s : report.instance_scores) {
-    add_s.push_back(s.add_s_m);
-    add_or_adds.push_back(s.add_or_adds_m);
-  }
-  const eval::AccuracyCurve add_s_curve = eval::ComputeAccuracyCurve(add_s, options.auc_max_threshold_m);
-  const eval::AccuracyCurve add_or_adds_curve = eval::ComputeAccuracyCurve(add_or_adds, options.auc_max_threshold_m);
+// One scored voter (or one results file).
+struct Scored {
+  std::string label;  // the voter's key, or "" for a results file
+  eval::EvaluationOptions options;
+  eval::EvaluationReport report;
+  double vote_ms = 0;
+};
 
+// Writes OUT/eval.json (the first report, with the others under "compare") and the accuracy–
+// threshold PNG (ADD-S and ADD(-S) of the first, ADD-S of the others), both atomically.
+int WriteReports(const SplitEvalArgs& args, const std::string& results_file, const std::string& models_dir,
+                 const std::vector<Scored>& scored, const nlohmann::json& run_info) {
   std::error_code ec;
   std::filesystem::create_directories(args.out, ec);
-  const std::string json_path = args.json.empty() ? args.out + "/eval.json" : args.json;
-  {
-    std::ofstream json_file(json_path);
-    nlohmann::json j = ReportJson(args, models_dir, options, report, add_s_curve, add_or_adds_curve);
-    if (!run_info.is_null()) j["run"] = run_info;
-    json_file << j.dump(2) << "\n";
-    if (!json_file.good()) {
-      std::cerr << "error: " << json_path << ": cannot be written\n";
-      return kExitFailure;
+  std::vector<ChartSeries> series;
+  nlohmann::json j;
+  for (std::size_t v = 0; v < scored.size(); ++v) {
+    const Scored& sc = scored[v];
+    std::vector<double> add_s, add_or_adds;
+    for (const eval::InstanceScore& s : sc.report.instance_scores) {
+      add_s.push_back(s.add_s_m);
+      add_or_adds.push_back(s.add_or_adds_m);
+    }
+    const eval::AccuracyCurve add_s_curve = eval::ComputeAccuracyCurve(add_s, sc.options.auc_max_threshold_m);
+    const eval::AccuracyCurve add_or_adds_curve = eval::ComputeAccuracyCurve(add_or_adds, sc.options.auc_max_threshold_m);
+    nlohmann::json one = ReportJson(args, results_file, models_dir, sc.options, sc.report, add_s_curve, add_or_adds_curve);
+    if (!sc.label.empty()) {
+      one["voter"] = sc.label;
+      one["vote_ms_mean"] = sc.vote_ms;
+    }
+    const std::string suffix = sc.label.empty() || scored.size() == 1 ? "" : " " + sc.label.substr(sc.label.find('/') + 1);
+    for (int k = 0; k < (v == 0 ? 2 : 1); ++k) {
+      ChartSeries c;
+      c.name = (k == 0 ? "ADD-S" : "ADD(-S)") + suffix;
+      const eval::AccuracyCurve& curve = k == 0 ? add_s_curve : add_or_adds_curve;
+      for (std::size_t i = 0; i < curve.thresholds_m.size(); ++i) {
+        c.x.push_back(100 * curve.thresholds_m[i]);  // cm
+        c.y.push_back(100 * curve.accuracy[i]);
+      }
+      series.push_back(c);
+    }
+    if (v == 0) {
+      j = one;
+    } else {
+      j["compare"].push_back(one);
     }
   }
-  std::vector<ChartSeries> series(2);
-  series[0].name = "ADD-S";
-  series[1].name = "ADD(-S)";
-  for (std::size_t i = 0; i < add_s_curve.thresholds_m.size(); ++i) {
-    for (ChartSeries& s : series) s.x.push_back(100 * add_s_curve.thresholds_m[i]);  // cm
-    series[0].y.push_back(100 * add_s_curve.accuracy[i]);
-    series[1].y.push_back(100 * add_or_adds_curve.accuracy[i]);
-  }
-  const std::string png_path = args.out + "/accuracy_threshold.png";
-  const std::string title = "accuracy vs threshold (AUC: ADD-S " + Fixed(report.add_s_auc_all, 2) + ", ADD(-S) " +
-                            Fixed(report.add_or_adds_auc_all, 2) + ")";
-  if (!cv::imwrite(png_path, DrawLineChart(series, title, "threshold (cm)", "accuracy (%)"))) {
-    std::cerr << "error: " << png_path << ": cannot be written\n";
+  if (!run_info.is_null()) j["run"] = run_info;
+  const std::string json_path = args.json.empty() ? args.out + "/eval.json" : args.json;
+  if (util::Status s = util::WriteFileAtomically(json_path, j.dump(2) + "\n"); !s.ok()) {
+    std::cerr << "error: " << s.message() << "\n";
     return kExitFailure;
   }
-  std::cout << "\nwrote " << json_path << ", " << png_path << "\n";
+  const std::string png_path = args.out + "/accuracy_threshold.png";
+  const std::string title = "accuracy vs threshold (AUC: ADD-S " + Fixed(scored[0].report.add_s_auc_all, 2) +
+                            ", ADD(-S) " + Fixed(scored[0].report.add_or_adds_auc_all, 2) + ")";
+  std::vector<unsigned char> png;
+  if (!cv::imencode(".png", DrawLineChart(series, title, "threshold (cm)", "accuracy (%)"), png)) {
+    std::cerr << "error: " << png_path << ": cannot encode the chart\n";
+    return kExitFailure;
+  }
+  if (util::Status s = util::WriteFileAtomically(png_path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+      !s.ok()) {
+    std::cerr << "error: " << s.message() << "\n";
+    return kExitFailure;
+  }
+  std::cout << "wrote " << json_path << ", " << png_path << "\n";
   return kExitOk;
+}
+
+std::string ScoringModelsDir(const SplitEvalArgs& args) {
+  if (!args.models_dir.empty()) return args.models_dir;
+  return std::filesystem::exists(std::filesystem::path(args.dataset) / "models_eval" / "models_info.json") ? "models_eval"
+                                                                                                           : "models";
+}
+
+util::Result<io::BopDataset> OpenScoringDataset(const SplitEvalArgs& args, const std::string& models_dir) {
+  io::BopDatasetOptions options;
+  options.split = args.split;
+  options.models_dir = models_dir;
+  return io::BopDataset::Open(args.dataset, options);
 }
 
 // Letters and digits only: bop_toolkit splits a results file name METHOD_DATASET-SPLIT.csv at
@@ -251,75 +293,177 @@ std::string FileNameWord(const std::string& text) {
   return word.empty() ? "x" : word;
 }
 
-// --config: the pipeline over every image of the split → BOP'19 results, written as CSV, with
-// the per-stage times in `run_info`.
-util::Result<std::vector<io::BopResult>> RunPipelineOverSplit(const EvalArgs& args, const io::BopDataset& dataset,
-                                                              nlohmann::json& run_info,
-                                                              std::vector<std::pair<int, int>>& scored_images) {
-  namespace fs = std::filesystem;
-  auto pipeline = ComposePipelineOrReport(args.config, args.overrides);
-  if (pipeline == nullptr) return util::InvalidArgument(args.config + ": the pipeline cannot be composed (see above)");
-  auto objects = pipeline::LoadObjectModels(fs::path(args.dataset) / "models", args.keypoints);
-  if (!objects.ok()) return objects.status();
-  auto images = SplitImages(dataset, args.max_frames);
-  if (!images.ok()) return images.status();
-  if (args.max_frames > 0) scored_images = images.value();  // score only what ran
-  std::vector<io::BopResult> results;
-  StageTimes stage_times;
-  int failed_frames = 0;
-  std::string first_failure;
-  util::ProgressBar bar(static_cast<std::int64_t>(images.value().size()), "eval " + args.split, std::cerr);
-  for (std::size_t i = 0; i < images.value().size(); ++i) {
-    const auto [scene_id, im_id] = images.value()[i];
-    io::BopFrameOptions frame_options;
-    frame_options.masks_visib = true;  // predictor/oracle reads the label map; a network does not
-    auto bop_frame = dataset.LoadFrame(scene_id, im_id, frame_options);
-    if (!bop_frame.ok()) return bop_frame.status();
-    auto run = RunExperimentFrame(*pipeline, {}, pipeline::ToFrame(bop_frame.value()), objects.value());
-    if (!run.ok()) {
-      // A frame the pipeline refuses (no object found, say) has no estimates: its instances
-      // count as misses, as in bop_toolkit.
-      if (failed_frames++ == 0) first_failure = run.status().ToString();
-    } else {
-      stage_times.Add(run.value().stages_ms);
-      for (const pipeline::PoseEstimate& p : run.value().poses[0]) {
-        if (!p.status.ok()) continue;
-        io::BopResult r;
-        r.scene_id = scene_id;
-        r.im_id = im_id;
-        r.obj_id = p.obj_id;
-        r.score = p.score;
-        r.cam_from_obj = p.cam_from_obj;
-        r.time_s = run.value().total_ms / 1000.0;
-        results.push_back(r);
+// Keeps the first `count` frames for overlays, drawn once the poses are scored.
+class OverlaySink : public pipeline::ExperimentSink {
+ public:
+  explicit OverlaySink(int count) : count_(count) {}
+  util::Status OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) override {
+    if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
+    return util::Status();
+  }
+  struct Kept {
+    pipeline::Frame frame;
+    pipeline::ExperimentFrame outcome;
+  };
+  const std::vector<Kept>& kept() const { return kept_; }
+
+ private:
+  int count_;
+  std::vector<Kept> kept_;
+};
+
+// Per estimate of a kept frame: 1 correct (ADD(-S) < 0.1 d as matched by the scorer), 0 a miss,
+// −1 not scored. Estimates are found in the voter's results by (scene, image, object, order).
+std::vector<int> Verdicts(const OverlaySink::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
+                          const eval::EvaluationReport& report) {
+  std::set<int> correct;
+  for (const eval::InstanceScore& s : report.instance_scores) {
+    if (s.add_or_adds_correct && s.add_or_adds_result >= 0) correct.insert(s.add_or_adds_result);
+  }
+  std::set<std::tuple<int, int, int>> targets;
+  for (const eval::InstanceScore& s : report.instance_scores) targets.insert({s.scene_id, s.im_id, s.obj_id});
+  std::vector<int> out;
+  for (const pipeline::PoseEstimate& p : kept.outcome.poses[voter]) {
+    int verdict = -1;
+    if (p.status.ok() && targets.count({kept.outcome.scene_id, kept.outcome.im_id, p.obj_id}) > 0) {
+      verdict = 0;
+      for (std::size_t r = 0; r < results.results.size(); ++r) {
+        const io::BopResult& b = results.results[r];
+        if (b.scene_id == kept.outcome.scene_id && b.im_id == kept.outcome.im_id && b.obj_id == p.obj_id &&
+            b.cam_from_obj.translation == p.cam_from_obj.translation && correct.count(static_cast<int>(r)) > 0) {
+          verdict = 1;
+        }
       }
     }
-    bar.Update(static_cast<std::int64_t>(i + 1));
+    out.push_back(verdict);
   }
-  bar.Finish();
-  const std::string csv = !args.csv.empty() ? args.csv
-                                             : (fs::path(args.out) / ("posevote-" + FileNameWord(fs::path(args.config).stem().string()) + "_" +
-                                                                      FileNameWord(fs::path(args.dataset).filename().string()) + "-" +
-                                                                      FileNameWord(args.split) + ".csv"))
-                                                   .string();
-  std::error_code ec;
-  if (fs::path(csv).has_parent_path()) fs::create_directories(fs::path(csv).parent_path(), ec);
-  PV_RETURN_IF_ERROR(io::WriteBopResults(csv, results));
-  nlohmann::json stages = nlohmann::json::object();
-  for (const StageTimes::Stat& s : stage_times.Stats()) {
-    stages[s.stage] = {{"mean", s.mean_ms}, {"p95", s.p95_ms}, {"frames", s.frames}};
-  }
-  run_info = {{"config", args.config},   {"overrides", args.overrides}, {"csv", csv},
-              {"frames", images.value().size()}, {"failed_frames", failed_frames}, {"first_failure", first_failure},
-              {"estimates", results.size()},
-              {"stage_ms", stages}};
-  std::cout << "eval: ran " << args.config << " over " << images.value().size() << " images of " << args.dataset << "/"
-            << args.split << " (" << failed_frames << " refused by the pipeline"
-            << (failed_frames > 0 ? "; the first: " + first_failure : std::string()) << "): " << results.size()
-            << " estimates written to " << csv << "\n"
-            << "per-stage time (ms): " << stage_times.Line() << "\n\n";
-  return results;
+  return out;
 }
+
+}  // namespace
+
+int RunSplitEval(const SplitEvalArgs& args) {
+  namespace fs = std::filesystem;
+  auto composed = ComposeExperiment(FileConfigLoader(args.config, args.overrides), args.compare_voters);
+  if (!composed) return kExitUsage;
+  const std::string models_dir = ScoringModelsDir(args);
+  auto dataset = OpenScoringDataset(args, models_dir);
+  if (!dataset.ok()) {
+    std::cerr << "error: " << dataset.status().message() << "\n";
+    return kExitFailure;
+  }
+  pipeline::SplitSource::Options source_options;
+  source_options.split = args.split;
+  source_options.num_keypoints = args.keypoints;
+  source_options.max_frames = args.max_frames;
+  auto source = pipeline::SplitSource::Open(args.dataset, source_options);
+  if (!source.ok()) {
+    std::cerr << "error: " << source.status().message() << "\n";
+    return kExitFailure;
+  }
+  OverlaySink overlays(args.overlays);
+  std::vector<pipeline::ExperimentSink*> sinks = {&overlays};
+  pipeline::ExperimentOptions run_options;
+  run_options.fail_fast = args.fail_fast;
+  util::ProgressBar bar(static_cast<std::int64_t>(source.value().size()), "eval " + args.split, std::cerr);
+  auto run = pipeline::RunExperiment(*composed->pipeline, composed->compare, source.value(), run_options, sinks, &bar);
+  bar.Finish();
+  if (!run.ok()) {
+    std::cerr << "error: " << run.status().message() << "\n";
+    return kExitFailure;
+  }
+  const pipeline::ExperimentReport& report = run.value();
+  std::cout << "eval: ran " << args.config << " over " << report.frames << " images of " << args.dataset << "/"
+            << args.split << "; voters " << report.voters[0].voter;
+  for (std::size_t v = 1; v < report.voters.size(); ++v) std::cout << ", " << report.voters[v].voter;
+  std::cout << (report.voters.size() > 1 ? " (re-voting the same fields of one forward pass; the mask filter, when "
+                                           "enabled, voted the centers with " + report.voters[0].voter + ")"
+                                         : std::string())
+            << "\n";
+  if (report.refused_frames > 0) std::cout << RefusalSummary(report) << "\n";
+  std::cout << "per-stage time (ms): " << StageLine(report.stage_times) << "\n\n";
+
+  // The BOP'19 CSVs: the first voter's at --csv (or OUT/posevote-CONFIG_DATASET-SPLIT.csv), the
+  // others beside it with the voter in the method name.
+  const std::string method = "posevote-" + FileNameWord(fs::path(args.config).stem().string());
+  const std::string tail = "_" + FileNameWord(fs::path(args.dataset).filename().string()) + "-" + FileNameWord(args.split) + ".csv";
+  nlohmann::json csvs = nlohmann::json::array();
+  std::vector<Scored> scored;
+  for (std::size_t v = 0; v < report.voters.size(); ++v) {
+    const pipeline::VoterResults& voter = report.voters[v];
+    const std::string csv = v == 0 && !args.csv.empty()
+                                ? args.csv
+                                : (fs::path(args.out) / (method + (v == 0 ? "" : "-" + FileNameWord(voter.voter.substr(voter.voter.find('/') + 1))) + tail)).string();
+    std::error_code ec;
+    if (fs::path(csv).has_parent_path()) fs::create_directories(fs::path(csv).parent_path(), ec);
+    if (util::Status s = io::WriteBopResults(csv, voter.results); !s.ok()) {
+      std::cerr << "error: " << s.message() << "\n";
+      return kExitFailure;
+    }
+    csvs.push_back({{"voter", voter.voter}, {"csv", csv}, {"estimates", voter.results.size()},
+                    {"failed_objects", voter.failed_objects}});
+    Scored sc;
+    sc.label = voter.voter;
+    sc.options = ScoringOptions(report, v, source.value().objects(), BaseOptions(args));
+    auto evaluated = eval::EvaluateBopResults(dataset.value(), voter.results, sc.options);
+    if (!evaluated.ok()) {
+      std::cerr << "error: " << evaluated.status().message() << "\n";
+      return kExitFailure;
+    }
+    sc.report = std::move(evaluated).value();
+    sc.vote_ms = MeanVoteMs(voter);
+    PrintReport(args, models_dir, sc.report, report.voters.size() > 1 ? voter.voter : "");
+    scored.push_back(std::move(sc));
+  }
+  if (scored.size() > 1) {
+    std::vector<std::vector<std::string>> rows;
+    for (const Scored& sc : scored) {
+      rows.push_back({sc.label, Fixed(sc.report.add_s_auc_all, 2), Fixed(sc.report.add_or_adds_auc_all, 2),
+                      Fixed(100 * sc.report.add_or_adds_accuracy, 2),
+                      sc.report.keypoint_instances > 0 ? Fixed(1e3 * sc.report.keypoint_error_mean_m, 1) : "-",
+                      Fixed(100 * sc.report.bop.ar, 1), Fixed(sc.vote_ms, 3)});
+    }
+    std::cout << "voters on the same fields:\n"
+              << FormatTable({"voter", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm", "AR %", "vote ms"}, rows)
+              << "\n";
+  }
+  for (const OverlaySink::Kept& kept : overlays.kept()) {
+    for (std::size_t v = 0; v < report.voters.size(); ++v) {
+      std::string name = kept.outcome.frame_id;
+      std::replace(name.begin(), name.end(), '/', '_');
+      const std::string label = report.voters[v].voter.substr(report.voters[v].voter.find('/') + 1);
+      std::vector<unsigned char> png;
+      cv::imencode(".png", DrawOverlay(kept.frame, kept.outcome.poses[v], Verdicts(kept, v, report.voters[v], scored[v].report),
+                                       source.value().objects(), "posevote: " + kept.outcome.frame_id + " " + label),
+                   png);
+      const std::string path = (fs::path(args.out) / (name + "_" + label + ".png")).string();
+      if (util::Status s = util::WriteFileAtomically(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+          !s.ok()) {
+        std::cerr << "error: " << s.message() << "\n";
+        return kExitFailure;
+      }
+    }
+  }
+  nlohmann::json stages = nlohmann::json::object();
+  for (const pipeline::StageTimes::Stat& st : report.stage_times.Stats()) {
+    stages[st.stage] = {{"mean", st.mean_ms}, {"p95", st.p95_ms}, {"frames", st.frames}};
+  }
+  nlohmann::json refusals = nlohmann::json::array();
+  for (const auto& [reason, count] : report.refusals) refusals.push_back({{"reason", reason}, {"frames", count}});
+  const nlohmann::json run_info = {{"config", args.config},        {"overrides", args.overrides},
+                                   {"frames", report.frames},      {"refused_frames", report.refused_frames},
+                                   {"refusals", refusals},         {"csv", csvs},
+                                   {"stage_ms", stages}};
+  if (int rc = WriteReports(args, csvs[0]["csv"], models_dir, scored, run_info); rc != kExitOk) return rc;
+  if (report.refused_frames == report.frames) {
+    std::cerr << "error: " << args.config << ": the pipeline refused every frame of " << args.dataset << "/" << args.split
+              << ": " << RefusalSummary(report) << "\n";
+    return kExitFailure;
+  }
+  return kExitOk;
+}
+
+namespace {
 
 int RunEval(const EvalArgs& args) {
   if (args.results.empty() == args.config.empty()) {
@@ -327,40 +471,33 @@ int RunEval(const EvalArgs& args) {
                  "pipeline over the split and score it)\n";
     return kExitUsage;
   }
-  if (args.config.empty() && (!args.overrides.empty() || !args.csv.empty() || args.max_frames != 0)) {
-    std::cerr << "error: eval: --set, --csv and --max-frames belong to --config\n";
+  if (args.config.empty() && (!args.overrides.empty() || !args.csv.empty() || args.max_frames != 0 ||
+                              !args.compare_voters.empty() || args.fail_fast || args.overlays != 0)) {
+    std::cerr << "error: eval: --set, --csv, --max-frames, --compare-voter, --fail-fast and --overlays belong to --config\n";
     return kExitUsage;
   }
-  std::string models_dir = args.models_dir;
-  if (models_dir.empty()) {
-    models_dir = std::filesystem::exists(std::filesystem::path(args.dataset) / "models_eval" / "models_info.json")
-                     ? "models_eval"
-                     : "models";
-  }
-  io::BopDatasetOptions dataset_options;
-  dataset_options.split = args.split;
-  dataset_options.models_dir = models_dir;
-  auto dataset = io::BopDataset::Open(args.dataset, dataset_options);
+  if (!args.config.empty()) return RunSplitEval(args);
+  const std::string models_dir = ScoringModelsDir(args);
+  auto dataset = OpenScoringDataset(args, models_dir);
   if (!dataset.ok()) {
     std::cerr << "error: " << dataset.status().message() << "\n";
     return kExitFailure;
-  }
-  if (!args.config.empty()) {
-    nlohmann::json run_info;
-    std::vector<std::pair<int, int>> scored_images;
-    auto results = RunPipelineOverSplit(args, dataset.value(), run_info, scored_images);
-    if (!results.ok()) {
-      std::cerr << "error: " << results.status().message() << "\n";
-      return results.status().code() == util::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
-    }
-    return ScoreAndReport(args, dataset.value(), models_dir, results.value(), run_info, scored_images);
   }
   auto results = io::ReadBopResults(args.results);
   if (!results.ok()) {
     std::cerr << "error: " << results.status().message() << "\n";
     return kExitFailure;
   }
-  return ScoreAndReport(args, dataset.value(), models_dir, results.value());
+  Scored sc;
+  sc.options = BaseOptions(args);
+  auto evaluated = eval::EvaluateBopResults(dataset.value(), results.value(), sc.options);
+  if (!evaluated.ok()) {
+    std::cerr << "error: " << evaluated.status().message() << "\n";
+    return kExitFailure;
+  }
+  sc.report = std::move(evaluated).value();
+  PrintReport(args, models_dir, sc.report, "");
+  return WriteReports(args, args.results, models_dir, {sc}, nullptr);
 }
 
 }  // namespace
@@ -381,6 +518,11 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--keypoints", args->keypoints, "with --config: keypoints per object without a keypoints file")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
+  cmd->add_option("--compare-voter", args->compare_voters,
+                  "with --config: also vote the same fields with this voter (repeatable; no second network)");
+  cmd->add_flag("--fail-fast", args->fail_fast, "with --config: stop at the first frame the pipeline refuses");
+  cmd->add_option("--overlays", args->overlays, "with --config: overlay PNGs of the first N frames per voter")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--json", args->json, "JSON output file (default OUT/eval.json)");
   cmd->add_option("--out", args->out, "output folder (JSON, accuracy_threshold.png)")->capture_default_str();
   cmd->add_option("--models-dir", args->models_dir, "models folder (default models_eval when present, else models)");

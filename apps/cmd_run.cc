@@ -5,12 +5,11 @@
 //     one frame → poses as JSON (stdout, or --json FILE), per-stage timings, and with --out an
 //     overlay PNG (posed model points, axes, voted keypoints).
 //   posevote run --config FILE --dataset ROOT [--split test] [--max-frames N] [--compare-voter KEY]
-//                [--out DIR] [--json FILE]
-//     every image of a BOP split, scored against its ground truth (ADD-S and ADD(-S) AUC "All"
-//     over every ground-truth instance, a miss counting as +inf; ADD(-S) < 0.1 d; keypoint error;
-//     voting time) with per-stage time mean and p95. --compare-voter re-votes the same network
-//     output with a second voter (the config's voter section replaced by {type: KEY}), so the two
-//     voters see identical fields: the paper's voting ablation from one run.
+//                [--fail-fast] [--vsd] [--out DIR] [--json FILE]
+//     the same command as `eval --config` (RunSplitEval, apps/experiment.h; kept so that scripts
+//     keep working): every image of a BOP split through the pipeline, scored by the one scorer
+//     (eval::EvaluateBopResults), with VSD off unless --vsd. --compare-voter re-votes the same
+//     fields with a second voter: the paper's voting ablation from one forward pass.
 //
 // Units: the camera file is a BOP camera.json (pixels; depth_scale in mm per depth unit); the
 // depth image is 16-bit, depth (m) = value × depth_scale / 1000; poses are written as BOP
@@ -52,6 +51,8 @@ struct RunArgs {
   std::string dataset, split = "test";
   int max_frames = 0;  // 0: all
   std::string compare_voter;
+  bool fail_fast = false;
+  bool vsd = false;  // --dataset: VSD is slow (two renderings per pair); eval computes it by default
   int keypoints = 8;
   std::string out, json_path;
   std::vector<std::string> overrides;
@@ -165,7 +166,7 @@ int RunFrame(const RunArgs& args) {
   if (!args.out.empty()) {
     fs::create_directories(args.out);
     const std::string image = (fs::path(args.out) / "overlay.png").string();
-    cv::imwrite(image, DrawOverlay(frame.value(), result.value().poses, {}, objects.value(),
+    cv::imwrite(image, DrawOverlay(frame.value(), result.value().poses, std::vector<int>{}, objects.value(),
                                    "posevote run: " + fs::path(args.rgb).filename().string()));
     j["overlay"] = image;
   }
@@ -184,139 +185,27 @@ int RunFrame(const RunArgs& args) {
   return kExitOk;
 }
 
-// --- a dataset split ------------------------------------------------------------------------
-
-json SummaryJson(const ScoreSummary& s) {
-  return {{"instances", s.trials},
-          {"failures", s.failures},
-          {"add_s_auc", s.add_s_auc},
-          {"add_or_adds_auc", s.add_or_adds_auc},
-          {"add_or_adds_accuracy", s.accuracy},
-          {"keypoint_error_mean_mm", s.keypoint_error_mean_mm},
-          {"keypoint_error_median_mm", s.keypoint_error_median_mm},
-          {"vote_ms_mean", s.vote_ms_mean}};
-}
+// --- a dataset split: the same command as eval --config (RunSplitEval) ---------------------
 
 int RunDataset(const RunArgs& args) {
-  struct Run {
-    std::string voter;
-    std::unique_ptr<pipeline::Pipeline> pipeline;
-    std::vector<ObjectScore> scores;
-  };
-  std::vector<Run> runs;
-  runs.push_back({"", ComposePipelineOrReport(args.config, args.overrides), {}});
-  if (runs[0].pipeline == nullptr) return kExitUsage;
-  runs[0].voter = runs[0].pipeline->options().voter.type;
-  if (!args.compare_voter.empty()) {
-    std::vector<std::string> overrides = args.overrides;
-    overrides.push_back("voter={type: " + args.compare_voter + "}");
-    runs.push_back({args.compare_voter, ComposePipelineOrReport(args.config, overrides), {}});
-    if (runs[1].pipeline == nullptr) return kExitUsage;
+  SplitEvalArgs split;
+  split.dataset = args.dataset;
+  split.split = args.split;
+  split.config = args.config;
+  split.overrides = args.overrides;
+  if (!args.compare_voter.empty()) split.compare_voters = {args.compare_voter};
+  split.fail_fast = args.fail_fast;
+  split.max_frames = args.max_frames;
+  split.keypoints = args.keypoints;
+  split.no_vsd = !args.vsd;
+  if (!args.out.empty()) {
+    split.out = args.out;
+    split.overlays = 5;
+  } else {
+    split.out = "posevote-run";
   }
-  io::BopDatasetOptions options;
-  options.split = args.split;
-  auto dataset = io::BopDataset::Open(args.dataset, options);
-  if (!dataset.ok()) {
-    std::cerr << "error: " << dataset.status().message() << "\n";
-    return kExitFailure;
-  }
-  auto objects = pipeline::LoadObjectModels(fs::path(args.dataset) / options.models_dir, args.keypoints);
-  if (!objects.ok()) {
-    std::cerr << "error: " << objects.status().message() << "\n";
-    return kExitFailure;
-  }
-  auto listed = SplitImages(dataset.value(), args.max_frames);
-  if (!listed.ok()) {
-    std::cerr << "error: " << listed.status().message() << "\n";
-    return kExitFailure;
-  }
-  const std::vector<std::pair<int, int>>& images = listed.value();
-  if (!args.out.empty()) fs::create_directories(args.out);
-  std::vector<const pipeline::Pipeline*> revoters;
-  for (std::size_t r = 1; r < runs.size(); ++r) revoters.push_back(runs[r].pipeline.get());
-
-  StageTimes stage_times;  // of the first pipeline
-  json frames_json = json::array();
-  util::ProgressBar bar(static_cast<std::int64_t>(images.size()), "run " + args.split, std::cerr);
-  for (std::size_t i = 0; i < images.size(); ++i) {
-    io::BopFrameOptions frame_options;
-    frame_options.masks_visib = true;  // the label map (predictor/oracle reads it; a network does not)
-    auto bop_frame = dataset.value().LoadFrame(images[i].first, images[i].second, frame_options);
-    if (!bop_frame.ok()) {
-      std::cerr << "\nerror: " << bop_frame.status().message() << "\n";
-      return kExitFailure;
-    }
-    const pipeline::Frame frame = pipeline::ToFrame(bop_frame.value());
-    auto run = RunExperimentFrame(*runs[0].pipeline, revoters, frame, objects.value());
-    if (!run.ok()) {
-      std::cerr << "\nerror: " << run.status().ToString() << "\n";
-      return kExitFailure;
-    }
-    stage_times.Add(run.value().stages_ms);
-    const bool has_center = run.value().has_center;
-    for (std::size_t r = 0; r < runs.size(); ++r) {
-      const std::vector<pipeline::PoseEstimate>& poses = run.value().poses[r];
-      if (r == 0) {
-        json poses_json = json::array();
-        for (const auto& p : poses) poses_json.push_back(PoseJson(p, objects.value()));
-        frames_json.push_back({{"scene_id", images[i].first}, {"im_id", images[i].second}, {"poses", poses_json}});
-      }
-      const std::vector<ObjectScore> scores = ScoreFrame(poses, frame, objects.value(), has_center);
-      runs[r].scores.insert(runs[r].scores.end(), scores.begin(), scores.end());
-      if (!args.out.empty() && i < 5) {
-        std::vector<ObjectScore> drawn;  // DrawOverlay pairs scores with estimates by index
-        for (const auto& p : poses) drawn.push_back(ScoreEstimate(p, frame, objects.value(), has_center));
-        std::string name = frame.frame_id;
-        std::replace(name.begin(), name.end(), '/', '_');
-        const std::string label = runs[r].voter.substr(runs[r].voter.find('/') + 1);
-        cv::imwrite((fs::path(args.out) / (name + "_" + label + ".png")).string(),
-                    DrawOverlay(frame, poses, drawn, objects.value(), "posevote run: " + frame.frame_id + " " + label));
-      }
-    }
-    bar.Update(static_cast<std::int64_t>(i + 1));
-  }
-  bar.Finish();
-
-  json j;
-  j["config"] = args.config;
-  j["dataset"] = args.dataset;
-  j["split"] = args.split;
-  j["frames"] = images.size();
-  std::cout << "posevote run: " << images.size() << " frames of " << args.dataset << "/" << args.split << ", config "
-            << args.config << "\n\n";
-  std::vector<std::vector<std::string>> rows;
-  json voters = json::array();
-  for (const Run& run : runs) {
-    std::map<int, std::vector<ObjectScore>> by_object;
-    for (const ObjectScore& s : run.scores) by_object[s.obj_id].push_back(s);
-    json per_object = json::object();
-    for (const auto& [obj_id, scores] : by_object) {
-      const ScoreSummary s = Summarise(scores);
-      const auto model = objects.value().find(obj_id);
-      const std::string name = model != objects.value().end() ? model->second.name : std::to_string(obj_id);
-      rows.push_back({run.voter, name, std::to_string(s.trials), Fixed(s.add_s_auc, 2), Fixed(s.add_or_adds_auc, 2),
-                      Fixed(100 * s.accuracy, 1), Fixed(s.keypoint_error_mean_mm, 2), Fixed(s.vote_ms_mean, 3)});
-      per_object[std::to_string(obj_id)] = SummaryJson(s);
-    }
-    const ScoreSummary all = Summarise(run.scores);
-    rows.push_back({run.voter, "All", std::to_string(all.trials), Fixed(all.add_s_auc, 2), Fixed(all.add_or_adds_auc, 2),
-                    Fixed(100 * all.accuracy, 1), Fixed(all.keypoint_error_mean_mm, 2), Fixed(all.vote_ms_mean, 3)});
-    json v = SummaryJson(all);
-    v["voter"] = run.voter;
-    v["objects"] = per_object;
-    voters.push_back(v);
-  }
-  j["voters"] = voters;
-  std::cout << FormatTable({"voter", "object", "instances", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm",
-                            "vote ms"},
-                           rows);
-  std::cout << "\nper-stage time (" << runs[0].voter << ", ms): " << stage_times.Line() << "\n";
-  json stages = json::object();
-  for (const StageTimes::Stat& st : stage_times.Stats()) stages[st.stage] = {{"mean", st.mean_ms}, {"p95", st.p95_ms}};
-  j["stage_ms"] = stages;
-  j["results"] = frames_json;  // the first voter's poses per image
-  if (!args.json_path.empty() && !WriteJson(j, args.json_path)) return kExitFailure;
-  return kExitOk;
+  split.json = args.json_path;
+  return RunSplitEval(split);
 }
 
 int RunCommand(const RunArgs& args) {
@@ -353,10 +242,14 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--max-frames", args->max_frames, "score at most N images of the split (0 = all)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--compare-voter", args->compare_voter, "with --dataset: also vote the same fields with this voter");
+  cmd->add_flag("--fail-fast", args->fail_fast, "with --dataset: stop at the first frame the pipeline refuses");
+  cmd->add_flag("--vsd", args->vsd, "with --dataset: also compute VSD (as eval does by default)");
   cmd->add_option("--keypoints", args->keypoints, "keypoints per object when a model has no keypoints file")
       ->capture_default_str()
       ->check(CLI::Range(1, 1000));
-  cmd->add_option("--out", args->out, "folder for overlay PNGs");
+  cmd->add_option("--out", args->out, "output folder: overlay PNGs (one frame: overlay.png; --dataset: the first 5 "
+                                      "frames per voter), and with --dataset the CSVs, eval.json and the accuracy chart "
+                                      "(default posevote-run)");
   cmd->add_option("--json", args->json_path, "write the result as JSON to this file (one frame: default stdout)");
   cmd->add_option("--set", args->overrides, "override a config value (repeatable)")->take_all();
   cmd->callback([args, exit_code] { *exit_code = RunCommand(*args); });

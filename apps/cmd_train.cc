@@ -13,8 +13,10 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "experiment.h"
+#include "posevote/eval/evaluation.h"
 #include "posevote/nn/network.h"
 #include "posevote/nn/trainer.h"
+#include "posevote/pipeline/experiment.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/util/progress.h"
 #include "posevote/util/timer.h"
@@ -39,19 +41,17 @@ struct TrainArgs {
 std::atomic<bool> g_stop{false};
 
 // ADD-S AUC ("All": the pooled list of every ground-truth instance; a miss counts as +inf) of a
-// pipeline over `frames`.
+// pipeline over the validation frames: the experiment runner and the one scorer, as eval does.
 util::Result<double> ValidationAuc(const pipeline::Pipeline& pipeline, const nn::TrainingSet& frames) {
-  std::vector<ObjectScore> scores;
-  for (std::size_t i = 0; i < frames.size(); ++i) {
-    auto frame = frames.LoadFrame(i);
-    if (!frame.ok()) return frame.status();
-    auto run = RunExperimentFrame(pipeline, {}, frame.value(), frames.objects());
-    const std::vector<ObjectScore> frame_scores =
-        ScoreFrame(run.ok() ? run.value().poses[0] : std::vector<pipeline::PoseEstimate>{}, frame.value(),
-                   frames.objects(), true);
-    scores.insert(scores.end(), frame_scores.begin(), frame_scores.end());
-  }
-  return Summarise(scores).add_s_auc;
+  if (frames.dataset() == nullptr) return util::FailedPrecondition("validation needs frames of a BOP dataset");
+  auto run = pipeline::RunExperiment(pipeline, {}, frames, {}, {});
+  if (!run.ok()) return run.status();
+  eval::EvaluationOptions options;
+  options.vsd = false;
+  auto scored = eval::EvaluateBopResults(*frames.dataset(), run.value().voters[0].results,
+                                         ScoringOptions(run.value(), 0, frames.objects(), options));
+  if (!scored.ok()) return scored.status();
+  return scored.value().add_s_auc_all;
 }
 
 void WriteLossChart(const fs::path& steps_csv, const fs::path& png) {

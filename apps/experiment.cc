@@ -8,6 +8,9 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <iostream>
+
+#include "cli_util.h"
 #include "posevote/eval/metrics.h"
 #include "posevote/util/timer.h"
 
@@ -40,83 +43,67 @@ bool Project(const geometry::CameraIntrinsics& k, const Eigen::Vector3d& x, cv::
 }
 }  // namespace
 
-util::Result<std::vector<std::pair<int, int>>> SplitImages(const io::BopDataset& dataset, int max_frames) {
-  std::vector<std::pair<int, int>> images;
-  for (int scene : dataset.scene_ids()) {
-    auto ids = dataset.ImageIds(scene);
-    if (!ids.ok()) return ids.status();
-    for (int im : ids.value()) images.emplace_back(scene, im);
-  }
-  if (max_frames > 0 && images.size() > static_cast<std::size_t>(max_frames)) images.resize(max_frames);
-  if (images.empty()) return util::NotFound(dataset.split_path().string() + ": the split has no images");
-  return images;
+ConfigLoader FileConfigLoader(const std::string& path, const std::vector<std::string>& overrides) {
+  return [path, overrides](const std::vector<std::string>& extra) {
+    std::vector<std::string> all = overrides;
+    all.insert(all.end(), extra.begin(), extra.end());
+    return LoadConfigOrReport(path, all);
+  };
 }
 
-util::Result<FrameRun> RunExperimentFrame(const pipeline::Pipeline& first,
-                                          const std::vector<const pipeline::Pipeline*>& revoters,
-                                          const pipeline::Frame& frame, const pipeline::ObjectSet& objects) {
-  util::Stopwatch watch;
-  auto observation = first.Preprocess(frame);
-  const double preprocess_ms = watch.ElapsedMs();
-  if (!observation.ok()) {
-    return util::Status(observation.status().code(), "frame " + frame.frame_id + ": " + observation.status().message());
+std::optional<ComposedExperiment> ComposeExperiment(const ConfigLoader& load, const std::vector<std::string>& compare_keys) {
+  auto loaded = load({});
+  if (!loaded) return std::nullopt;
+  PluginContext& ctx = Plugins();
+  util::Diagnostics diagnostics;
+  ComposedExperiment out;
+  out.pipeline = pipeline::Pipeline::Compose(loaded->options, ctx.registry, diagnostics);
+  PrintDiagnostics(diagnostics, std::cerr);
+  if (out.pipeline == nullptr) return std::nullopt;
+  for (const std::string& key : compare_keys) {
+    // The config with only the voter replaced resolves the voter's params (schema defaults).
+    auto swapped = load({"voter={type: " + key + "}"});
+    if (!swapped) return std::nullopt;
+    util::Diagnostics voter_diagnostics;
+    auto voter = out.pipeline->CreateVoter(swapped->options.voter, "voter", ctx.registry, voter_diagnostics);
+    PrintDiagnostics(voter_diagnostics, std::cerr);
+    if (voter == nullptr) return std::nullopt;
+    out.compare.push_back({key, std::move(voter)});
   }
-  auto result = first.RunObservation(frame, observation.value(), objects);
-  if (!result.ok()) return util::Status(result.status().code(), "frame " + frame.frame_id + ": " + result.status().message());
-  FrameRun run;
-  run.total_ms = watch.ElapsedMs();
-  run.has_center = result.value().prediction.has_center;
-  run.stages_ms.emplace_back("preprocess", preprocess_ms);
-  run.stages_ms.insert(run.stages_ms.end(), result.value().timings.stages_ms.begin(),
-                       result.value().timings.stages_ms.end());
-  run.poses.push_back(result.value().poses);
-  if (!revoters.empty()) {
-    const std::vector<pipeline::VoteInput> votes =
-        pipeline::SplitByObject(result.value().prediction, observation.value().points);
-    for (const pipeline::Pipeline* revoter : revoters) {
-      std::vector<pipeline::PoseEstimate>& poses = run.poses.emplace_back();
-      for (const pipeline::VoteInput& object_votes : votes) {
-        auto model = objects.find(object_votes.obj_id);
-        if (model != objects.end()) poses.push_back(revoter->EstimatePose(object_votes, model->second, run.has_center));
-      }
-    }
-  }
-  return run;
+  out.config = std::move(*loaded);
+  return out;
 }
 
-void StageTimes::Add(const std::vector<std::pair<std::string, double>>& stages_ms) {
-  for (const auto& [stage, ms] : stages_ms) {
-    if (ms_.count(stage) == 0) order_.push_back(stage);
-    ms_[stage].push_back(ms);
-  }
+eval::EvaluationOptions ScoringOptions(const pipeline::ExperimentReport& run, std::size_t voter,
+                                       const pipeline::ObjectSet& objects, eval::EvaluationOptions base) {
+  base.images = run.images;
+  base.result_keypoints = run.voters[voter].keypoints;
+  for (const auto& [obj_id, model] : objects) base.model_fields[obj_id] = model.FieldPoints(run.has_center);
+  return base;
 }
 
-std::vector<StageTimes::Stat> StageTimes::Stats() const {
-  std::vector<Stat> stats;
-  for (const std::string& stage : order_) {
-    const std::vector<double>& v = ms_.at(stage);
-    Stat s;
-    s.stage = stage;
-    s.frames = static_cast<int>(v.size());
-    s.mean_ms = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
-    s.p95_ms = Percentile(v, 0.95);
-    stats.push_back(s);
-  }
-  return stats;
+double MeanVoteMs(const pipeline::VoterResults& voter) {
+  if (voter.vote_ms.empty()) return 0;
+  return std::accumulate(voter.vote_ms.begin(), voter.vote_ms.end(), 0.0) / static_cast<double>(voter.vote_ms.size());
 }
 
-std::string StageTimes::Line() const {
+std::string RefusalSummary(const pipeline::ExperimentReport& run, std::size_t most) {
+  if (run.refused_frames == 0) return "";
+  std::string s = std::to_string(run.refused_frames) + " of " + std::to_string(run.frames) +
+                  " frames refused by the pipeline (their objects count as misses): ";
+  for (std::size_t i = 0; i < run.refusals.size() && i < most; ++i) {
+    s += (i ? "; " : "") + std::to_string(run.refusals[i].second) + " x " + run.refusals[i].first;
+  }
+  if (run.refusals.size() > most) s += "; … (" + std::to_string(run.refusals.size() - most) + " more reasons)";
+  return s;
+}
+
+std::string StageLine(const pipeline::StageTimes& times) {
   std::string line;
-  for (const Stat& s : Stats()) {
+  for (const pipeline::StageTimes::Stat& s : times.Stats()) {
     line += s.stage + " " + Fixed(s.mean_ms, 2) + " (p95 " + Fixed(s.p95_ms, 2) + ")  ";
   }
   return line;
-}
-
-double Percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0;
-  std::sort(values.begin(), values.end());
-  return values[static_cast<std::size_t>(q * static_cast<double>(values.size() - 1) + 0.5)];
 }
 
 std::string Fixed(double value, int decimals) {
@@ -157,22 +144,6 @@ ObjectScore ScoreEstimate(const pipeline::PoseEstimate& estimate, const pipeline
   s.ok = true;
   s.status = "ok";
   return s;
-}
-
-std::vector<ObjectScore> ScoreFrame(const std::vector<pipeline::PoseEstimate>& poses, const pipeline::Frame& frame,
-                                    const pipeline::ObjectSet& objects, bool has_center) {
-  std::vector<ObjectScore> scores;
-  for (const auto& gt : frame.ground_truth) {
-    const pipeline::PoseEstimate* found = nullptr;
-    for (const auto& p : poses) {
-      if (p.obj_id == gt.obj_id) found = &p;
-    }
-    pipeline::PoseEstimate missing;
-    missing.obj_id = gt.obj_id;
-    missing.status = util::Degenerate("not detected");
-    scores.push_back(ScoreEstimate(found != nullptr ? *found : missing, frame, objects, has_center));
-  }
-  return scores;
 }
 
 ScoreSummary Summarise(const std::vector<ObjectScore>& scores) {
@@ -287,8 +258,7 @@ cv::Mat DrawLineChart(const std::vector<ChartSeries>& series, const std::string&
 }
 
 cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::PoseEstimate>& estimates,
-                    const std::vector<ObjectScore>& scores, const pipeline::ObjectSet& objects,
-                    const std::string& caption) {
+                    const std::vector<int>& verdicts, const pipeline::ObjectSet& objects, const std::string& caption) {
   cv::Mat bgr;
   cv::cvtColor(frame.rgb, bgr, cv::COLOR_RGB2BGR);
   cv::Mat dim = bgr * 0.6;
@@ -298,8 +268,8 @@ cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::Po
     const auto& est = estimates[e];
     auto model = objects.find(est.obj_id);
     if (model == objects.end() || !est.status.ok()) continue;
-    const bool scored = e < scores.size();
-    const bool correct = scored && scores[e].correct;
+    const bool scored = e < verdicts.size() && verdicts[e] >= 0;
+    const bool correct = scored && verdicts[e] == 1;
     const cv::Scalar colour = !scored ? cv::Scalar(230, 200, 40) : correct ? cv::Scalar(80, 220, 80) : cv::Scalar(60, 60, 230);
     const Points3f& v = model->second.vertices;
     const int step = std::max<int>(1, static_cast<int>(v.rows()) / 800);

@@ -1,62 +1,83 @@
-// Experiments shared by `run --dataset`, `eval --config`, `train` (validation), `vote-bench` and
-// `demo`: the frames of a split, one frame through a pipeline (and re-voted by others), per-stage
-// timings, per-object errors against ground truth, aggregation, and the table/PNG outputs.
+// What the commands share around the experiment runner (pipeline/experiment.h) and the scorer
+// (eval/evaluation.h): composing a pipeline with compared voters, the scorer's options for a run,
+// the split command itself (eval --config = run --dataset), vote-bench's per-trial statistics,
+// and the table / PNG outputs.
 #pragma once
 
+#include <functional>
 #include <map>
+#include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include <opencv2/core/mat.hpp>
 
+#include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
+#include "posevote/pipeline/config.h"
+#include "posevote/pipeline/experiment.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/types.h"
 #include "posevote/util/status.h"
 
 namespace posevote::apps {
 
-// The images (scene_id, im_id) of `dataset`'s split, scene by scene in id order, at most
-// `max_frames` of them (0: all). Errors: those of BopDataset::ImageIds; kNotFound (naming the
-// split folder) when there is no image.
-util::Result<std::vector<std::pair<int, int>>> SplitImages(const io::BopDataset& dataset, int max_frames);
+// ---- one path through a split (eval --config, run --dataset, demo, train's validation) --------
 
-// One frame of an experiment: `first` runs the whole frame (preprocess, predict, mask filter,
-// vote, solve); each of `revoters` votes and solves the *same* mask-filtered fields of `first`
-// (pipeline::SplitByObject → EstimatePose), so voters are compared on identical network output
-// (the paper's voting ablation from one forward pass).
-struct FrameRun {
-  std::vector<std::vector<pipeline::PoseEstimate>> poses;  // [0] first's, [i] revoters[i − 1]'s
-  bool has_center = false;                                 // the fields include the center
-  std::vector<std::pair<std::string, double>> stages_ms;   // first's: "preprocess", then Run's stages
-  double total_ms = 0;                                     // first's wall time, preprocessing included
+// Loads the command's config with extra --set overrides appended (diagnostics printed); nullopt
+// when it does not load.
+using ConfigLoader = std::function<std::optional<pipeline::LoadedConfig>(const std::vector<std::string>& extra)>;
+// The loader of a config file with the command's --set overrides.
+ConfigLoader FileConfigLoader(const std::string& path, const std::vector<std::string>& overrides);
+
+// A composed pipeline and the voters compared with it: each compare key is resolved as the config
+// with `voter={type: KEY}` (so its params get their schema defaults), created and checked by
+// Pipeline::CreateVoter. No second pipeline and no second network is made.
+struct ComposedExperiment {
+  pipeline::LoadedConfig config;
+  std::unique_ptr<pipeline::Pipeline> pipeline;
+  std::vector<pipeline::ComparedVoter> compare;
 };
-// Errors: the frame's preprocessing or pipeline failure, prefixed with the frame id.
-util::Result<FrameRun> RunExperimentFrame(const pipeline::Pipeline& first,
-                                          const std::vector<const pipeline::Pipeline*>& revoters,
-                                          const pipeline::Frame& frame, const pipeline::ObjectSet& objects);
+std::optional<ComposedExperiment> ComposeExperiment(const ConfigLoader& load, const std::vector<std::string>& compare_keys);
 
-// Per-stage times over many frames: mean and 95th percentile (nearest rank) of each stage, in
-// the order the stages first appeared.
-class StageTimes {
- public:
-  void Add(const std::vector<std::pair<std::string, double>>& stages_ms);
-  struct Stat {
-    std::string stage;
-    double mean_ms = 0, p95_ms = 0;
-    int frames = 0;
-  };
-  std::vector<Stat> Stats() const;
-  std::string Line() const;  // "preprocess 5.22 (p95 6.46)  predict 176.43 (p95 338.27)  …"
+// The scorer's options for voter `voter` of `run`: only the images that ran are scored, with the
+// voted fields and the objects' field points (keypoints, then the center when the fields have it).
+eval::EvaluationOptions ScoringOptions(const pipeline::ExperimentReport& run, std::size_t voter,
+                                       const pipeline::ObjectSet& objects, eval::EvaluationOptions base);
+// Mean voting time per estimate (ms; 0 for none).
+double MeanVoteMs(const pipeline::VoterResults& voter);
+// "12 of 200 frames refused by the pipeline: 10 × kDegenerate: no points; 2 × …" ("" when none).
+std::string RefusalSummary(const pipeline::ExperimentReport& run, std::size_t most = 3);
+// "preprocess 5.22 (p95 6.46)  predict 176.43 (p95 338.27)  …"
+std::string StageLine(const pipeline::StageTimes& times);
 
- private:
-  std::vector<std::string> order_;
-  std::map<std::string, std::vector<double>> ms_;
+// eval --config and run --dataset (the same command): the pipeline over a split, the voters
+// compared on its fields, the BOP'19 CSVs, every figure from eval::EvaluateBopResults, the JSON
+// report, overlays of the first frames. Exit code 0, 1 (bad data, or every frame refused), 2.
+struct SplitEvalArgs {
+  std::string dataset;
+  std::string split = "test";
+  std::string config;
+  std::vector<std::string> overrides;
+  std::vector<std::string> compare_voters;  // re-vote the same fields with these voters
+  bool fail_fast = false;                   // stop at the first refused frame
+  std::string csv;                          // the first voter's CSV (default under out)
+  int max_frames = 0;
+  int keypoints = 8;
+  std::string json;                         // default OUT/eval.json
+  std::string out = "posevote-eval";
+  int overlays = 0;                         // overlay PNGs of the first N frames per voter
+  std::string models_dir;                   // scoring models: empty = models_eval when present, else models
+  std::string targets = "test_targets_bop19.json";
+  std::vector<int> symmetric;
+  bool no_vsd = false;
+  int threads = 0;
 };
+int RunSplitEval(const SplitEvalArgs& args);
 
-// The q-quantile (0–1) of `values` by nearest rank; 0 for none.
-double Percentile(std::vector<double> values, double q);
+// ---- vote-bench's per-trial statistics (in-memory synthetic frames, no BOP split) ----------
 
 // One object's result in one trial.
 struct ObjectScore {
@@ -75,11 +96,6 @@ struct ObjectScore {
 // or a failed estimate gives ok = false (errors are then set to +inf so they count as misses).
 ObjectScore ScoreEstimate(const pipeline::PoseEstimate& estimate, const pipeline::Frame& frame,
                           const pipeline::ObjectSet& objects, bool has_center);
-
-// One score per ground-truth instance of `frame`: the estimate of its object among `poses` when
-// there is one, else a miss (ok = false, errors +inf), so AUCs over these count missed objects.
-std::vector<ObjectScore> ScoreFrame(const std::vector<pipeline::PoseEstimate>& poses, const pipeline::Frame& frame,
-                                    const pipeline::ObjectSet& objects, bool has_center);
 
 // Summary of many scores.
 struct ScoreSummary {
@@ -105,11 +121,10 @@ struct ChartSeries {
 cv::Mat DrawLineChart(const std::vector<ChartSeries>& series, const std::string& title, const std::string& x_label,
                       const std::string& y_label);
 
-// The frame's RGB with, per estimate, the posed model points (green when correct, red when
-// not, cyan when `scores` has no entry for it: no ground truth), its axes, the voted keypoints
+// The frame's RGB with, per estimate, the posed model points (green when verdicts[e] is 1:
+// correct, red when 0: a miss, cyan when −1 or absent: not scored), its axes, the voted keypoints
 // (yellow) and the true keypoints (blue), as BGR for imwrite.
 cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::PoseEstimate>& estimates,
-                    const std::vector<ObjectScore>& scores, const pipeline::ObjectSet& objects,
-                    const std::string& caption);
+                    const std::vector<int>& verdicts, const pipeline::ObjectSet& objects, const std::string& caption);
 
 }  // namespace posevote::apps

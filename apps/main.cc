@@ -27,8 +27,8 @@ int main(int argc, char** argv) {
   posevote::apps::AddEvalCommand(app, &exit_code);
   posevote::apps::AddRunCommand(app, &exit_code);
   posevote::apps::AddWeightsCommand(app, &exit_code);
+  posevote::apps::AddDemoCommand(app, &exit_code);  // the shipped network (torch builds) or oracle fields
 #ifdef POSEVOTE_WITH_TORCH
-  posevote::apps::AddDemoCommand(app, &exit_code);  // runs the shipped network
   posevote::apps::AddTrainCommand(app, &exit_code);
 #endif
   try {

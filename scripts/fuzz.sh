@@ -4,7 +4,8 @@
 # build-fuzz/corpus/<target>/), one target at a time, at low CPU priority (FUZZ_NICE).
 # Usage: scripts/fuzz.sh [RUNS] [TARGET...]     (RUNS defaults to 1000000; all targets by default)
 # Environment: FUZZ_NICE (CPU niceness of the builds and runs, default 19), FUZZ_MAX_SECONDS (stop a
-# target after this many seconds even before RUNS executions; default 0 = no limit).
+# target after this many seconds even before RUNS executions; default 0 = no limit), FUZZ_TIMEOUT
+# (seconds one input may take, wall clock, default 10).
 # Prints one line per target: executions, crashes (a crash stops that target; the input is in
 # build-fuzz/crashes/<target>/), wall time. Exit status 1 when any target crashed.
 set -uo pipefail
@@ -14,6 +15,8 @@ shift || true
 build_dir=build-fuzz
 nice_level=${FUZZ_NICE:-19}
 max_seconds=${FUZZ_MAX_SECONDS:-0}
+# libFuzzer's -timeout is wall-clock: on a loaded machine a niced fuzzer can be starved past it.
+unit_timeout=${FUZZ_TIMEOUT:-10}
 if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
     -DPOSEVOTE_FUZZ=ON -DPOSEVOTE_BUILD_TESTS=OFF -DPOSEVOTE_BUILD_BENCHMARKS=OFF -DPOSEVOTE_WITH_TORCH=OFF || exit 2
@@ -41,7 +44,7 @@ for target in "${targets[@]}"; do
   max_len=4096
   if [ "$target" = torch_file ]; then max_len=65536; fi
   nice -n "$nice_level" "$build_dir/bin/fuzz_$target" -runs="$runs" -max_total_time="$max_seconds" -max_len="$max_len" \
-    -timeout=10 -rss_limit_mb=4096 \
+    -timeout="$unit_timeout" -rss_limit_mb=4096 \
     -artifact_prefix="$crashes/" -print_final_stats=1 "$corpus" "fuzz/corpus/$target" >"$log" 2>&1
   rc=$?
   seconds=$(( $(date +%s) - start ))

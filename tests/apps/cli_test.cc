@@ -20,6 +20,7 @@
 
 #include "../eval/bop_scene_fixture.h"
 #include "posevote/io/results.h"
+#include "posevote/util/strings.h"
 
 namespace {
 
@@ -270,9 +271,8 @@ TEST(Cli, EvalReportsBadInput) {
 }
 
 // The README's first command ends in `posevote demo`: the shipped DFTr-tiny on a held-out scene.
-// `demo` runs the network, so it exists only in builds with LibTorch (POSEVOTE_WITH_TORCH).
-// (Asked at compile time: a posevote without `demo` answers `demo --help` with its main help and
-// exit status 0, as CLI11 handles --help before it notices the unknown subcommand.)
+// The network runs only in builds with LibTorch (POSEVOTE_WITH_TORCH); `demo --predictor oracle`
+// and everything else here run in every build. (Asked at compile time.)
 #ifdef POSEVOTE_WITH_TORCH
 constexpr bool HasDemoCommand() { return true; }
 #else
@@ -294,14 +294,20 @@ TEST(Cli, DemoRunsTheShippedModelWithTheVoterSwap) {
 }
 
 TEST(Cli, DemoWithOracleFields) {
-  if (!HasDemoCommand()) GTEST_SKIP() << "posevote was built without LibTorch";
   const auto out = std::filesystem::temp_directory_path() / "posevote_cli_demo_oracle";
   std::filesystem::remove_all(out);
   const CliRun r = Posevote("demo --predictor oracle --frames 1 --out " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Contains(r.output, "predictor/oracle")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "re-voting the same fields of the same forward pass")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "HIT")) << r.output;
   EXPECT_TRUE(std::filesystem::exists(out / "frame0_meanshift.png"));
   std::filesystem::remove_all(out);
+  if (!HasDemoCommand()) {  // a torch-free build says how to run the demo instead of the network
+    const CliRun learned = Posevote("demo --frames 1 --out " + out.string());
+    EXPECT_EQ(learned.exit_code, 2) << learned.output;
+    EXPECT_TRUE(Contains(learned.output, "--predictor oracle")) << learned.output;
+  }
 }
 
 TEST(Cli, DemoWithMissingWeightsSaysWhatToDo) {
@@ -348,36 +354,71 @@ TEST(Cli, RunScoresADatasetSplitAndComparesVoters) {
   const nlohmann::json info = ReadJson(data / "test" / "000000" / "scene_gt_info.json");
   std::size_t instances = 0;
   for (const auto& [im, list] : gt.items()) instances += list.size();
-  ASSERT_EQ(j["voters"].size(), 2u);
-  EXPECT_EQ(j["voters"][0]["voter"], "voter/wvwv");
-  EXPECT_EQ(j["voters"][0]["instances"].get<std::size_t>(), instances);
-  EXPECT_EQ(j["voters"][1]["instances"].get<std::size_t>(), instances);
-  ASSERT_EQ(j["results"].size(), 2u);
+  // The same report as eval --config (one command): the first voter's figures, then the compared one.
+  EXPECT_EQ(j["voter"], "voter/wvwv");
+  ASSERT_EQ(j["compare"].size(), 1u);
+  EXPECT_EQ(j["compare"][0]["voter"], "voter/meanshift");
+  EXPECT_EQ(j["totals"].contains("keypoint_error_mean_m"), true);
+  EXPECT_EQ(j["counts"]["instances"].get<std::size_t>(), instances);
+  EXPECT_EQ(j["compare"][0]["counts"]["instances"].get<std::size_t>(), instances);
+  // Every pose of the first voter's CSV against the ground truth.
+  auto results = io::ReadBopResults(overlays / "posevote-oracle_posevoteclirundata-test.csv");
+  ASSERT_TRUE(results.ok()) << results.status().message();
   int well_visible = 0, found = 0;
-  for (const auto& frame : j["results"]) {
-    const std::string im = std::to_string(frame["im_id"].get<int>());
-    for (std::size_t g = 0; g < gt[im].size(); ++g) {
-      const int obj_id = gt[im][g]["obj_id"];
+  for (const auto& [im, list] : gt.items()) {
+    for (std::size_t g = 0; g < list.size(); ++g) {
+      const int obj_id = list[g]["obj_id"];
       const bool visible = info[im][g]["visib_fract"].get<double>() >= 0.3;
       well_visible += visible ? 1 : 0;
-      for (const auto& pose : frame["poses"]) {
-        if (pose["obj_id"] != obj_id || !pose["ok"].get<bool>()) continue;
+      for (const io::BopResult& e : results.value()) {
+        if (e.obj_id != obj_id || std::to_string(e.im_id) != im) continue;
         ++found;
         for (int a = 0; a < 3; ++a) {
-          EXPECT_NEAR(pose["cam_t_m2c"][a].get<double>(), gt[im][g]["cam_t_m2c"][a].get<double>(), 3.0) << im << " " << obj_id;
+          EXPECT_NEAR(1e3 * e.cam_from_obj.translation[a], list[g]["cam_t_m2c"][a].get<double>(), 3.0) << im << " " << obj_id;
         }
-        for (int e = 0; e < 9; ++e) {
-          EXPECT_NEAR(pose["cam_R_m2c"][e].get<double>(), gt[im][g]["cam_R_m2c"][e].get<double>(), 0.05) << im << " " << obj_id;
+        for (int k = 0; k < 9; ++k) {
+          EXPECT_NEAR(e.cam_from_obj.rotation(k / 3, k % 3), list[g]["cam_R_m2c"][k].get<double>(), 0.05) << im << " " << obj_id;
         }
       }
     }
   }
   EXPECT_GE(found, well_visible);
-  EXPECT_GT(j["voters"][0]["add_s_auc"].get<double>(), 50.0);
-  EXPECT_TRUE(j["stage_ms"].contains("preprocess"));
-  EXPECT_TRUE(j["stage_ms"].contains("vote"));
+  EXPECT_GT(j["totals"]["add_s_auc_all"].get<double>(), 50.0);
+  EXPECT_TRUE(j["run"]["stage_ms"].contains("preprocess"));
+  EXPECT_TRUE(j["run"]["stage_ms"].contains("vote"));
   EXPECT_TRUE(std::filesystem::exists(overlays / "000000_000000_wvwv.png"));
   EXPECT_TRUE(std::filesystem::exists(overlays / "000000_000001_meanshift.png"));
+  EXPECT_TRUE(std::filesystem::exists(overlays / "posevote-oracle-meanshift_posevoteclirundata-test.csv"));
+
+  // eval --config on the same split prints the same figures, every one of them.
+  const auto eval_out = std::filesystem::temp_directory_path() / "posevote_cli_run_as_eval";
+  std::filesystem::remove_all(eval_out);
+  const CliRun e = Posevote("eval --config " + Config("oracle.yaml") + " --dataset " + data.string() +
+                            " --set predictor.params.angular_noise_deg=0 --set predictor.params.outlier_fraction=0" +
+                            " --set predictor.params.magnitude_noise=0 --compare-voter voter/meanshift --no-vsd --out " +
+                            eval_out.string());
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  const nlohmann::json k = ReadJson(eval_out / "eval.json");
+  for (const char* part : {"totals", "objects", "counts", "bop", "curve", "instances"}) {
+    EXPECT_EQ(k[part], j[part]) << part;
+    EXPECT_EQ(k["compare"][0][part], j["compare"][0][part]) << part;
+  }
+  // And the tables on the terminal: the lines from the first per-object table on are the same.
+  const auto tables = [](const std::string& text) { return text.substr(text.find("eval (voter/wvwv)")); };
+  std::string run_text = tables(r.output), eval_text = tables(e.output);
+  run_text = run_text.substr(0, run_text.find("wrote "));
+  eval_text = eval_text.substr(0, eval_text.find("wrote "));
+  std::string vote_free_run, vote_free_eval;  // vote times differ between two runs
+  for (const std::string* t : {&run_text, &eval_text}) {
+    std::string out;
+    for (const std::string& line : util::Split(*t, '\n')) {
+      if (line.find("voter/") == 0) continue;
+      out += line + "\n";
+    }
+    (t == &run_text ? vote_free_run : vote_free_eval) = out;
+  }
+  EXPECT_EQ(vote_free_run, vote_free_eval);
+  std::filesystem::remove_all(eval_out);
   std::filesystem::remove(json_path);
   std::filesystem::remove_all(overlays);
 }
@@ -419,7 +460,7 @@ TEST(Cli, EvalRunsAPipelineOverASplitAndScoresItLikeItsCsv) {
     EXPECT_GE(j["run"]["stage_ms"][stage]["p95"].get<double>(), 0.0);
     EXPECT_EQ(j["run"]["stage_ms"][stage]["frames"].get<int>(), 2);
   }
-  EXPECT_EQ(j["run"]["estimates"].get<std::size_t>(), results.value().size());
+  EXPECT_EQ(j["run"]["csv"][0]["estimates"].get<std::size_t>(), results.value().size());
   EXPECT_EQ(j["counts"]["images"].get<int>(), 2);
   // Scoring the written CSV with --results gives the same figures: one scoring path.
   const auto rescored = out / "rescored.json";
@@ -492,18 +533,30 @@ TEST(Cli, RunOnOneFrameMatchesTheDatasetPath) {
                               " --depth-scale 0.1 --out " + out.string() + " --json " + frame_json.string());
   ASSERT_EQ(one.exit_code, 0) << one.output;
   EXPECT_TRUE(Contains(one.output, "total")) << one.output;
+  const auto split_out = std::filesystem::temp_directory_path() / "posevote_cli_run_split";
+  std::filesystem::remove_all(split_out);
   const CliRun split = Posevote("run --config " + Config("dftr-tiny.yaml") + " --dataset " + data.string() +
-                                " --json " + split_json.string());
+                                " --json " + split_json.string() + " --out " + split_out.string());
   ASSERT_EQ(split.exit_code, 0) << split.output;
-  const nlohmann::json a = ReadJson(frame_json), b = ReadJson(split_json);
-  ASSERT_EQ(b["results"][1]["im_id"], 1);
-  const nlohmann::json& poses = b["results"][1]["poses"];
-  ASSERT_EQ(a["poses"].size(), poses.size());
-  for (std::size_t p = 0; p < poses.size(); ++p) {
-    EXPECT_EQ(a["poses"][p]["obj_id"], poses[p]["obj_id"]);
-    EXPECT_EQ(a["poses"][p]["cam_R_m2c"], poses[p]["cam_R_m2c"]);
-    EXPECT_EQ(a["poses"][p]["cam_t_m2c"], poses[p]["cam_t_m2c"]);
+  const nlohmann::json a = ReadJson(frame_json);
+  auto estimates = io::ReadBopResults(split_out / "posevote-dftrtiny_posevoteclirundata-test.csv");
+  ASSERT_TRUE(estimates.ok()) << estimates.status().message();
+  std::vector<io::BopResult> image1;
+  for (const io::BopResult& e : estimates.value()) {
+    if (e.im_id == 1) image1.push_back(e);
   }
+  std::size_t ok_poses = 0;
+  for (const auto& pose : a["poses"]) ok_poses += pose["ok"].get<bool>() ? 1 : 0;
+  ASSERT_EQ(ok_poses, image1.size());
+  std::size_t q = 0;
+  for (const auto& pose : a["poses"]) {
+    if (!pose["ok"].get<bool>()) continue;
+    const io::BopResult& e = image1[q++];
+    EXPECT_EQ(pose["obj_id"].get<int>(), e.obj_id);
+    for (int k = 0; k < 9; ++k) EXPECT_NEAR(pose["cam_R_m2c"][k].get<double>(), e.cam_from_obj.rotation(k / 3, k % 3), 1e-9);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(pose["cam_t_m2c"][k].get<double>(), 1e3 * e.cam_from_obj.translation[k], 1e-6);
+  }
+  std::filesystem::remove_all(split_out);
   for (const char* stage : {"preprocess", "predict", "vote", "solve", "total"}) {
     EXPECT_TRUE(a["timings_ms"].contains(stage)) << stage;
   }

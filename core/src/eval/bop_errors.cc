@@ -113,6 +113,17 @@ double MspdError(const Points3f& model_points, const geometry::Rigid3d& estimate
   });
 }
 
+double ProjError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth,
+                 const geometry::CameraIntrinsics& camera) {
+  PV_CHECK_MSG(model_points.rows() > 0, "ProjError needs model points");
+  double sum = 0;
+  for (Eigen::Index i = 0; i < model_points.rows(); ++i) {
+    const Eigen::Vector3d p = Point(model_points, i);
+    sum += (Project(camera, estimate * p) - Project(camera, truth * p)).norm();
+  }
+  return sum / static_cast<double>(model_points.rows());
+}
+
 double MssdErrorBruteForce(const Points3f& model_points, const geometry::Rigid3d& estimate,
                            const geometry::Rigid3d& truth, std::span<const geometry::Rigid3d> symmetries) {
   return BruteForceMinOfMax(model_points, symmetries, [&](const geometry::Rigid3d& sym, const Eigen::Vector3d& p) {

@@ -1,5 +1,6 @@
 #include "posevote/eval/evaluation.h"
 
+#include <cmath>
 #include <algorithm>
 #include <filesystem>
 #include <map>
@@ -38,7 +39,8 @@ struct TargetData {
   std::vector<bool> valid;
   std::vector<double> visib_fract;
   std::vector<double> scores;
-  Matrix add_s, add_or_adds, ad_normalised, mssd_normalised, mspd_scaled;
+  std::vector<std::size_t> result_ids;  // index in `results` of each kept estimate
+  Matrix add_s, add_or_adds, ad_normalised, mssd_normalised, mspd_scaled, proj, keypoint;
   std::vector<Matrix> vsd;  // [τ]
 };
 
@@ -111,13 +113,17 @@ util::Status ScoreImage(const io::BopDataset& dataset, std::span<const io::BopRe
     if (static_cast<int>(estimates.size()) > inst_count) estimates.resize(static_cast<std::size_t>(inst_count));
 
     const std::size_t ne = estimates.size(), ng = t.gt_ids.size();
-    t.add_s = t.add_or_adds = t.ad_normalised = t.mssd_normalised = t.mspd_scaled = Filled(ne, ng, kInf);
+    t.add_s = t.add_or_adds = t.ad_normalised = t.mssd_normalised = t.mspd_scaled = t.proj = t.keypoint =
+        Filled(ne, ng, kInf);
+    const auto fields = options.model_fields.find(obj_id);
     t.vsd.assign(num_taus, Filled(ne, ng, 1.0));
     std::vector<cv::Mat> gt_depth(ng);  // rendered on first use
     for (std::size_t e = 0; e < ne; ++e) {
       const io::BopResult& result = results[estimates[e]];
       t.scores.push_back(result.score);
+      t.result_ids.push_back(estimates[e]);
       const geometry::Rigid3d& pose = result.cam_from_obj;
+      const Points3d* voted = estimates[e] < options.result_keypoints.size() ? &options.result_keypoints[estimates[e]] : nullptr;
       cv::Mat est_depth;
       for (std::size_t g = 0; g < ng; ++g) {
         const geometry::Rigid3d& truth = info.ground_truth[static_cast<std::size_t>(t.gt_ids[g])].cam_from_obj;
@@ -133,6 +139,11 @@ util::Status ScoreImage(const io::BopDataset& dataset, std::span<const io::BopRe
           t.mssd_normalised[e][g] = MssdError(points, pose, truth, object.symmetries) / object.diameter_m;
         }
         t.mspd_scaled[e][g] = mspd_scale * MspdError(points, pose, truth, object.symmetries, camera);
+        t.proj[e][g] = ProjError(points, pose, truth, camera);
+        if (voted != nullptr && fields != options.model_fields.end() && voted->rows() == fields->second.rows() &&
+            voted->rows() > 0) {
+          t.keypoint[e][g] = (*voted - truth.Apply(fields->second)).rowwise().norm().mean();
+        }
         if (options.vsd && SphereProjectionsOverlap(pose.translation, truth.translation, 0.5 * object.diameter_m)) {
           if (est_depth.empty()) {
             auto rendered = render::RenderDepth(object.mesh, pose, camera);
@@ -274,7 +285,7 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
 
   // Per error function, the target lists in image order.
   const std::size_t num_taus = options.vsd_options.taus.size();
-  std::vector<TargetErrors> add_s, add_or_adds, ad, mssd, mspd;
+  std::vector<TargetErrors> add_s, add_or_adds, ad, mssd, mspd, proj;
   std::vector<std::vector<TargetErrors>> vsd(num_taus);
   for (const ImageWork& work : images) {
     for (const TargetData& t : work.targets) {
@@ -283,6 +294,7 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
       ad.push_back(Errors(t, t.ad_normalised));
       mssd.push_back(Errors(t, t.mssd_normalised));
       mspd.push_back(Errors(t, t.mspd_scaled));
+      proj.push_back(Errors(t, t.proj));
       for (std::size_t k = 0; k < num_taus; ++k) vsd[k].push_back(Errors(t, t.vsd[k]));
       report.results_scored += static_cast<int>(t.scores.size());
       ++report.targets;
@@ -292,7 +304,8 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
   report.results_unused = report.results_read - report.results_scored;
 
   // Per valid GT instance: the ADD-type distance of the estimate assigned on that distance.
-  std::map<int, std::vector<double>> object_add_s, object_add_or_adds;
+  std::map<int, std::vector<double>> object_add_s, object_add_or_adds, object_keypoint;
+  std::vector<double> all_keypoint;
   std::vector<double> all_add_s, all_add_or_adds;
   std::map<int, int> object_estimates;
   std::size_t i = 0;  // index of the target in the lists above
@@ -301,6 +314,8 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
       const std::vector<int> match_s = MatchPoses(add_s[i], kInf);
       const std::vector<int> match_or = MatchPoses(add_or_adds[i], kInf);
       const std::vector<int> match_ad = MatchPoses(ad[i], 0.1);
+      const std::vector<int> match_proj = MatchPoses(proj[i], options.proj_threshold_px);
+      const std::vector<int> match_proj_any = MatchPoses(proj[i], kInf);
       ++i;
       object_estimates[t.obj_id] += static_cast<int>(t.scores.size());
       for (std::size_t g = 0; g < t.gt_ids.size(); ++g) {
@@ -314,6 +329,14 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
         s.add_s_m = match_s[g] >= 0 ? t.add_s[static_cast<std::size_t>(match_s[g])][g] : kInf;
         s.add_or_adds_m = match_or[g] >= 0 ? t.add_or_adds[static_cast<std::size_t>(match_or[g])][g] : kInf;
         s.add_or_adds_correct = match_ad[g] >= 0;
+        s.add_or_adds_result = match_ad[g] >= 0 ? static_cast<int>(t.result_ids[static_cast<std::size_t>(match_ad[g])]) : -1;
+        s.proj_px = match_proj_any[g] >= 0 ? t.proj[static_cast<std::size_t>(match_proj_any[g])][g] : kInf;
+        s.proj_correct = match_proj[g] >= 0;
+        s.keypoint_error_m = match_s[g] >= 0 ? t.keypoint[static_cast<std::size_t>(match_s[g])][g] : kInf;
+        if (std::isfinite(s.keypoint_error_m)) {
+          object_keypoint[t.obj_id].push_back(s.keypoint_error_m);
+          all_keypoint.push_back(s.keypoint_error_m);
+        }
         report.instance_scores.push_back(s);
         object_add_s[t.obj_id].push_back(s.add_s_m);
         object_add_or_adds[t.obj_id].push_back(s.add_or_adds_m);
@@ -327,6 +350,10 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
   report.bop = ComputeBopScores(vsd, mssd, mspd);
   const RecallCounts ad_counts = CountMatches(ad, 0.1);
   report.add_or_adds_accuracy = ad_counts.total.recall();
+  const RecallCounts proj_counts = CountMatches(proj, options.proj_threshold_px);
+  report.proj_accuracy = proj_counts.total.recall();
+  report.keypoint_error_mean_m = Mean(all_keypoint);
+  report.keypoint_instances = static_cast<int>(all_keypoint.size());
   report.add_s_auc_all = YcbVideoAuc(all_add_s, options.auc_max_threshold_m);
   report.add_or_adds_auc_all = YcbVideoAuc(all_add_or_adds, options.auc_max_threshold_m);
 
@@ -340,6 +367,10 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
     const auto count = ad_counts.per_object.find(obj_id);
     o.instances = count == ad_counts.per_object.end() ? 0 : count->second.targets;
     o.add_or_adds_accuracy = count == ad_counts.per_object.end() ? 0 : count->second.recall();
+    const auto proj_count = proj_counts.per_object.find(obj_id);
+    o.proj_accuracy = proj_count == proj_counts.per_object.end() ? 0 : proj_count->second.recall();
+    o.keypoint_error_mean_m = Mean(object_keypoint[obj_id]);
+    o.keypoint_instances = static_cast<int>(object_keypoint[obj_id].size());
     o.add_s_auc = YcbVideoAuc(object_add_s[obj_id], options.auc_max_threshold_m);
     o.add_or_adds_auc = YcbVideoAuc(object_add_or_adds[obj_id], options.auc_max_threshold_m);
     if (const auto it = report.bop.per_object.find(obj_id); it != report.bop.per_object.end()) {

@@ -1,11 +1,14 @@
 #include "text_file.h"
 
+#include "posevote/util/files.h"
+
 #include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <new>
 #include <system_error>
 
 namespace posevote::io::internal {
@@ -54,21 +57,20 @@ Checked<std::string> ReadFileBytes(const std::filesystem::path& path) {
   std::string bytes;
   char buffer[1 << 16];
   std::size_t n = 0;
-  while ((n = std::fread(buffer, 1, sizeof(buffer), file.get())) > 0) bytes.append(buffer, n);
+  try {
+    while ((n = std::fread(buffer, 1, sizeof(buffer), file.get())) > 0) bytes.append(buffer, n);
+  } catch (const std::bad_alloc&) {
+    const std::size_t read = bytes.size();
+    std::string().swap(bytes);  // give the memory back before building the message
+    return problem(util::StatusCode::kResourceExhausted,
+                   "out of memory reading the file (after " + std::to_string(read) + " bytes)");
+  }
   if (std::ferror(file.get()) != 0) return problem(util::StatusCode::kIoError, "cannot read: " + OsReason(errno));
   return bytes;
 }
 
 util::Status WriteFileBytes(const std::filesystem::path& path, std::string_view bytes) {
-  errno = 0;
-  FilePtr file(std::fopen(path.c_str(), "wb"), &std::fclose);
-  if (file == nullptr) return util::IoError(path.string() + ": cannot create: " + OsReason(errno));
-  if (std::fwrite(bytes.data(), 1, bytes.size(), file.get()) != bytes.size()) {
-    return util::IoError(path.string() + ": cannot write: " + OsReason(errno));
-  }
-  std::FILE* raw = file.release();
-  if (std::fclose(raw) != 0) return util::IoError(path.string() + ": cannot write: " + OsReason(errno));
-  return util::Status::Ok();
+  return util::WriteFileAtomically(path, bytes);
 }
 
 std::vector<std::string_view> SplitLines(std::string_view text) {

@@ -65,7 +65,8 @@ inline FileProblem FileError(util::StatusCode code, const std::string& file, int
 // kIoError (it cannot be opened or read).
 Checked<std::string> ReadFileBytes(const std::filesystem::path& path);
 
-// Writes `bytes` to `path` (replacing it). Errors: kIoError naming the file and the OS reason.
+// Writes `bytes` to `path` atomically (util::WriteFileAtomically: a temporary in the same folder,
+// flushed, renamed over `path`). Errors: kIoError naming the file and the OS reason.
 util::Status WriteFileBytes(const std::filesystem::path& path, std::string_view bytes);
 
 // The lines of `text` split at '\n', a trailing '\r' removed from each. A final line without

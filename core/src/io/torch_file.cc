@@ -125,6 +125,16 @@ class PickleMachine {
     return stack_.back();
   }
   std::size_t Floor() const { return marks_.empty() ? 0 : marks_.back(); }
+  // Values copied between containers, bounded like the values themselves (a pickle that copies
+  // one large memoised list many times would otherwise take quadratic time).
+  util::Status Charge(std::size_t copied) {
+    copied_ += copied;
+    if (copied_ > 4 * limits_.max_values) {
+      return util::InvalidArgument(what_ + ": the pickle copies more than " + std::to_string(4 * limits_.max_values) +
+                                   " values between containers (4 × TorchReadLimits::max_values)");
+    }
+    return util::Status();
+  }
   // The values above the last MARK, which is removed.
   util::Result<std::vector<PickleValue*>> PopMark(std::size_t at, const char* op) {
     if (marks_.empty()) return Fail(at, std::string(op) + " without a MARK");
@@ -166,6 +176,7 @@ class PickleMachine {
   std::vector<PickleValue*> stack_;
   std::vector<std::size_t> marks_;
   std::unordered_map<std::uint64_t, PickleValue*> memo_;
+  std::uint64_t copied_ = 0;
   int protocol_ = 0;
 };
 
@@ -269,8 +280,10 @@ util::Result<PickleValue*> PickleMachine::RebuildTensor(std::size_t at, const st
 
 util::Result<PickleValue*> PickleMachine::Call(std::size_t at, const PickleValue* callable, const PickleValue* args) {
   const std::string name = callable->kind == Kind::kGlobal ? callable->text : "";
-  std::vector<const PickleValue*> a;
-  if (args->kind == Kind::kTuple || args->kind == Kind::kList) a.assign(args->items.begin(), args->items.end());
+  // The arguments by reference: a pickle may call with one large memoised tuple many times.
+  static const std::vector<const PickleValue*> kNoArgs;
+  const std::vector<const PickleValue*>& a =
+      (args->kind == Kind::kTuple || args->kind == Kind::kList) ? args->items : kNoArgs;
   if (name == "torch._utils._rebuild_tensor_v2" || name == "torch._utils._rebuild_tensor") {
     return RebuildTensor(at, a, name.ends_with("_v2"));
   }
@@ -299,6 +312,7 @@ util::Result<PickleValue*> PickleMachine::Call(std::size_t at, const PickleValue
         }
         (*v)->entries.emplace_back(pair->items[0], pair->items[1]);
       }
+      PV_RETURN_IF_ERROR(Charge(a[0]->items.size()));
     }
     return v;
   }
@@ -307,6 +321,7 @@ util::Result<PickleValue*> PickleMachine::Call(std::size_t at, const PickleValue
     auto v = New(Kind::kSet);
     if (!v.ok()) return v;
     if (!a.empty() && (a[0]->kind == Kind::kList || a[0]->kind == Kind::kTuple || a[0]->kind == Kind::kSet)) {
+      PV_RETURN_IF_ERROR(Charge(a[0]->items.size()));
       (*v)->items = a[0]->items;
     }
     return v;
@@ -343,7 +358,7 @@ util::Result<PickleValue*> PickleMachine::Call(std::size_t at, const PickleValue
   auto v = New(Kind::kObject);
   if (!v.ok()) return v;
   (*v)->text = name.empty() ? std::string("(") + std::string(callable->KindName()) + ")" : name;
-  (*v)->items.assign(a.begin(), a.end());
+  (*v)->items.push_back(args);
   return v;
 }
 
@@ -422,6 +437,7 @@ util::Result<PickleValue*> PickleMachine::Run(std::span<const std::uint8_t> data
   stack_.clear();
   marks_.clear();
   memo_.clear();
+  copied_ = 0;
   protocol_ = 0;
   const std::size_t end = data.size();
   auto need = [&](std::size_t at, std::size_t n) -> util::Status {

@@ -30,60 +30,6 @@ namespace fs = std::filesystem;
 
 // ---- TrainingSet ---------------------------------------------------------------------------
 
-util::Result<TrainingSet> TrainingSet::Open(const fs::path& root, const std::string& split, int num_keypoints) {
-  io::BopDatasetOptions options;
-  options.split = split;
-  auto opened = io::BopDataset::Open(root, options);
-  if (!opened.ok()) return opened.status();
-  TrainingSet set;
-  auto dataset = std::make_shared<io::BopDataset>(std::move(opened).value());
-  for (int scene : dataset->scene_ids()) {
-    auto ids = dataset->ImageIds(scene);
-    if (!ids.ok()) return ids.status();
-    for (int im : ids.value()) set.images_.emplace_back(scene, im);
-  }
-  if (set.images_.empty()) return util::NotFound((dataset->split_path()).string() + ": the split has no images");
-  auto objects = pipeline::LoadObjectModels(root / options.models_dir, num_keypoints);
-  if (!objects.ok()) return objects.status();
-  set.objects_ = std::move(objects).value();
-  set.dataset_ = std::move(dataset);
-  return set;
-}
-
-TrainingSet TrainingSet::FromFrames(std::vector<pipeline::Frame> frames, pipeline::ObjectSet objects) {
-  TrainingSet set;
-  set.end_ = frames.size();
-  set.frames_ = std::make_shared<const std::vector<pipeline::Frame>>(std::move(frames));
-  set.objects_ = std::move(objects);
-  return set;
-}
-
-util::Result<pipeline::Frame> TrainingSet::LoadFrame(std::size_t index) const {
-  PV_CHECK(index < size());
-  if (frames_) return (*frames_)[begin_ + index];
-  io::BopFrameOptions options;
-  options.masks_visib = true;
-  auto frame = dataset_->LoadFrame(images_[index].first, images_[index].second, options);
-  if (!frame.ok()) return frame.status();
-  return pipeline::ToFrame(frame.value());
-}
-
-TrainingSet TrainingSet::Slice(std::size_t begin, std::size_t end) const {
-  TrainingSet s;
-  s.dataset_ = dataset_;
-  s.objects_ = objects_;
-  end = std::min(end, size());
-  begin = std::min(begin, end);
-  if (frames_) {
-    s.frames_ = frames_;
-    s.begin_ = begin_ + begin;
-    s.end_ = begin_ + end;
-    return s;
-  }
-  s.images_.assign(images_.begin() + static_cast<std::ptrdiff_t>(begin), images_.begin() + static_cast<std::ptrdiff_t>(end));
-  return s;
-}
-
 // ---- one sample ----------------------------------------------------------------------------
 
 util::Result<Sample> PrepareSample(const TrainingSet& data, std::size_t index, const pipeline::PreprocessOptions& preprocess,

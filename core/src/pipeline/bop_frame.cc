@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <system_error>
 
 #include "posevote/geometry/keypoints.h"
@@ -80,6 +81,83 @@ util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir
     objects.emplace(obj_id, std::move(model).value());
   }
   return objects;
+}
+
+}  // namespace posevote::pipeline
+
+namespace posevote::pipeline {
+
+util::Result<SplitSource> SplitSource::Open(const std::filesystem::path& root, const Options& options) {
+  io::BopDatasetOptions dataset_options;
+  dataset_options.split = options.split;
+  auto opened = io::BopDataset::Open(root, dataset_options);
+  if (!opened.ok()) return opened.status();
+  SplitSource source;
+  source.root_ = root;
+  auto dataset = std::make_shared<io::BopDataset>(std::move(opened).value());
+  for (int scene : dataset->scene_ids()) {
+    auto ids = dataset->ImageIds(scene);
+    if (!ids.ok()) return ids.status();
+    for (int im : ids.value()) source.images_.emplace_back(scene, im);
+  }
+  if (source.images_.empty()) return util::NotFound(dataset->split_path().string() + ": the split has no images");
+  if (options.max_frames > 0 && source.images_.size() > static_cast<std::size_t>(options.max_frames)) {
+    source.images_.resize(static_cast<std::size_t>(options.max_frames));
+  }
+  auto objects = LoadObjectModels(root / options.models_dir, options.num_keypoints);
+  if (!objects.ok()) return objects.status();
+  source.objects_ = std::move(objects).value();
+  source.dataset_ = std::move(dataset);
+  return source;
+}
+
+util::Result<SplitSource> SplitSource::Open(const std::filesystem::path& root, const std::string& split,
+                                            int num_keypoints) {
+  Options options;
+  options.split = split;
+  options.num_keypoints = num_keypoints;
+  return Open(root, options);
+}
+
+SplitSource SplitSource::FromFrames(std::vector<Frame> frames, ObjectSet objects) {
+  SplitSource source;
+  source.end_ = frames.size();
+  source.frames_ = std::make_shared<const std::vector<Frame>>(std::move(frames));
+  source.objects_ = std::move(objects);
+  return source;
+}
+
+util::Result<Frame> SplitSource::LoadFrame(std::size_t index) const {
+  PV_CHECK(index < size());
+  if (frames_) return (*frames_)[begin_ + index];
+  io::BopFrameOptions options;
+  options.masks_visib = true;  // the label map (predictor/oracle and the trainer read it)
+  auto frame = dataset_->LoadFrame(images_[index].first, images_[index].second, options);
+  if (!frame.ok()) return frame.status();
+  return ToFrame(frame.value());
+}
+
+std::pair<int, int> SplitSource::image(std::size_t index) const {
+  PV_CHECK(index < size());
+  if (frames_) return {0, static_cast<int>(begin_ + index)};
+  return images_[index];
+}
+
+SplitSource SplitSource::Slice(std::size_t begin, std::size_t end) const {
+  SplitSource s;
+  s.dataset_ = dataset_;
+  s.root_ = root_;
+  s.objects_ = objects_;
+  end = std::min(end, size());
+  begin = std::min(begin, end);
+  if (frames_) {
+    s.frames_ = frames_;
+    s.begin_ = begin_ + begin;
+    s.end_ = begin_ + end;
+    return s;
+  }
+  s.images_.assign(images_.begin() + static_cast<std::ptrdiff_t>(begin), images_.begin() + static_cast<std::ptrdiff_t>(end));
+  return s;
 }
 
 }  // namespace posevote::pipeline

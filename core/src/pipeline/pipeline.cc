@@ -178,11 +178,27 @@ util::Status StageStatus(const plugin::Plugin& stage, int obj_id, const util::St
 
 }  // namespace
 
+std::unique_ptr<Voter> Pipeline::CreateVoter(const config::ComponentConfig& component, const std::string& path,
+                                             const plugin::Registry& registry, util::Diagnostics& diagnostics) const {
+  std::unique_ptr<Voter> voter = CreateStage<Voter>(component, path, registry, diagnostics);
+  if (voter == nullptr) return nullptr;
+  const std::size_t errors_before = diagnostics.num_errors();
+  CheckFeeds(*predictor_, "predictor", *voter, path, component.mark, diagnostics);
+  CheckFeeds(*voter, path, *solver_, "solver", options_.solver.mark, diagnostics);
+  if (diagnostics.num_errors() > errors_before) return nullptr;
+  return voter;
+}
+
 PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center) const {
+  return EstimatePose(votes, model, has_center, *voter_);
+}
+
+PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center,
+                                    const Voter& voter) const {
   PoseEstimate est;
   est.obj_id = votes.obj_id;
   util::Stopwatch watch;
-  auto keypoints = voter_->Vote(votes);
+  auto keypoints = voter.Vote(votes);
   est.timings.Add("vote", watch.ElapsedMs());
   if (!keypoints.ok()) {
     est.status = keypoints.status();

@@ -53,6 +53,12 @@ double MssdError(const Points3f& model_points, const geometry::Rigid3d& estimate
 double MspdError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth,
                  std::span<const geometry::Rigid3d> symmetries, const geometry::CameraIntrinsics& camera);
 
+// proj (bop_toolkit's pose_error.proj; the LineMOD "2D Projection" metric, correct below 5 px):
+// the mean over the model points of ‖π(x^e_i) − π(x^g_i)‖ in pixels, π as for MSPD. No
+// symmetries (the metric is for asymmetric objects, as ADD). O(n).
+double ProjError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth,
+                 const geometry::CameraIntrinsics& camera);
+
 // The brute-force forms of MSSD and MSPD: every symmetry, every point, no early exit (tests).
 double MssdErrorBruteForce(const Points3f& model_points, const geometry::Rigid3d& estimate,
                            const geometry::Rigid3d& truth, std::span<const geometry::Rigid3d> symmetries);

@@ -44,6 +44,7 @@
 #include <vector>
 
 #include "posevote/eval/bop_errors.h"
+#include "posevote/geometry/types.h"
 #include "posevote/eval/bop_score.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/results.h"
@@ -66,6 +67,12 @@ struct EvaluationOptions {
   // When not empty, only the targets of these images (scene_id, im_id) are scored (a run over
   // part of a split); estimates for other images count as not scored.
   std::vector<std::pair<int, int>> images;
+  // Optional, for a pipeline's results: the voted fields of each result (aligned with `results`,
+  // camera frame, metres; an empty matrix: none) and each object's field points (object frame:
+  // its K keypoints, then the center when the fields include it). They give the keypoint error.
+  std::span<const Points3d> result_keypoints;
+  std::map<int, Points3d> model_fields;
+  double proj_threshold_px = 5.0;  // the "2D Projection" accuracy threshold
 };
 
 // One valid GT instance.
@@ -75,6 +82,12 @@ struct InstanceScore {
   double add_s_m = 0;                // ADD-S of the estimate assigned to it on ADD-S (+∞: none)
   double add_or_adds_m = 0;          // ADD(-S) likewise
   bool add_or_adds_correct = false;  // matched at ADD(-S)/d < 0.1 (BOP matching)
+  int add_or_adds_result = -1;       // index in `results` of the estimate matched there (−1: none)
+  double proj_px = 0;                // proj of the estimate assigned on proj (+∞: none)
+  bool proj_correct = false;         // matched at proj < proj_threshold_px
+  // Mean ‖voted field − true field‖ of the estimate assigned on ADD-S (+∞: none, or no
+  // keypoints given for it).
+  double keypoint_error_m = 0;
 };
 
 struct ObjectEvaluation {
@@ -86,6 +99,9 @@ struct ObjectEvaluation {
   double add_s_auc = 0;                                 // percent
   double add_or_adds_auc = 0;                           // percent
   double add_or_adds_accuracy = 0;                      // ADD(-S) < 0.1 d, fraction of instances
+  double proj_accuracy = 0;                             // proj < proj_threshold_px, fraction of instances
+  double keypoint_error_mean_m = 0;                     // over instances with a finite keypoint error
+  int keypoint_instances = 0;                           // those instances
   double ar_vsd = 0, ar_mssd = 0, ar_mspd = 0, ar = 0;  // per-object recalls averaged, in [0, 1]
 };
 
@@ -107,6 +123,9 @@ struct EvaluationReport {
   // "Average": the mean of the per-object AUCs.
   double add_s_auc_average = 0, add_or_adds_auc_average = 0;
   double add_or_adds_accuracy = 0;  // pooled ADD(-S) < 0.1 d, fraction
+  double proj_accuracy = 0;         // pooled proj < proj_threshold_px, fraction
+  double keypoint_error_mean_m = 0; // pooled over instances with a finite keypoint error
+  int keypoint_instances = 0;
   BopScores bop;                    // pooled recalls, AR_VSD, AR_MSSD, AR_MSPD, AR (BOP's dataset score)
   bool vsd_computed = true;
 };

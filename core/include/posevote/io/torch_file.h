@@ -85,8 +85,8 @@ struct PickleValue {
   // kString: UTF-8 text; kBytes: the bytes; kBigInt: decimal text; kGlobal: "module.name";
   // kObject: the callable's or class's "module.name".
   std::string text;
-  // kList, kTuple, kSet: the elements; kObject: the arguments it was made with, then anything
-  // appended to it.
+  // kList, kTuple, kSet: the elements; kObject: the tuple of arguments it was made with, then
+  // anything appended to it.
   std::vector<const PickleValue*> items;
   // kDict: the entries in order; kObject: entries set on it (SETITEM).
   std::vector<std::pair<const PickleValue*, const PickleValue*>> entries;

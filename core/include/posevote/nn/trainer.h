@@ -41,6 +41,7 @@
 #include "posevote/nn/interfaces.h"
 #include "posevote/nn/targets.h"
 #include "posevote/pipeline/config.h"
+#include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/types.h"
 #include "posevote/util/status.h"
 
@@ -50,32 +51,8 @@ class Module;
 
 namespace posevote::nn {
 
-// The frames of one split of a BOP dataset and the objects' models (keypoints from
-// MODELS/obj_NNNNNN_keypoints.json when present, else FPS over the model vertices,
-// geometry::SelectKeypoints, the same rule `posevote synth` uses).
-class TrainingSet {
- public:
-  // Errors: those of io::BopDataset::Open and of reading the models; kInvalidArgument for a
-  // keypoints file with another number of keypoints than `num_keypoints`; kNotFound for a split
-  // without images.
-  static util::Result<TrainingSet> Open(const std::filesystem::path& root, const std::string& split,
-                                        int num_keypoints);
-  // In-memory frames (each with ground truth and a label map), e.g. pipeline::RenderSyntheticFrame.
-  static TrainingSet FromFrames(std::vector<pipeline::Frame> frames, pipeline::ObjectSet objects);
-  std::size_t size() const { return frames_ ? frames_->size() : images_.size(); }
-  const pipeline::ObjectSet& objects() const { return objects_; }
-  // Frame `index` with rgb, depth, ground truth and the label map from the visible masks.
-  util::Result<pipeline::Frame> LoadFrame(std::size_t index) const;
-  // A view of the frames [begin, end) (sharing the dataset).
-  TrainingSet Slice(std::size_t begin, std::size_t end) const;
-
- private:
-  std::shared_ptr<const io::BopDataset> dataset_;
-  std::vector<std::pair<int, int>> images_;  // (scene_id, im_id) of a dataset
-  std::shared_ptr<const std::vector<pipeline::Frame>> frames_;  // or in-memory frames
-  std::size_t begin_ = 0, end_ = 0;                             // the slice of frames_
-  pipeline::ObjectSet objects_;
-};
+// The frames the trainer reads: a split of a BOP dataset (pipeline/dataset.h), torch-free.
+using TrainingSet = pipeline::SplitSource;
 
 // What the trainer trains: a torch module tree and its forward pass, plus how its weights are
 // written and read (for nn::Network: Network::Save / Load, the file predictor/learned reads).

@@ -5,6 +5,10 @@
 #pragma once
 
 #include <filesystem>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "posevote/io/bop.h"
 #include "posevote/io/keypoints.h"
@@ -37,5 +41,49 @@ util::Result<ObjectModel> ToObjectModel(const io::MeshData& mesh, const io::BopM
 // of models_info.json, of a PLY or of a keypoints file (each names the file); kInvalidArgument
 // for a keypoints file with another count than `num_keypoints`.
 util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir, int num_keypoints);
+
+// The frames of one split of a BOP dataset, in (scene, image) id order, with their ground truth
+// and label maps, and the objects' models: what every command that runs a pipeline over a split
+// reads (eval --config, run --dataset, demo, train and its validation). Torch-free.
+//
+// The pipeline's objects come from `models_dir` (default "models": the meshes with their
+// keypoint files); scoring reads the dataset itself (eval::EvaluateBopResults, "models_eval"
+// when the dataset has one), as BOP does.
+class SplitSource {
+ public:
+  struct Options {
+    std::string split = "test";
+    std::string models_dir = "models";
+    int num_keypoints = 8;  // FPS keypoints for a model without a keypoints file
+    int max_frames = 0;     // at most this many images, the first in id order (0: all)
+  };
+  // Errors: those of io::BopDataset::Open and of reading the models (each names the file);
+  // kInvalidArgument for a keypoints file with another count than num_keypoints; kNotFound
+  // (naming the split folder) for a split without images.
+  static util::Result<SplitSource> Open(const std::filesystem::path& root, const Options& options);
+  static util::Result<SplitSource> Open(const std::filesystem::path& root, const std::string& split, int num_keypoints);
+  // In-memory frames (each with ground truth and a label map), e.g. RenderSyntheticFrame.
+  static SplitSource FromFrames(std::vector<Frame> frames, ObjectSet objects);
+
+  std::size_t size() const { return frames_ ? end_ - begin_ : images_.size(); }
+  const ObjectSet& objects() const { return objects_; }
+  // Frame `index` with rgb, depth, ground truth and the label map from the visible masks.
+  util::Result<Frame> LoadFrame(std::size_t index) const;
+  // (scene_id, im_id) of frame `index` (in-memory frames: (0, index)).
+  std::pair<int, int> image(std::size_t index) const;
+  // The frames [begin, end) (sharing the dataset).
+  SplitSource Slice(std::size_t begin, std::size_t end) const;
+  // The dataset the frames come from; nullptr for in-memory frames.
+  const io::BopDataset* dataset() const { return dataset_.get(); }
+  const std::filesystem::path& root() const { return root_; }
+
+ private:
+  std::shared_ptr<const io::BopDataset> dataset_;
+  std::filesystem::path root_;
+  std::vector<std::pair<int, int>> images_;               // (scene_id, im_id) of a dataset
+  std::shared_ptr<const std::vector<Frame>> frames_;      // or in-memory frames
+  std::size_t begin_ = 0, end_ = 0;                       // the slice of frames_
+  ObjectSet objects_;
+};
 
 }  // namespace posevote::pipeline

@@ -47,6 +47,14 @@ class Pipeline {
                                            const ObjectSet& objects) const;
   // Vote → solve → refine for one object's votes.
   PoseEstimate EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center) const;
+  // The same with another voter (a voter swap on the same fields: the solver and refiner stay).
+  PoseEstimate EstimatePose(const VoteInput& votes, const ObjectModel& model, bool has_center,
+                            const Voter& voter) const;
+  // A voter for EstimatePose(…, voter) from a resolved component, checked as Compose checks the
+  // pipeline's own (the predictor must feed it, it must feed the solver); errors go to
+  // diagnostics at the component's mark under `path`; nullptr on error.
+  std::unique_ptr<Voter> CreateVoter(const config::ComponentConfig& component, const std::string& path,
+                                     const plugin::Registry& registry, util::Diagnostics& diagnostics) const;
 
   const PipelineOptions& options() const { return options_; }
   const FieldPredictor& predictor() const { return *predictor_; }

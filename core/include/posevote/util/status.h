@@ -25,6 +25,7 @@ enum class StatusCode {
   kFailedPrecondition, // inputs are valid but cannot feed this stage
   kDegenerate,         // the data is valid but carries too little information (e.g. parallel lines)
   kInternal,           // an unexpected failure (a caught exception, a library error)
+  kResourceExhausted,  // out of memory (a std::bad_alloc caught), or a size beyond a stated limit
 };
 
 std::string_view StatusCodeName(StatusCode code);
@@ -54,6 +55,7 @@ inline Status IoError(std::string m) { return {StatusCode::kIoError, std::move(m
 inline Status FailedPrecondition(std::string m) { return {StatusCode::kFailedPrecondition, std::move(m)}; }
 inline Status Degenerate(std::string m) { return {StatusCode::kDegenerate, std::move(m)}; }
 inline Status Internal(std::string m) { return {StatusCode::kInternal, std::move(m)}; }
+inline Status ResourceExhausted(std::string m) { return {StatusCode::kResourceExhausted, std::move(m)}; }
 
 // A value or a non-OK Status.
 template <typename T>
