@@ -17,6 +17,10 @@ option(POSEVOTE_UNITY_BUILD "Compile each target's sources in unity batches of 8
 option(POSEVOTE_TSAN "Build with ThreadSanitizer" OFF)
 option(POSEVOTE_FUZZ "Build the libFuzzer targets under fuzz/ (clang; ASan + UBSan everywhere)" OFF)
 option(POSEVOTE_WITH_TORCH "Build the LibTorch parts (nn library, learned plugins, doctor's torch report)" ON)
+# The Python package (python/, docs/python.md): on by default when Debian's python3-dev and
+# pybind11-dev are found. Off in sanitizer and fuzz trees (an instrumented module cannot load
+# into an uninstrumented python3).
+option(POSEVOTE_PYTHON "Build the posevote Python extension module (pybind11)" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(PosevoteWarnings)
@@ -66,6 +70,27 @@ endif()
 add_subdirectory(core)
 add_subdirectory(plugins)
 add_subdirectory(apps)
+# What `posevote demo` needs (scripts/demo.sh builds only this): the executable and every plugin.
+get_property(POSEVOTE_ALL_PLUGIN_TARGETS GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)
+add_custom_target(posevote_demo_targets DEPENDS posevote ${POSEVOTE_ALL_PLUGIN_TARGETS})
+if(POSEVOTE_PYTHON AND NOT POSEVOTE_SANITIZE AND NOT POSEVOTE_TSAN AND NOT POSEVOTE_FUZZ)
+  # Debian's python3 (with python3-numpy), not whatever python3 comes first on PATH.
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 3.9 COMPONENTS Interpreter Development.Module QUIET)
+  if(Python3_FOUND)
+    find_package(pybind11 2.6 CONFIG QUIET)
+  endif()
+  if(Python3_FOUND AND pybind11_FOUND)
+    if(POSEVOTE_BUILD_TESTS)
+      enable_testing()
+    endif()
+    add_subdirectory(python)
+  else()
+    message(STATUS "posevote: Python package not built (needs python3-dev and pybind11-dev)")
+  endif()
+endif()
 # fuzz/: the parser entry points (also used by tests/fuzz_regressions) and, with POSEVOTE_FUZZ,
 # the libFuzzer targets.
 if(POSEVOTE_FUZZ OR POSEVOTE_BUILD_TESTS)

@@ -1,4 +1,5 @@
 // posevote: keypoint-voting 6D object pose estimation from RGB-D frames.
+#include <cstdlib>
 #include <exception>
 #include <iostream>
 
@@ -18,6 +19,11 @@ int main(int argc, char** argv) {
   CLI::App app{"posevote: keypoint-voting 6D object pose estimation (DFTr, FFB6D, PVN3D) from RGB-D frames"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("posevote ") + POSEVOTE_VERSION);
+  // Before the subcommand: the loader reads POSEVOTE_ALLOW_UNTRUSTED_PLUGINS when it is made.
+  app.add_flag_callback(
+      "--allow-untrusted-plugins", [] { ::setenv("POSEVOTE_ALLOW_UNTRUSTED_PLUGINS", "1", 1); },
+      "load plugin folders and libraries that are relative, not owned by root or you, or writable by others "
+      "(docs/plugins.md, \"Security model\")");
   int exit_code = posevote::apps::kExitOk;
   posevote::apps::AddConfigCommands(app, &exit_code);
   posevote::apps::AddDoctorCommand(app, &exit_code);

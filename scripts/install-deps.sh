@@ -16,6 +16,8 @@ PACKAGES=(
   # Real PyTorch writes the checkpoint files the torch.save reader is tested on
   # (tests/torch_file/make_torch_files.py, run by ctest).
   python3-torch python3-numpy
+  # The posevote Python package (python/, docs/python.md) and its tests.
+  python3-dev pybind11-dev python3-pytest
 )
 
 missing=()

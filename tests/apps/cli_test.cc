@@ -2,6 +2,7 @@
 // files. Each case checks the exit code and the exact diagnostics a person would read.
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -674,6 +675,49 @@ TEST(Cli, WeightsImportRefusesAnIncompleteStrictImport) {
   const CliRun usage = Posevote("weights import --config " + Config("oracle.yaml") + " --reference " +
                                 TorchFixture("state_dict.pth") + " --out " + out.string());
   EXPECT_EQ(usage.exit_code, 2) << usage.output;
+}
+
+}  // namespace
+
+namespace {
+
+// One failure policy: a refused frame is a counted, reported miss; every frame refused is a
+// failure (exit 1); --fail-fast stops at the first.
+TEST(Cli, RefusedFramesAreCountedMissesAndAllRefusedIsAFailure) {
+  const auto data = std::filesystem::temp_directory_path() / "posevote_cli_refused_data";
+  std::filesystem::remove_all(data);
+  std::filesystem::copy(RunDataset(), data, std::filesystem::copy_options::recursive);
+  const auto depth_dir = data / "test" / "000000" / "depth";
+  std::vector<std::filesystem::path> depths;
+  for (const auto& e : std::filesystem::directory_iterator(depth_dir)) depths.push_back(e.path());
+  std::sort(depths.begin(), depths.end());
+  ASSERT_EQ(depths.size(), 2u);
+  const auto blank = [&](const std::filesystem::path& p) {
+    const cv::Mat d = cv::imread(p.string(), cv::IMREAD_ANYDEPTH);
+    ASSERT_FALSE(d.empty());
+    ASSERT_TRUE(cv::imwrite(p.string(), cv::Mat::zeros(d.size(), d.type())));
+  };
+  const auto out = std::filesystem::temp_directory_path() / "posevote_cli_refused_out";
+  const std::string eval = "eval --config " + Config("oracle.yaml") + " --dataset " + data.string() + " --no-vsd --out " + out.string();
+
+  blank(depths[0]);  // one of two frames has no depth: refused, its objects are misses
+  const CliRun one = Posevote(eval);
+  ASSERT_EQ(one.exit_code, 0) << one.output;
+  EXPECT_TRUE(Contains(one.output, "1 of 2 frames refused by the pipeline")) << one.output;
+  const nlohmann::json j = ReadJson(out / "eval.json");
+  EXPECT_EQ(j["run"]["refused_frames"].get<int>(), 1);
+  EXPECT_LT(j["totals"]["add_or_adds_accuracy_01d"].get<double>(), 0.75);  // the refused frame's objects missed
+
+  const CliRun fast = Posevote(eval + " --fail-fast");
+  EXPECT_EQ(fast.exit_code, 1) << fast.output;
+  EXPECT_TRUE(Contains(fast.output, "frame 000000/000000")) << fast.output;
+
+  blank(depths[1]);  // every frame refused
+  const CliRun all = Posevote(eval);
+  EXPECT_EQ(all.exit_code, 1) << all.output;
+  EXPECT_TRUE(Contains(all.output, "refused every frame")) << all.output;
+  std::filesystem::remove_all(data);
+  std::filesystem::remove_all(out);
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -327,6 +328,90 @@ TEST_F(ConfigTest, DuplicateKeysNameBothPositionsAndAreAllReported) {
             "test.yaml:5:1: error: a: duplicate key 'a' (first defined at test.yaml:1:1)\n");
   EXPECT_EQ(ParseErrors("- {k: 1, k: 2}\n"),
             "test.yaml:1:10: error: [0].k: duplicate key 'k' (first defined at test.yaml:1:4)\n");
+}
+
+// Maps beyond the size at which the duplicate check switches from a scan to a hash index
+// (yaml.cc's kIndexedMapSize, 16): a duplicate of the first, a middle and the last key is found
+// at every size around the switch and in a map of 100 000 keys, each naming both positions.
+TEST_F(ConfigTest, DuplicateKeysInLargeMapsNameBothPositions) {
+  for (const int num_keys : {1, 2, 14, 15, 16, 17, 18, 33, 100000}) {
+    std::string text;
+    for (int i = 0; i < num_keys; ++i) text += "k" + std::to_string(i) + ": " + std::to_string(i) + "\n";
+    Diagnostics clean;
+    EXPECT_TRUE(ParseYamlString(text, "test.yaml", clean).has_value()) << num_keys << ": " << clean.ToString();
+    const int middle = num_keys / 2;
+    const int last = num_keys - 1;
+    text += "k0: again\nk" + std::to_string(middle) + ": again\nk" + std::to_string(last) + ": again\n";
+    const auto error = [](int at_line, int key) {
+      return "test.yaml:" + std::to_string(at_line) + ":1: error: k" + std::to_string(key) + ": duplicate key 'k" +
+             std::to_string(key) + "' (first defined at test.yaml:" + std::to_string(key + 1) + ":1)\n";
+    };
+    EXPECT_EQ(ParseErrors(text), error(num_keys + 1, 0) + error(num_keys + 2, middle) + error(num_keys + 3, last))
+        << num_keys;
+  }
+  // Inside a nested map of more than 16 keys, and a flow map.
+  std::string nested = "outer:\n";
+  for (int i = 0; i < 40; ++i) nested += "  k" + std::to_string(i) + ": " + std::to_string(i) + "\n";
+  nested += "  k39: again\n";
+  EXPECT_EQ(ParseErrors(nested),
+            "test.yaml:42:3: error: outer.k39: duplicate key 'k39' (first defined at test.yaml:41:3)\n");
+  std::string flow = "{";
+  for (int i = 0; i < 20; ++i) flow += "k" + std::to_string(i) + ": 1, ";
+  flow += "k7: 2}\n";
+  EXPECT_EQ(ParseErrors(flow), "test.yaml:1:152: error: k7: duplicate key 'k7' (first defined at test.yaml:1:51)\n");
+}
+
+// 256 levels of maps and sequences parse; one more is refused with the limit named, at the
+// collection that starts the 257th level, whatever the style. yaml-cpp's own guard (2000 levels,
+// message "bad file") is never reached, and 100 000 unclosed '[' end in the same clear error.
+TEST_F(ConfigTest, NestingDeeperThanTheLimitIsRefused) {
+  const auto repeat = [](const std::string& part, int n) {
+    std::string out;
+    for (int i = 0; i < n; ++i) out += part;
+    return out;
+  };
+  const ConfigNode deepest = Parse(repeat("[", 256) + "x" + repeat("]", 256) + "\n");
+  const ConfigNode* node = &deepest;
+  int levels = 0;
+  for (; node->is_sequence(); node = &node->items()[0]) ++levels;
+  EXPECT_EQ(levels, 256);
+  EXPECT_EQ(node->scalar(), "x");
+  const std::string kLimit = ": error: maps and sequences nested deeper than 256 levels (the limit of a config)\n";
+  EXPECT_EQ(ParseErrors(repeat("[", 257) + "x" + repeat("]", 257) + "\n"), "test.yaml:1:257" + kLimit);
+  // Unclosed: yaml-cpp's marks of flow starts still waiting for their end lag behind (its
+  // column here is 129), so only the line and the message are asserted.
+  const std::string unclosed = ParseErrors(repeat("[", 100000));
+  EXPECT_TRUE(unclosed.starts_with("test.yaml:1:") && unclosed.ends_with(kLimit) &&
+              std::count(unclosed.begin(), unclosed.end(), '\n') == 1)
+      << unclosed;
+  EXPECT_EQ(ParseErrors(repeat("{a: ", 10000) + "1" + repeat("}", 10000) + "\n"), "test.yaml:1:1025" + kLimit);
+  EXPECT_EQ(ParseErrors(repeat("- ", 300) + "x\n"), "test.yaml:1:513" + kLimit);
+  std::string block;
+  for (int i = 0; i < 300; ++i) block += std::string(static_cast<std::size_t>(i), ' ') + "a:\n";
+  EXPECT_EQ(ParseErrors(block), "test.yaml:257:257" + kLimit);
+  // An override is parsed by the same code: its error points into the --set text.
+  ConfigNode root = ConfigNode::Map();
+  Diagnostics d;
+  EXPECT_FALSE(ApplyOverride(root, "x=" + repeat("[", 100000), 1, d));
+  EXPECT_TRUE(d.ToString().starts_with("--set:1:") && d.ToString().ends_with(": error: x" + kLimit.substr(7)) &&
+              d.num_errors() == 1)
+      << d.ToString();
+}
+
+// An alias copies its anchored subtree: a copy that would end deeper than 256 levels is refused
+// like a deep document (the copy's height counts, not just where the alias stands).
+TEST_F(ConfigTest, AliasesCannotNestPastTheLimit) {
+  const auto repeat = [](const std::string& part, int n) {
+    std::string out;
+    for (int i = 0; i < n; ++i) out += part;
+    return out;
+  };
+  const std::string anchored = "a: &deep " + repeat("[", 200) + "x" + repeat("]", 200) + "\n";
+  const ConfigNode ok = Parse(anchored + "b: " + repeat("[", 55) + "*deep" + repeat("]", 55) + "\n");
+  EXPECT_TRUE(ok.Find("b")->is_sequence());
+  EXPECT_EQ(ParseErrors(anchored + "b: " + repeat("[", 57) + "*deep" + repeat("]", 57) + "\n"),
+            "test.yaml:2:61: error: b" + repeat("[0]", 57) +
+                ": alias '*deep' would nest maps and sequences deeper than 256 levels here\n");
 }
 
 TEST_F(ConfigTest, AnchorsAndAliasesAreCopied) {

@@ -261,3 +261,39 @@ TEST(ShortcutsTest, SpheresAndTheirProjections) {
 
 }  // namespace
 }  // namespace posevote::eval
+
+namespace posevote::eval {
+namespace {
+
+// proj (bop_toolkit pose_error.proj): the mean 2D distance of the projected model points,
+// against a direct computation of each point's projection.
+TEST(ProjTest, MeanProjectedDistanceAgainstADirectComputation) {
+  std::mt19937_64 rng(21);
+  const Points3f points = geometry::SampleSurface(geometry::MakeLBlock(0.1, 0.06, 0.03, 0.04), 400, 7).value();
+  for (int trial = 0; trial < 8; ++trial) {
+    const geometry::Rigid3d truth = RandomPoseNear(rng);
+    geometry::Rigid3d estimate = RandomPoseNear(rng);
+    if (trial == 0) estimate = truth;
+    double sum = 0;
+    for (int i = 0; i < points.rows(); ++i) {
+      const Eigen::Vector3d p = points.row(i).cast<double>().transpose();
+      const Eigen::Vector3d e = estimate.rotation * p + estimate.translation;
+      const Eigen::Vector3d g = truth.rotation * p + truth.translation;
+      const Eigen::Vector2d ue(kCamera.fx * e.x() / e.z() + kCamera.cx, kCamera.fy * e.y() / e.z() + kCamera.cy);
+      const Eigen::Vector2d ug(kCamera.fx * g.x() / g.z() + kCamera.cx, kCamera.fy * g.y() / g.z() + kCamera.cy);
+      sum += (ue - ug).norm();
+    }
+    EXPECT_NEAR(ProjError(points, estimate, truth, kCamera), sum / static_cast<double>(points.rows()), 1e-9) << trial;
+  }
+  // A lateral shift Δx of a plane at depth Z moves every projection by fx·Δx/Z.
+  Points3f plane(4, 3);
+  plane << -0.02f, -0.01f, 0, 0.02f, -0.01f, 0, 0.02f, 0.01f, 0, -0.02f, 0.01f, 0;
+  geometry::Rigid3d front;
+  front.translation = Eigen::Vector3d(0, 0, 0.5);
+  geometry::Rigid3d lateral = front;
+  lateral.translation.x() += 0.002;
+  EXPECT_NEAR(ProjError(plane, lateral, front, kCamera), kCamera.fx * 0.002 / 0.5, 1e-9);
+}
+
+}  // namespace
+}  // namespace posevote::eval

@@ -7,7 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
+#include <opencv2/imgcodecs.hpp>
 #include <thread>
 
 #include "bop_fixture.h"
@@ -475,7 +477,7 @@ std::vector<Corruption> SceneCorruptions() {
        [](const BopDataset& d) { return Frame(d, 1, 0); },
        StatusCode::kParseError,
        "000001/depth/000000.png",
-       {"cannot decode the image"},
+       {"PNG file cut short in its IHDR header"},
        [](const BopDataset& d) { return Frame(d, 1, 5); }},
       {"eight_bit_depth",
        [](BopFixture& f) {
@@ -504,6 +506,173 @@ std::vector<Corruption> SceneCorruptions() {
        {"image not found"},
        [](const BopDataset& d) { return Frame(d, 1, 0, false); }},
   };
+}
+
+// --- Image headers: sizes are checked before anything is decoded -------------------------------
+
+// A PNG signature and IHDR chunk claiming width × height (CRC zero; nothing after it).
+std::string PngHeaderClaiming(std::uint32_t width, std::uint32_t height) {
+  std::string bytes("\x89PNG\r\n\x1a\n", 8);
+  const auto be32 = [&](std::uint32_t v) {
+    for (int shift = 24; shift >= 0; shift -= 8) bytes += static_cast<char>((v >> shift) & 0xFF);
+  };
+  be32(13);
+  bytes += "IHDR";
+  be32(width);
+  be32(height);
+  bytes += std::string("\x10\x00\x00\x00\x00", 5);  // 16-bit gray, deflate, no filter, no interlace
+  be32(0);
+  return bytes;
+}
+
+// A big-endian TIFF whose first IFD gives ImageWidth and ImageLength as LONGs.
+std::string BigEndianTiffClaiming(std::uint32_t width, std::uint32_t height) {
+  std::string bytes("MM\0*", 4);
+  const auto be = [&](std::uint32_t v, int size) {
+    for (int shift = 8 * (size - 1); shift >= 0; shift -= 8) bytes += static_cast<char>((v >> shift) & 0xFF);
+  };
+  be(8, 4);  // IFD at offset 8
+  be(2, 2);  // two entries
+  for (const auto& [tag, value] : {std::pair{256u, width}, std::pair{257u, height}}) {
+    be(tag, 2);
+    be(4, 2);  // LONG
+    be(1, 4);
+    be(value, 4);
+  }
+  be(0, 4);
+  return bytes;
+}
+
+util::Status LoadFrameOf(const fs::path& root) {
+  util::Result<BopDataset> dataset = BopDataset::Open(root);
+  if (!dataset.ok()) return dataset.status();
+  return Frame(*dataset, 1, 0, true);
+}
+
+TEST(BopTest, ImageSizesAreCheckedOnTheHeaderBeforeDecoding) {
+  struct Case {
+    const char* name;
+    std::function<void(BopFixture&)> corrupt;
+    StatusCode code;
+    std::string file;  // relative to the scene folder
+    std::vector<std::string> parts;
+  };
+  const auto write_mat = [](const fs::path& path, const cv::Mat& image) {
+    ASSERT_TRUE(cv::imwrite(path.string(), image));
+  };
+  const std::vector<Case> cases = {
+      // Decoding this would need 20 GB (cv::imread refuses it with a raw assertion of its own).
+      {"png_claiming_100000_squared",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "rgb" / "000000.png", PngHeaderClaiming(100000, 100000)); },
+       StatusCode::kInvalidArgument,
+       "rgb/000000.png",
+       {"PNG header gives 100000×100000 pixels, larger than the camera's 32×24", "camera.json", "not decoded"}},
+      {"depth_png_claiming_32768_squared",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "depth" / "000000.png", PngHeaderClaiming(32768, 32768)); },
+       StatusCode::kInvalidArgument,
+       "depth/000000.png",
+       {"PNG header gives 32768×32768 pixels, larger than the camera's 32×24"}},
+      {"png_one_pixel_wider_than_the_camera",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "mask" / "000000_000000.png", PngHeaderClaiming(33, 24)); },
+       StatusCode::kInvalidArgument,
+       "mask/000000_000000.png",
+       {"PNG header gives 33×24 pixels, larger than the camera's 32×24"}},
+      // The camera allows it, the pixel limit (2^26) does not.
+      {"png_over_the_pixel_limit",
+       [](BopFixture& f) {
+         f.camera()["width"] = 20000;
+         f.camera()["height"] = 20000;
+         f.WriteJson("camera.json", f.camera());
+         WriteFile(f.ScenePath(1) / "rgb" / "000000.png", PngHeaderClaiming(10000, 8000));
+       },
+       StatusCode::kInvalidArgument,
+       "rgb/000000.png",
+       {"PNG header gives 10000×8000 pixels, more than the limit of 67108864", "not decoded"}},
+      // A smaller image than the first one read: refused on its header too.
+      {"mask_header_of_another_size",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "mask_visib" / "000000_000000.png", PngHeaderClaiming(16, 12)); },
+       StatusCode::kInvalidArgument,
+       "mask_visib/000000_000000.png",
+       {"image is 16×12, but", "rgb/000000.png is 32×24"}},
+      {"png_header_then_garbage",
+       [](BopFixture& f) {
+         WriteFile(f.ScenePath(1) / "depth" / "000000.png", PngHeaderClaiming(32, 24) + "not a zlib stream");
+       },
+       StatusCode::kParseError,
+       "depth/000000.png",
+       {"cannot decode the image"}},
+      {"png_zero_width",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "depth" / "000000.png", PngHeaderClaiming(0, 24)); },
+       StatusCode::kParseError,
+       "depth/000000.png",
+       {"PNG header gives an invalid size 0×24"}},
+      {"big_endian_tiff_claiming_100000_squared",
+       [](BopFixture& f) {
+         fs::remove(f.ScenePath(1) / "depth" / "000000.png");
+         WriteFile(f.ScenePath(1) / "depth" / "000000.tif", BigEndianTiffClaiming(100000, 100000));
+       },
+       StatusCode::kInvalidArgument,
+       "depth/000000.tif",
+       {"TIFF header gives 100000×100000 pixels, larger than the camera's 32×24"}},
+      {"jpeg_larger_than_the_camera",
+       [&](BopFixture& f) {
+         fs::remove(f.ScenePath(1) / "rgb" / "000000.png");
+         write_mat(f.ScenePath(1) / "rgb" / "000000.jpg", cv::Mat(48, 64, CV_8UC3, cv::Scalar(1, 2, 3)));
+       },
+       StatusCode::kInvalidArgument,
+       "rgb/000000.jpg",
+       {"JPEG header gives 64×48 pixels, larger than the camera's 32×24"}},
+      {"tiff_larger_than_the_camera",
+       [&](BopFixture& f) {
+         fs::remove(f.ScenePath(1) / "depth" / "000000.png");
+         write_mat(f.ScenePath(1) / "depth" / "000000.tif", cv::Mat(48, 64, CV_16UC1, cv::Scalar(7)));
+       },
+       StatusCode::kInvalidArgument,
+       "depth/000000.tif",
+       {"TIFF header gives 64×48 pixels, larger than the camera's 32×24"}},
+      {"not_an_image_format",
+       [](BopFixture& f) { WriteFile(f.ScenePath(1) / "rgb" / "000000.png", "BM this is a bitmap header"); },
+       StatusCode::kParseError,
+       "rgb/000000.png",
+       {"not a PNG, JPEG or TIFF image"}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const TempDir dir;
+    BopFixture fixture(dir.path());
+    c.corrupt(fixture);
+    const util::Status status = LoadFrameOf(dir.path());
+    std::vector<std::string> parts = c.parts;
+    parts.push_back((fixture.ScenePath(1) / c.file).string());
+    EXPECT_TRUE(StatusIs(status, c.code, parts));
+    EXPECT_EQ(status.message().find("OpenCV"), std::string::npos) << status.message();
+  }
+}
+
+// JPEG and TIFF files of the camera's size load: the header readers agree with OpenCV's decoders.
+TEST(BopTest, JpegAndTiffFramesOfTheCamerasSizeLoad) {
+  const TempDir dir;
+  BopFixture fixture(dir.path());
+  const fs::path scene = fixture.ScenePath(1);
+  cv::Mat bgr = cv::imread((scene / "rgb" / "000000.png").string(), cv::IMREAD_COLOR);
+  cv::Mat depth = cv::imread((scene / "depth" / "000000.png").string(), cv::IMREAD_UNCHANGED);
+  ASSERT_FALSE(bgr.empty());
+  fs::remove(scene / "rgb" / "000000.png");
+  fs::remove(scene / "depth" / "000000.png");
+  // A JPEG with an APP0 segment and comment before its frame header (skipped by their lengths).
+  std::vector<uchar> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", bgr, jpeg));
+  const std::string comment("\xFF\xFE\x00\x07hello", 9);  // COM segment, length 7
+  std::string bytes(jpeg.begin(), jpeg.end());
+  bytes.insert(2, comment);
+  WriteFile(scene / "rgb" / "000000.jpeg", bytes);
+  ASSERT_TRUE(cv::imwrite((scene / "depth" / "000000.tif").string(), depth));
+  util::Result<BopDataset> dataset = BopDataset::Open(dir.path());
+  ASSERT_TRUE(dataset.ok()) << dataset.status().ToString();
+  util::Result<BopFrame> frame = dataset->LoadFrame(1, 0, {});
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_EQ(frame->rgb.size(), cv::Size(BopFixture::kWidth, BopFixture::kHeight));
+  EXPECT_EQ(frame->depth.size(), cv::Size(BopFixture::kWidth, BopFixture::kHeight));
 }
 
 TEST(BopTest, MalformedScenesFailOnlyWhatTheyTouch) {

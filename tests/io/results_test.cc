@@ -7,6 +7,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <random>
 #include <string>
@@ -150,6 +151,64 @@ TEST(ResultsTest, ReaderErrorsNameLineColumnAndField) {
   };
   testing::ExpectMalformed(dir, ".csv", cases, [](const auto& path) { return ReadBopResults(path); });
   EXPECT_TRUE(StatusIs(ReadBopResults(dir / "none.csv").status(), StatusCode::kNotFound, {"none.csv"}));
+}
+
+// R must be a rotation. The lines are CSV text as bop_toolkit's load_bop_results reads it (which
+// checks nothing about R): full-precision R as its save_bop_results writes it, R rounded to a
+// few decimals by other writers, and R = 0, a scaled R, a reflection and a shear, which must be
+// refused with their line.
+TEST(ResultsTest, RotationsAreCheckedWithTheLinesPrecision) {
+  const std::string header = "scene_id,im_id,obj_id,score,R,t,time\n";
+  const auto line = [](const std::string& r) { return "1,2,3,0.5," + r + ",1 2 3,0.1\n"; };
+  // A rotation by 30° about z, then about x, written three ways.
+  const Eigen::Matrix3d rotation = (Eigen::AngleAxisd(0.5235987755982988, Eigen::Vector3d::UnitZ()) *
+                                    Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitX()))
+                                       .toRotationMatrix();
+  const auto written = [&](const char* format) {
+    std::string r;
+    for (int k = 0; k < 9; ++k) {
+      char number[64];
+      std::snprintf(number, sizeof(number), format, rotation(k / 3, k % 3));
+      r += (k == 0 ? "" : " ") + std::string(number);
+    }
+    return r;
+  };
+  for (const char* format : {"%.17g", "%.8f", "%.6f", "%.4f", "%.3e"}) {
+    util::Result<std::vector<BopResult>> read = ParseBopResults(header + line(written(format)), "r.csv");
+    ASSERT_TRUE(read.ok()) << format << ": " << read.status().ToString();
+    EXPECT_LT((read->front().cam_from_obj.rotation - rotation).cwiseAbs().maxCoeff(), 1e-3) << format;
+  }
+  // Rounded to 6 decimals, the entries of RᵀR − I reach a few 1e-6: more than a fixed 1e-6.
+  util::Result<std::vector<BopResult>> six = ParseBopResults(header + line(written("%.6f")), "r.csv");
+  ASSERT_TRUE(six.ok());
+  const Eigen::Matrix3d r6 = six->front().cam_from_obj.rotation;
+  EXPECT_GT((r6.transpose() * r6 - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff(), 1e-7);
+
+  const struct {
+    const char* name;
+    std::string r;
+    std::vector<std::string> parts;
+  } refused[] = {
+      {"zero", "0 0 0 0 0 0 0 0 0", {"r.csv:3:11:", "field R: not a rotation", "differs from the identity by 1 "}},
+      {"scaled", "2 0 0 0 2 0 0 0 2", {"r.csv:3:11:", "field R: not a rotation", "by 3 ", "det(R) = 8"}},
+      {"slightly_scaled", "1.0001 0 0 0 1.0001 0 0 0 1.0001", {"r.csv:3:11:", "not a rotation", "4 decimal places"}},
+      {"reflection", "1 0 0 0 1 0 0 0 -1", {"r.csv:3:11:", "field R: not a rotation: det(R) = -1 (a reflection)"}},
+      {"reflection_full_precision",
+       written("%.17g").substr(0, written("%.17g").rfind(' ') + 1) + "-" +
+           written("%.17g").substr(written("%.17g").rfind(' ') + 1),
+       {"r.csv:3:11:", "field R: not a rotation"}},
+      {"shear", "1 0.01 0 0 1 0 0 0 1", {"r.csv:3:11:", "field R: not a rotation", "by 0.01 ", "written exactly"}},
+      {"singular", "1 0 0 0 1 0 0 0 0", {"r.csv:3:11:", "field R: not a rotation", "det(R) = 0"}},
+      {"rounded_too_far_off",
+       "1.000003 0 0 0 1 0 0 0 1",
+       {"r.csv:3:11:", "field R: not a rotation", "6 decimal places"}},
+  };
+  for (const auto& c : refused) {
+    const util::Result<std::vector<BopResult>> read =
+        ParseBopResults(header + line("1 0 0 0 1 0 0 0 1") + line(c.r), "r.csv");
+    EXPECT_TRUE(StatusIs(read.status(), StatusCode::kInvalidArgument, c.parts))
+        << c.name << ": " << read.status().ToString();
+  }
 }
 
 TEST(ResultsTest, WriterRejectsWhatBopRejects) {

@@ -34,7 +34,7 @@ list(APPEND fixture_definitions POSEVOTE_FIXTURE_PROVIDER="$<TARGET_FILE:posevot
 configure_file(fixtures/bogus.txt ${fixture_dir}/libposevote_bogus.so COPYONLY)
 list(APPEND fixture_definitions POSEVOTE_FIXTURE_BOGUS="${fixture_dir}/libposevote_bogus.so")
 
-posevote_add_test(NAME plugin_test SOURCES abi_test.cc loader_test.cc search_path_test.cc)
+posevote_add_test(NAME plugin_test SOURCES abi_test.cc loader_test.cc search_path_test.cc trust_test.cc)
 add_dependencies(plugin_test ${fixture_targets})
 target_compile_definitions(plugin_test PRIVATE ${fixture_definitions}
   POSEVOTE_INSTALL_PLUGIN_DIR="${POSEVOTE_INSTALL_PLUGIN_DIR}"

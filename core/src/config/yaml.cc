@@ -1,6 +1,7 @@
 // YAML text <-> ConfigNode: the parser (yaml-cpp's event stream built into our own tree, with
 // 1-based marks, duplicate-key errors and aliases resolved by copy), the block-style emitter used
 // by `posevote dump-config`, and `--set` command-line overrides.
+#include <yaml-cpp/depthguard.h>
 #include <yaml-cpp/eventhandler.h>
 #include <yaml-cpp/exceptions.h>
 #include <yaml-cpp/mark.h>
@@ -13,8 +14,10 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <new>
 #include <sstream>
 #include <system_error>
+#include <unordered_map>
 
 #include "posevote/config/node.h"
 #include "posevote/util/strings.h"
@@ -28,6 +31,19 @@ constexpr const char* kOverrideSource = "--set";
 // Expanding aliases copies nodes; this cap keeps a "billion laughs" document from exhausting memory.
 constexpr std::size_t kMaxAliasNodes = std::size_t{1} << 16;
 constexpr const char* kStringTag = "tag:yaml.org,2002:str";
+// Maps and sequences nested deeper than this are refused. A config nests a few levels; the cap
+// keeps every recursive walk of the tree (emitting, resolving, destroying) and yaml-cpp's own
+// recursive descent (one C++ call chain per level, refused by yaml-cpp only at 2000 levels with
+// the message "bad file") far from the stack's end.
+constexpr std::size_t kMaxNestingDepth = 256;
+// Maps with at least this many entries find duplicate keys through a hash index, not a scan.
+constexpr std::size_t kIndexedMapSize = 16;
+
+// Thrown from the event handler through yaml-cpp's parser (which is exception-safe: it throws
+// its own exceptions from the same places) to stop at the first level too deep.
+struct NestingTooDeep {
+  util::SourceMark mark;
+};
 
 // Maps a yaml-cpp mark (0-based) to a SourceMark (1-based) of the text being parsed.
 using MarkMapper = std::function<util::SourceMark(const YAML::Mark&)>;
@@ -64,7 +80,7 @@ class TreeBuilder : public YAML::EventHandler {
   void OnNull(const YAML::Mark& mark, YAML::anchor_t anchor) override {
     if (!Active()) return;
     NameAnchor(anchor);
-    Complete(ConfigNode::Null(to_mark_(mark)), 1, anchor);
+    Complete(ConfigNode::Null(to_mark_(mark)), 1, 0, anchor);
   }
 
   void OnAlias(const YAML::Mark& mark, YAML::anchor_t anchor) override {
@@ -76,23 +92,32 @@ class TreeBuilder : public YAML::EventHandler {
       diagnostics_.Error(where, PathOfNext(),
                          "alias" + (name == anchor_names_.end() ? std::string() : " '*" + name->second + "'") +
                              " refers to a node that contains it (recursive aliases are not supported)");
-      Complete(ConfigNode::Null(where), 1, YAML::NullAnchor);
+      Complete(ConfigNode::Null(where), 1, 0, YAML::NullAnchor);
       return;
     }
-    const auto& [node, size] = it->second;
+    const auto& [node, size, height] = it->second;
+    if (stack_.size() + height > kMaxNestingDepth) {
+      auto name = anchor_names_.find(anchor);
+      diagnostics_.Error(where, PathOfNext(),
+                         "alias" + (name == anchor_names_.end() ? std::string() : " '*" + name->second + "'") +
+                             " would nest maps and sequences deeper than " + std::to_string(kMaxNestingDepth) +
+                             " levels here");
+      Complete(ConfigNode::Null(where), 1, 0, YAML::NullAnchor);
+      return;
+    }
     if (num_alias_nodes_ + size > kMaxAliasNodes) {
       if (!too_many_alias_nodes_) {
         diagnostics_.Error(where, PathOfNext(),
                            "aliases expand to more than " + std::to_string(kMaxAliasNodes) + " nodes");
       }
       too_many_alias_nodes_ = true;
-      Complete(ConfigNode::Null(where), 1, YAML::NullAnchor);
+      Complete(ConfigNode::Null(where), 1, 0, YAML::NullAnchor);
       return;
     }
     num_alias_nodes_ += size;
     ConfigNode copy = node;
     copy.set_mark(where);
-    Complete(std::move(copy), size, YAML::NullAnchor);
+    Complete(std::move(copy), size, height, YAML::NullAnchor);
   }
 
   void OnScalar(const YAML::Mark& mark, const std::string& tag, YAML::anchor_t anchor,
@@ -102,9 +127,9 @@ class TreeBuilder : public YAML::EventHandler {
     // yaml-cpp tags quoted and block scalars "!", plain ones "?"; an explicit !!str also means a string.
     const bool quoted = tag == "!" || tag == kStringTag;
     if (!quoted && IsNullWord(value)) {
-      Complete(ConfigNode::Null(to_mark_(mark)), 1, anchor);
+      Complete(ConfigNode::Null(to_mark_(mark)), 1, 0, anchor);
     } else {
-      Complete(ConfigNode::Scalar(value, to_mark_(mark), quoted), 1, anchor);
+      Complete(ConfigNode::Scalar(value, to_mark_(mark), quoted), 1, 0, anchor);
     }
   }
 
@@ -132,12 +157,17 @@ class TreeBuilder : public YAML::EventHandler {
     ConfigNode node;
     YAML::anchor_t anchor = YAML::NullAnchor;
     std::string path;
-    std::size_t size = 1;  // nodes in this subtree, for the alias cap
+    std::size_t size = 1;    // nodes in this subtree, for the alias cap
+    std::size_t height = 1;  // levels of maps and sequences in this subtree, itself included
     // Maps: whether the key of the next value has been read, and that key (when it was a scalar).
     bool has_key = false;
     bool key_is_scalar = false;
     std::string key;
     util::SourceMark key_mark;
+    // Maps of kIndexedMapSize entries or more: key → position in node.entries(), so that the
+    // duplicate check costs O(1) per key instead of a scan (a scan made a map of n keys O(n²):
+    // 43 s for 160 000 keys).
+    std::unordered_map<std::string, std::size_t> key_index;
   };
 
   bool Active() const { return num_documents_ == 1; }
@@ -157,6 +187,7 @@ class TreeBuilder : public YAML::EventHandler {
 
   void Open(ConfigNode node, YAML::anchor_t anchor) {
     NameAnchor(anchor);
+    if (stack_.size() >= kMaxNestingDepth) throw NestingTooDeep{node.mark()};
     Frame frame;
     frame.path = PathOfNext();
     frame.node = std::move(node);
@@ -167,18 +198,37 @@ class TreeBuilder : public YAML::EventHandler {
   void Close() {
     Frame frame = std::move(stack_.back());
     stack_.pop_back();
-    Complete(std::move(frame.node), frame.size, frame.anchor);
+    Complete(std::move(frame.node), frame.size, frame.height, frame.anchor);
+  }
+
+  // The first entry of `top` (a map) with key `key`, or nullptr.
+  static const ConfigEntry* FindEntry(Frame& top, const std::string& key) {
+    std::vector<ConfigEntry>& entries = top.node.mutable_entries();
+    if (entries.size() < kIndexedMapSize) {
+      for (const ConfigEntry& entry : entries) {
+        if (entry.key == key) return &entry;
+      }
+      return nullptr;
+    }
+    if (top.key_index.empty()) {
+      top.key_index.reserve(2 * entries.size());
+      for (std::size_t i = 0; i < entries.size(); ++i) top.key_index.emplace(entries[i].key, i);
+    }
+    const auto it = top.key_index.find(key);
+    return it == top.key_index.end() ? nullptr : &entries[it->second];
   }
 
   // Hands a finished node to its parent: the root, a sequence item, a map key or a map value.
-  void Complete(ConfigNode node, std::size_t size, YAML::anchor_t anchor) {
-    if (anchor != YAML::NullAnchor) anchors_[anchor] = {node, size};
+  // `height`: levels of maps and sequences in `node` (0 for a scalar or null).
+  void Complete(ConfigNode node, std::size_t size, std::size_t height, YAML::anchor_t anchor) {
+    if (anchor != YAML::NullAnchor) anchors_[anchor] = {node, size, height};
     if (stack_.empty()) {
       root_ = std::move(node);
       return;
     }
     Frame& top = stack_.back();
     top.size += size;
+    top.height = std::max(top.height, height + 1);
     if (top.node.is_sequence()) {
       top.node.Append(std::move(node));
       return;
@@ -199,14 +249,14 @@ class TreeBuilder : public YAML::EventHandler {
     }
     top.has_key = false;
     if (!top.key_is_scalar) return;
-    for (const ConfigEntry& entry : top.node.entries()) {
-      if (entry.key == top.key) {
-        diagnostics_.Error(top.key_mark, ChildPath(top.path, top.key),
-                           "duplicate key '" + top.key + "' (first defined at " + entry.key_mark.ToString() + ")");
-        return;
-      }
+    if (const ConfigEntry* first = FindEntry(top, top.key)) {
+      diagnostics_.Error(top.key_mark, ChildPath(top.path, top.key),
+                         "duplicate key '" + top.key + "' (first defined at " + first->key_mark.ToString() + ")");
+      return;
     }
-    top.node.mutable_entries().push_back({std::move(top.key), top.key_mark, std::move(node)});
+    std::vector<ConfigEntry>& entries = top.node.mutable_entries();
+    if (!top.key_index.empty()) top.key_index.emplace(top.key, entries.size());
+    entries.push_back({std::move(top.key), top.key_mark, std::move(node)});
   }
 
   MarkMapper to_mark_;
@@ -216,7 +266,12 @@ class TreeBuilder : public YAML::EventHandler {
   util::SourceMark second_document_mark_;
   std::vector<Frame> stack_;
   std::optional<ConfigNode> root_;
-  std::map<YAML::anchor_t, std::pair<ConfigNode, std::size_t>> anchors_;  // node and its size
+  struct Anchored {
+    ConfigNode node;
+    std::size_t size = 1;
+    std::size_t height = 0;
+  };
+  std::map<YAML::anchor_t, Anchored> anchors_;
   std::map<YAML::anchor_t, std::string> anchor_names_;
   std::string pending_anchor_name_;
   std::size_t num_alias_nodes_ = 0;
@@ -234,10 +289,22 @@ std::optional<ConfigNode> ParseDocument(std::string_view text, const MarkMapper&
     YAML::Parser parser(stream);
     // A second document is only counted (and reported below).
     if (parser.HandleNextDocument(builder)) parser.HandleNextDocument(builder);
+  } catch (const NestingTooDeep& e) {
+    // The dotted path of a node 256 levels down would be longer than the message: the mark says where.
+    diagnostics.Error(e.mark, root_path,
+                      "maps and sequences nested deeper than " + std::to_string(kMaxNestingDepth) +
+                          " levels (the limit of a config)");
+  } catch (const YAML::DeepRecursion& e) {
+    // Not reached while kMaxNestingDepth is below yaml-cpp's own limit; its message is "bad file".
+    diagnostics.Error(
+        to_mark(e.mark), root_path,
+        "invalid YAML: nested deeper than the YAML parser's limit of " + std::to_string(e.depth()) + " levels");
   } catch (const YAML::ParserException& e) {
     diagnostics.Error(to_mark(e.mark), root_path, "invalid YAML: " + e.msg);
   } catch (const YAML::Exception& e) {
     diagnostics.Error(to_mark(e.mark), root_path, "invalid YAML: " + e.msg);
+  } catch (const std::bad_alloc&) {
+    diagnostics.Error(to_mark(YAML::Mark::null_mark()), root_path, "out of memory while parsing the YAML text");
   }
   if (builder.num_documents() > 1) {
     diagnostics.Error(builder.second_document_mark(), root_path,

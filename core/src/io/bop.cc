@@ -5,9 +5,11 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <limits>
 #include <mutex>
+#include <new>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -17,6 +19,7 @@
 #include <tuple>
 #include <utility>
 
+#include "image_header.h"
 #include "json_file.h"
 #include "ply_internal.h"
 #include "posevote/util/check.h"
@@ -28,6 +31,7 @@ namespace posevote::io {
 namespace fs = std::filesystem;
 using internal::Checked;
 using internal::FileProblem;
+using internal::ImageHeader;
 using internal::JsonChecker;
 using internal::KeyPath;
 using nlohmann::json;
@@ -542,6 +546,11 @@ FileProblem MissingImage(const fs::path& path, const std::string& also) {
                       "image not found" + (also.empty() ? "" : " (also looked for " + also + ")"));
 }
 
+// No image of a frame may hold more pixels than this, whatever the camera says (an 8192×8192
+// 16-bit image is 128 MiB decoded); checked on the header, before decoding.
+constexpr std::int64_t kMaxImagePixels = std::int64_t{1} << 26;
+
+// Decodes a whole image; callers check its header first (Impl::Load).
 Checked<cv::Mat> ReadImage(const fs::path& path, int flags) {
   cv::Mat image;
   try {
@@ -578,7 +587,19 @@ struct BopDataset::Impl {
     const auto it = scenes.find(scene_id);
     if (it == scenes.end()) return nullptr;
     SceneSlot& slot = *it->second;
-    std::call_once(slot.parsed, [&] { slot.data = ParseScene(slot.path, slot.scene_id, camera, models); });
+    std::call_once(slot.parsed, [&] {
+      // Nothing may escape: an exception leaving std::call_once unwinds through glibc's
+      // pthread_once, and under memory pressure glibc cannot load the unwinder for its own frames
+      // ("libgcc_s.so.1 must be installed for unwinding to work") and aborts. The message of an
+      // out-of-memory failure is built before the parse, so the handler allocates nothing.
+      const char* doing = "reading the scene's JSON files (scene_camera, scene_gt, scene_gt_info)";
+      FileProblem out_of_memory = internal::OutOfMemory(slot.path.string(), doing);
+      try {
+        slot.data = ParseScene(slot.path, slot.scene_id, camera, models);
+      } catch (const std::bad_alloc&) {
+        slot.data.failure = std::move(out_of_memory);
+      }
+    });
     return &slot.data;
   }
   FileProblem UnknownScene(int scene_id) const {
@@ -603,13 +624,16 @@ void OpenInto(BopDataset::Impl& impl, std::vector<FileProblem>& problems);
 }  // namespace
 
 util::Result<BopDataset> BopDataset::Open(const fs::path& root, const BopDatasetOptions& options) {
-  auto impl = std::make_unique<Impl>();
-  impl->root = root;
-  impl->options = options;
-  std::vector<FileProblem> problems;
-  OpenInto(*impl, problems);
-  if (!problems.empty()) return problems.front().ToStatus();
-  return BopDataset(std::move(impl));
+  const auto read = [&]() -> util::Result<BopDataset> {
+    auto impl = std::make_unique<Impl>();
+    impl->root = root;
+    impl->options = options;
+    std::vector<FileProblem> problems;
+    OpenInto(*impl, problems);
+    if (!problems.empty()) return problems.front().ToStatus();
+    return BopDataset(std::move(impl));
+  };
+  return internal::CatchOutOfMemory(root.string(), "reading the dataset's camera and models_info files", read);
 }
 
 namespace {
@@ -720,39 +744,62 @@ Checked<BopFrame> BopDataset::Impl::Load(int scene_id, const ImageSlot& slot,
   const std::string stem = BopId(slot.info.im_id);
   BopFrame frame;
   frame.info = slot.info;
-  // The size of the first image read; every further image must match it.
+  // The size of the first image read; every further image must match it. Sizes are checked on
+  // each file's header, before cv::imread allocates and decodes it.
   std::optional<cv::Size> size;
   std::string size_source;
-  const auto check_size = [&](const cv::Mat& image, const fs::path& path) -> internal::MaybeProblem {
-    if (!size) {
-      size = image.size();
-      size_source = path.string();
-      return std::nullopt;
+  const geometry::CameraIntrinsics& camera = slot.info.camera;
+  const auto read = [&](const fs::path& path, int flags) -> Checked<cv::Mat> {
+    Checked<ImageHeader> header = internal::ReadImageHeader(path);
+    if (!header.ok()) return header.problem();
+    const std::string claimed = std::to_string(header->width) + "×" + std::to_string(header->height);
+    if (header->width > camera.width || header->height > camera.height) {
+      return ImageProblem(StatusCode::kInvalidArgument, path,
+                          std::string(header->format) + " header gives " + claimed +
+                              " pixels, larger than the camera's " + std::to_string(camera.width) + "×" +
+                              std::to_string(camera.height) + " (" + camera_path.string() + "); not decoded");
     }
-    if (image.size() == *size) return std::nullopt;
-    return ImageProblem(StatusCode::kInvalidArgument, path,
-                        "image is " + std::to_string(image.cols) + "×" + std::to_string(image.rows) + ", but " +
-                            size_source + " is " + std::to_string(size->width) + "×" + std::to_string(size->height));
+    if (static_cast<std::int64_t>(header->width) * header->height > kMaxImagePixels) {
+      return ImageProblem(StatusCode::kInvalidArgument, path,
+                          std::string(header->format) + " header gives " + claimed +
+                              " pixels, more than the limit of " + std::to_string(kMaxImagePixels) + "; not decoded");
+    }
+    const cv::Size header_size(header->width, header->height);
+    if (size && header_size != *size) {
+      return ImageProblem(StatusCode::kInvalidArgument, path,
+                          "image is " + claimed + ", but " + size_source + " is " + std::to_string(size->width) + "×" +
+                              std::to_string(size->height));
+    }
+    Checked<cv::Mat> image = ReadImage(path, flags);
+    if (!image.ok()) return image;
+    if (image->size() != header_size) {
+      return ImageProblem(StatusCode::kParseError, path,
+                          "decoded image is " + std::to_string(image->cols) + "×" + std::to_string(image->rows) +
+                              ", but its " + header->format + " header says " + claimed);
+    }
+    if (!size) {
+      size = header_size;
+      size_source = path.string();
+    }
+    return image;
   };
   if (frame_options.rgb) {
     const auto [path, found] = FindImage(scene_path, kColorDirs, stem, kColorExts);
     if (!found) return MissingImage(path, ".jpg, .jpeg, .tif and gray/");
     frame.gray = path.parent_path().filename() == "gray";
-    Checked<cv::Mat> image = ReadImage(path, frame.gray ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
+    Checked<cv::Mat> image = read(path, frame.gray ? cv::IMREAD_GRAYSCALE : cv::IMREAD_COLOR);
     if (!image.ok()) return image.problem();
     cv::cvtColor(*image, frame.rgb, frame.gray ? cv::COLOR_GRAY2RGB : cv::COLOR_BGR2RGB);
-    if (internal::MaybeProblem problem = check_size(frame.rgb, path)) return *problem;
   }
   if (frame_options.depth) {
     const auto [path, found] = FindImage(scene_path, kDepthDirs, stem, kDepthExts);
     if (!found) return MissingImage(path, ".tif");
-    Checked<cv::Mat> image = ReadImage(path, cv::IMREAD_UNCHANGED);
+    Checked<cv::Mat> image = read(path, cv::IMREAD_UNCHANGED);
     if (!image.ok()) return image.problem();
     if (image->type() != CV_16UC1) {
       return ImageProblem(StatusCode::kInvalidArgument, path,
                           "a depth image must be 16-bit single-channel, got " + DescribeType(*image));
     }
-    if (internal::MaybeProblem problem = check_size(*image, path)) return *problem;
     frame.depth = DepthToMetres(*image, slot.info.depth_scale);
   }
   for (auto [wanted, dir, masks] : {std::tuple{frame_options.masks, "mask", &frame.masks},
@@ -761,9 +808,8 @@ Checked<BopFrame> BopDataset::Impl::Load(int scene_id, const ImageSlot& slot,
     for (std::size_t g = 0; g < slot.info.ground_truth.size(); ++g) {
       const fs::path path = scene_path / dir / (stem + "_" + BopId(static_cast<int>(g)) + ".png");
       if (!Exists(path)) return MissingImage(path, "");
-      Checked<cv::Mat> image = ReadImage(path, cv::IMREAD_GRAYSCALE);
+      Checked<cv::Mat> image = read(path, cv::IMREAD_GRAYSCALE);
       if (!image.ok()) return image.problem();
-      if (internal::MaybeProblem problem = check_size(*image, path)) return *problem;
       masks->push_back(*image > 0);  // 255 inside, 0 outside
     }
   }
@@ -834,10 +880,13 @@ std::vector<BopTarget> ParseTargets(const fs::path& path, std::vector<FileProble
 }  // namespace
 
 util::Result<std::vector<BopTarget>> ReadBopTargets(const fs::path& path) {
-  std::vector<FileProblem> problems;
-  std::vector<BopTarget> targets = ParseTargets(path, problems);
-  if (!problems.empty()) return problems.front().ToStatus();
-  return targets;
+  const auto read = [&]() -> util::Result<std::vector<BopTarget>> {
+    std::vector<FileProblem> problems;
+    std::vector<BopTarget> targets = ParseTargets(path, problems);
+    if (!problems.empty()) return problems.front().ToStatus();
+    return targets;
+  };
+  return internal::CatchOutOfMemory(path.string(), "reading the targets", read);
 }
 
 // --- Parsing from text, and the single-file readers -------------------------------------------
@@ -846,20 +895,26 @@ namespace {
 
 util::Result<BopCamera> CameraFromJson(Checked<json> root, const std::string& file) {
   if (!root.ok()) return root.status();
-  std::vector<FileProblem> problems;
-  BopCamera camera;
-  ParseCamera(*root, JsonChecker(file, problems), camera);
-  if (!problems.empty()) return problems.front().ToStatus();
-  return camera;
+  const auto read = [&]() -> util::Result<BopCamera> {
+    std::vector<FileProblem> problems;
+    BopCamera camera;
+    ParseCamera(*root, JsonChecker(file, problems), camera);
+    if (!problems.empty()) return problems.front().ToStatus();
+    return camera;
+  };
+  return internal::CatchOutOfMemory(file, "reading the camera", read);
 }
 
 util::Result<std::map<int, BopModelInfo>> ModelsInfoFromJson(Checked<json> root, const std::string& file) {
   if (!root.ok()) return root.status();
-  std::vector<FileProblem> problems;
-  std::map<int, BopModelInfo> models;
-  ParseModelsInfo(*root, JsonChecker(file, problems), models, problems);
-  if (!problems.empty()) return problems.front().ToStatus();
-  return models;
+  const auto read = [&]() -> util::Result<std::map<int, BopModelInfo>> {
+    std::vector<FileProblem> problems;
+    std::map<int, BopModelInfo> models;
+    ParseModelsInfo(*root, JsonChecker(file, problems), models, problems);
+    if (!problems.empty()) return problems.front().ToStatus();
+    return models;
+  };
+  return internal::CatchOutOfMemory(file, "reading the models", read);
 }
 
 }  // namespace
@@ -894,10 +949,13 @@ cv::Mat DepthToMetres(const cv::Mat& depth_png, double depth_scale_mm) {
 }
 
 util::Result<std::vector<BopTarget>> ParseBopTargets(std::string_view text, const std::string& file) {
-  std::vector<FileProblem> problems;
-  std::vector<BopTarget> targets = ParseTargetsJson(internal::ParseJsonText(text, file), file, problems);
-  if (!problems.empty()) return problems.front().ToStatus();
-  return targets;
+  const auto read = [&]() -> util::Result<std::vector<BopTarget>> {
+    std::vector<FileProblem> problems;
+    std::vector<BopTarget> targets = ParseTargetsJson(internal::ParseJsonText(text, file), file, problems);
+    if (!problems.empty()) return problems.front().ToStatus();
+    return targets;
+  };
+  return internal::CatchOutOfMemory(file, "reading the targets", read);
 }
 
 util::Result<std::vector<BopImageInfo>> ParseBopScene(const BopSceneText& text, int scene_id, const BopCamera& camera,

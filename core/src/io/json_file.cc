@@ -1,6 +1,9 @@
 #include "json_file.h"
 
+#include <iterator>
 #include <limits>
+#include <memory>
+#include <new>
 #include <type_traits>
 #include <utility>
 
@@ -36,14 +39,55 @@ std::string ParseErrorReason(const std::string& what) {
   return "invalid JSON: " + what.substr(start + 2);
 }
 
+// Frees the contents of `root` without allocating, leaf by leaf from the end; false (with
+// `root` partly freed) when a branch is deeper than kMaxFreeDepth. nlohmann's destructor first
+// moves a container's children into a std::vector as large as the widest container, and under
+// memory pressure that allocation throws inside the noexcept destructor: std::terminate.
+// Each leaf costs a walk from the root, so the depth is capped (BOP files nest 4 levels).
+bool FreeWithoutAllocating(json& root) {
+  constexpr int kMaxFreeDepth = 64;
+  for (;;) {
+    json* node = &root;
+    for (int depth = 0;; ++depth) {
+      if (depth > kMaxFreeDepth) return false;
+      if (node->is_array() && !node->empty()) {
+        json::array_t& items = node->get_ref<json::array_t&>();
+        if (items.back().is_structured() && !items.back().empty()) {
+          node = &items.back();
+          continue;
+        }
+        items.pop_back();  // a scalar or an empty container: freed without allocating
+        break;
+      }
+      if (node->is_object() && !node->empty()) {
+        json::object_t& members = node->get_ref<json::object_t&>();
+        const auto last = std::prev(members.end());
+        if (last->second.is_structured() && !last->second.empty()) {
+          node = &last->second;
+          continue;
+        }
+        members.erase(last);
+        break;
+      }
+      return true;  // only the root can be a leaf here: everything is freed
+    }
+  }
+}
+
 }  // namespace
 
 Checked<json> ParseJsonText(std::string_view bytes, const std::string& file) {
   if (bytes.find_first_not_of(" \t\r\n") == std::string_view::npos) {
     return FileProblem::At(util::StatusCode::kParseError, file, 0, 0, "", "empty file (expected JSON)");
   }
+  // json::parse with the document held here instead of inside json::parse, so that a partial
+  // document left by std::bad_alloc can be freed without nlohmann's destructor (see
+  // FreeWithoutAllocating).
+  auto root = std::make_unique<json>();
   try {
-    return json::parse(bytes);
+    nlohmann::detail::json_sax_dom_parser<json> builder(*root, /*allow_exceptions_=*/true);
+    json::sax_parse(bytes, &builder);
+    return std::move(*root);
   } catch (const json::parse_error& error) {
     // error.byte is the 1-based position of the last character read.
     const std::size_t offset = error.byte > 0 ? error.byte - 1 : 0;
@@ -53,7 +97,14 @@ Checked<json> ParseJsonText(std::string_view bytes, const std::string& file) {
     // out_of_range.406 for a number beyond a double ("1e999"); nlohmann gives no position.
     return FileProblem::At(util::StatusCode::kParseError, file, 0, 0, "",
                            "invalid JSON: " + ParseErrorReason(error.what()));
+  } catch (const std::bad_alloc&) {
+    if (!FreeWithoutAllocating(*root)) (void)root.release();  // too deep to take apart: leaked
+    return OutOfMemory(file, "parsing its JSON (" + std::to_string(bytes.size()) + " bytes)");
   }
+}
+
+FileProblem OutOfMemory(const std::string& file, const std::string& doing) {
+  return FileProblem::At(util::StatusCode::kResourceExhausted, file, 0, 0, "", "out of memory " + doing);
 }
 
 Checked<json> LoadJsonFile(const std::filesystem::path& path) {

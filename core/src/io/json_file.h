@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <new>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -16,10 +17,25 @@
 namespace posevote::io::internal {
 
 // Parses JSON text; `file` names it in problems. Problems: kParseError (with line:column) for
-// empty text or invalid JSON, and (without a position) for a number too large for a double.
+// empty text or invalid JSON, and (without a position) for a number too large for a double;
+// kResourceExhausted when the document does not fit in memory (std::bad_alloc caught).
 Checked<nlohmann::json> ParseJsonText(std::string_view bytes, const std::string& file);
 // Reads and parses a JSON file. Problems: those of ReadFileBytes and ParseJsonText.
 Checked<nlohmann::json> LoadJsonFile(const std::filesystem::path& path);
+
+// kResourceExhausted naming `file`: "out of memory DOING".
+FileProblem OutOfMemory(const std::string& file, const std::string& doing);
+
+// `read()` (a util::Result or util::Status), with a std::bad_alloc it throws (reading what a
+// file describes: vectors of entries, strings) turned into OutOfMemory(file, doing).
+template <typename Read>
+auto CatchOutOfMemory(const std::string& file, const char* doing, Read&& read) -> decltype(read()) {
+  try {
+    return read();
+  } catch (const std::bad_alloc&) {
+    return OutOfMemory(file, doing).ToStatus();
+  }
+}
 
 // The path of a JSON value, built on the stack and turned into text only for a message (a
 // dataset's 100k entries are read without building a string per value). A path refers to its

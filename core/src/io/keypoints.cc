@@ -42,9 +42,19 @@ util::Result<KeypointSet> ReadKeypointsJson(const std::filesystem::path& path) {
   return ParseKeypointsJson(*bytes, path.string());
 }
 
+namespace {
+util::Result<KeypointSet> KeypointsFromJson(internal::Checked<json>& root, const std::string& file);
+}  // namespace
+
 util::Result<KeypointSet> ParseKeypointsJson(std::string_view text, const std::string& file) {
   internal::Checked<json> root = internal::ParseJsonText(text, file);
   if (!root.ok()) return root.status();
+  return internal::CatchOutOfMemory(file, "reading the keypoints", [&] { return KeypointsFromJson(root, file); });
+}
+
+namespace {
+
+util::Result<KeypointSet> KeypointsFromJson(internal::Checked<json>& root, const std::string& file) {
   std::vector<internal::FileProblem> problems;
   const internal::JsonChecker check(file, problems);
   const auto first_problem = [&problems] { return problems.front().ToStatus(); };
@@ -97,8 +107,6 @@ util::Result<KeypointSet> ParseKeypointsJson(std::string_view text, const std::s
   }
   return result;
 }
-
-namespace {
 
 util::Status CheckScale(const std::string& file, double scale_to_m) {
   if (std::isfinite(scale_to_m) && scale_to_m > 0) return util::Status::Ok();

@@ -1,6 +1,8 @@
 #include "posevote/io/results.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <map>
 #include <optional>
@@ -17,6 +19,62 @@ using util::StatusCode;
 
 // Millimetres per metre as a power of ten: the file's t is the struct's translation · 10^3.
 constexpr int kMillimetreExponent = 3;
+
+// R of a result must be a rotation: orthonormal (max |RᵀR − I| ≤ tolerance) with det +1.
+// bop_toolkit's load_bop_results / check_results_bop19.py only reshape the 9 numbers and check
+// nothing; its save_bop_results writes Python's str() of each float (17 significant digits),
+// but other writers round R (e.g. "%.6f", "%.4e"). Rounding each entry by at most u moves an
+// entry of RᵀR by at most 2·√3·u + 3·u² (a column of R has norm 1, so the absolute values of its
+// entries sum to at most √3), so the tolerance is 1e-6 plus that bound, with u half a unit in
+// the last decimal place written of the line's largest entry that has two significant digits
+// or more (the coarsest rounding of fixed-point and exponent formats alike). Entries with one
+// significant digit ("1", "0", "-0.5") are taken as exact: R made only of them is either exact
+// or rounded too coarsely to be a rotation.
+constexpr double kRotationTolerance = 1e-6;
+
+struct WrittenPrecision {
+  int significant_digits = 0;  // "0.0120" → 3 (leading zeros do not count, trailing ones do)
+  int decimal_places = 0;      // "0.125" → 3, "1e-05" → 5, "2.5e+3" → 0
+};
+
+WrittenPrecision PrecisionOf(std::string_view number) {
+  const std::size_t exponent_at = number.find_first_of("eE");
+  const std::string_view mantissa = number.substr(0, exponent_at);
+  WrittenPrecision precision;
+  bool leading = true;
+  for (const char c : mantissa) {
+    if (c < '0' || c > '9') continue;
+    if (c != '0') leading = false;
+    if (!leading) ++precision.significant_digits;
+  }
+  const std::size_t point = mantissa.find('.');
+  std::int64_t places = point == std::string_view::npos ? 0 : static_cast<std::int64_t>(mantissa.size() - point - 1);
+  if (exponent_at != std::string_view::npos) {
+    const std::optional<std::int64_t> exponent = internal::ParseInt(number.substr(exponent_at + 1));
+    if (exponent) places -= std::clamp<std::int64_t>(*exponent, -400, 400);
+  }
+  precision.decimal_places = static_cast<int>(std::clamp<std::int64_t>(places, 0, 17));
+  return precision;
+}
+
+// Empty when R is a rotation within the tolerance for `decimal_places`; else why it is not.
+// `decimal_places`: of the line's largest entry with two significant digits or more; nullopt
+// when it has none (R is then taken as written exactly).
+std::string RotationProblem(const Eigen::Matrix3d& rotation, std::optional<int> decimal_places) {
+  const double u = decimal_places ? 0.5 * std::pow(10.0, -*decimal_places) : 0.0;
+  const double tolerance = kRotationTolerance + 2.0 * std::sqrt(3.0) * u + 3.0 * u * u;
+  const double deviation = (rotation.transpose() * rotation - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+  const double det = rotation.determinant();
+  if (deviation > tolerance) {
+    return "not a rotation: RᵀR differs from the identity by " + FormatDouble(deviation) + " (tolerance " +
+           FormatDouble(tolerance) +
+           (decimal_places ? " for R written with " + std::to_string(*decimal_places) + " decimal places"
+                           : std::string(" for R written exactly")) +
+           "); det(R) = " + FormatDouble(det);
+  }
+  if (det < 0) return "not a rotation: det(R) = " + FormatDouble(det) + " (a reflection)";
+  return {};
+}
 
 bool AllFinite(const BopResult& r) {
   return std::isfinite(r.score) && std::isfinite(r.time_s) && r.cam_from_obj.rotation.allFinite() &&
@@ -138,6 +196,19 @@ util::Result<std::vector<BopResult>> ParseBopResults(std::string_view text, cons
     double rotation[9];
     PV_RETURN_IF_ERROR(numbers(4, 9, 0, rotation));
     for (int k = 0; k < 9; ++k) r.cam_from_obj.rotation(k / 3, k % 3) = rotation[k];
+    std::optional<int> decimal_places;
+    double largest = -1;
+    const std::vector<std::string_view> r_parts = internal::SplitWhitespace(fields[4]);
+    for (std::size_t k = 0; k < r_parts.size(); ++k) {
+      const WrittenPrecision precision = PrecisionOf(r_parts[k]);
+      if (precision.significant_digits >= 2 && std::abs(rotation[k]) > largest) {
+        largest = std::abs(rotation[k]);
+        decimal_places = precision.decimal_places;
+      }
+    }
+    if (const std::string problem = RotationProblem(r.cam_from_obj.rotation, decimal_places); !problem.empty()) {
+      return error(StatusCode::kInvalidArgument, columns[4], 4, problem);
+    }
     PV_RETURN_IF_ERROR(numbers(5, 3, -kMillimetreExponent, r.cam_from_obj.translation.data()));
     PV_RETURN_IF_ERROR(numbers(6, 1, 0, &r.time_s));
     const auto [it, inserted] = times.emplace(ImageKey{r.scene_id, r.im_id}, std::make_pair(r.time_s, line_number));

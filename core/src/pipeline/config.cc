@@ -102,6 +102,9 @@ std::vector<std::string> RawPluginPath(const config::ConfigNode& root, const std
     if (!item.is_scalar()) continue;
     std::filesystem::path p(item.scalar());
     if (p.is_relative() && !source_dir.empty()) p = std::filesystem::path(source_dir) / p;
+    // The loader takes only absolute folders (docs/plugins.md): a config's folder may be relative
+    // to the working directory.
+    if (p.is_relative() && !source_dir.empty()) p = std::filesystem::absolute(p);
     folders.push_back(p.lexically_normal().string());
   }
   return folders;

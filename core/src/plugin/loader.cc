@@ -2,8 +2,12 @@
 
 #include <dlfcn.h>
 #include <link.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
@@ -11,6 +15,7 @@
 #include <set>
 #include <string_view>
 #include <system_error>
+#include <utility>
 
 #include "posevote/plugin/abi.h"
 #include "posevote/util/strings.h"
@@ -63,7 +68,46 @@ std::string NormalizeFolder(const std::string& folder) {
   return normal;
 }
 
+constexpr const char* kAllowUntrustedVariable = "POSEVOTE_ALLOW_UNTRUSTED_PLUGINS";
+
+bool UntrustedAllowedByEnvironment() {
+  const char* value = std::getenv(kAllowUntrustedVariable);
+  return value != nullptr && std::string_view(value) == "1";
+}
+
+std::string OctalMode(mode_t mode) {
+  char text[8];
+  std::snprintf(text, sizeof(text), "%04o", static_cast<unsigned>(mode & 07777));
+  return text;
+}
+
 }  // namespace
+
+util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder) {
+  const std::string what = std::string(is_folder ? "plugin folder '" : "plugin library '") + path + "': ";
+  const std::string remedy = std::string("; set ") + kAllowUntrustedVariable + "=1 to load it anyway";
+  if (!fs::path(path).is_absolute()) {
+    return util::FailedPrecondition(what + "not trusted: not an absolute path (a relative entry would resolve " +
+                                    "against the current directory); write it as an absolute path" + remedy);
+  }
+  struct stat info {};
+  if (stat(path.c_str(), &info) != 0) {
+    return util::IoError(what + "cannot be examined: " + std::error_code(errno, std::generic_category()).message());
+  }
+  const uid_t user = getuid();
+  if (info.st_uid != 0 && info.st_uid != user) {
+    return util::FailedPrecondition(what + "not trusted: owned by uid " + std::to_string(info.st_uid) +
+                                    ", not by root or the invoking user (uid " + std::to_string(user) +
+                                    "), so its owner could change what is loaded" + remedy);
+  }
+  for (const auto& [bit, who] : {std::pair{S_IWGRP, "group"}, std::pair{S_IWOTH, "others"}}) {
+    if ((info.st_mode & bit) != 0) {
+      return util::FailedPrecondition(what + "not trusted: writable by " + who + " (mode " + OctalMode(info.st_mode) +
+                                      "); make it writable by its owner only (chmod go-w)" + remedy);
+    }
+  }
+  return util::Status::Ok();
+}
 
 util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
   std::error_code error;
@@ -134,11 +178,25 @@ util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
 }
 
 util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Registry& registry) {
+  const bool check_trust = !options_.allow_untrusted && !UntrustedAllowedByEnvironment();
   std::vector<util::Status> failures;
   std::set<std::string> loaded_names;  // file names loaded from an earlier folder
   for (const std::string& folder : folders) {
+    if (folder.empty()) continue;
+    // A relative entry is refused before anything resolves it against the current directory.
+    if (check_trust && !fs::path(folder).is_absolute()) {
+      failures.push_back(CheckPluginPathTrusted(folder, /*is_folder=*/true));
+      continue;
+    }
     std::error_code error;
     if (!fs::is_directory(folder, error)) continue;
+    if (check_trust) {
+      util::Status trusted = CheckPluginPathTrusted(folder, /*is_folder=*/true);
+      if (!trusted.ok()) {
+        failures.push_back(std::move(trusted));
+        continue;
+      }
+    }
     std::vector<fs::path> files;
     for (fs::directory_iterator it(folder, error), end; !error && it != end; it.increment(error)) {
       if (IsPluginFileName(it->path().filename().string()) && !it->is_directory(error)) files.push_back(it->path());
@@ -150,6 +208,13 @@ util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Regist
     for (const fs::path& file : files) {
       const std::string name = file.filename().string();
       if (loaded_names.contains(name)) continue;
+      if (check_trust) {
+        util::Status trusted = CheckPluginPathTrusted(file.string(), /*is_folder=*/false);
+        if (!trusted.ok()) {
+          failures.push_back(std::move(trusted));
+          continue;
+        }
+      }
       util::Status status = LoadLibrary(file.string(), registry);
       if (status.ok()) {
         loaded_names.insert(name);
@@ -177,9 +242,11 @@ std::vector<std::string> PluginSearchPath(const std::vector<std::string>& config
   for (const std::string& candidate : candidates) {
     if (candidate.empty()) continue;
     const std::string folder = NormalizeFolder(candidate);
+    // A relative entry stays as written (LoadFolders refuses it): it is never resolved against
+    // the current directory, not even to compare it with the others.
     std::error_code error;
-    fs::path identity = fs::weakly_canonical(fs::absolute(folder, error), error);
-    if (error) identity = fs::path(folder).lexically_normal();
+    fs::path identity = fs::path(folder).is_absolute() ? fs::weakly_canonical(folder, error) : fs::path(folder);
+    if (error || identity.empty()) identity = fs::path(folder).lexically_normal();
     if (std::find(identities.begin(), identities.end(), identity) != identities.end()) continue;
     identities.push_back(std::move(identity));
     search_path.push_back(folder);

@@ -47,7 +47,8 @@ util::Status WriteBopResults(const std::filesystem::path& path, const std::vecto
 // file, the line, the column and the field (`results.csv:7:12: field R: expected 9 numbers,
 // got 8`): kNotFound, kIoError, kParseError (a header other than kBopResultsHeader, a line
 // without 7 fields, a bad number), kInvalidArgument (a non-finite value, estimates of one image
-// with different times).
+// with different times, an R that is not a rotation: max |RᵀR − I| above 1e-6 plus what
+// rounding R to the decimal places the line writes can cause, or det(R) < 0).
 util::Result<std::vector<BopResult>> ReadBopResults(const std::filesystem::path& path);
 // The same for the file's text (`file` names it in messages); ReadBopResults reads the bytes
 // and calls this.

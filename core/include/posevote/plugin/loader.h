@@ -15,6 +15,13 @@
 // POSEVOTE_PLUGIN_PATH (colon-separated), then the build tree's plugin folder, then the
 // install prefix's. In each folder every file named libposevote_*.so is a plugin library;
 // a file name loaded from an earlier folder hides the same file name in later ones.
+// Trust (docs/plugins.md, "Security model"): LoadFolders uses a search-path entry only if it is
+// an absolute path, and it and each library file in it (after following symlinks) are owned by
+// root or the invoking user and are not writable by group or others, as ssh (StrictModes) and
+// sudo check their files. Anything else is refused with the path and the reason, unless
+// LoaderOptions::allow_untrusted or POSEVOTE_ALLOW_UNTRUSTED_PLUGINS=1. Parent folders are not
+// checked. LoadLibrary, given a file by its caller, does not check.
+//
 // Thread-safety: a Loader is used from one thread at a time, and nobody may read a registry
 // while a Loader adds to it.
 #pragma once
@@ -36,8 +43,27 @@ struct LoadedLibrary {
   const Registry* registry = nullptr;  // where it was loaded into (not owned)
 };
 
+struct LoaderOptions {
+  // Load search-path entries and libraries that fail the trust checks. The CLI's global flag
+  // --allow-untrusted-plugins sets the environment variable below. POSEVOTE_ALLOW_UNTRUSTED_PLUGINS=1 in the environment, read at
+  // each LoadFolders call, does the same.
+  bool allow_untrusted = false;
+};
+
+// OK when `path` may be used as a plugin folder (`is_folder`) or library file: absolute, owned
+// by root or the invoking user (getuid()), not writable by group or others, all checked on the
+// path with symlinks followed (stat). Otherwise kFailedPrecondition:
+// "plugin folder '<path>': not trusted: <reason>; <what to do>" ("plugin library" for a file),
+// where the reason is one of "not an absolute path (...)", "owned by uid N, not by root or
+// the invoking user (uid M)", "writable by group (mode 0775)", "writable by others (mode
+// 0757)"; kIoError when it cannot be examined.
+util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder);
+
 class Loader {
  public:
+  Loader() = default;
+  explicit Loader(LoaderOptions options) : options_(options) {}
+
   // Loads one library file into `registry`. Failure modes, each message of the form
   // "plugin library '<path>': <cause>":
   //   kNotFound            the file does not exist
@@ -53,20 +79,27 @@ class Loader {
   util::Status LoadLibrary(const std::string& path, Registry& registry);
 
   // Loads every plugin library in `folders` (see the search rules above; files in a folder
-  // are loaded in file-name order). A folder that does not exist is skipped. Every failure
-  // (a library, or a folder that cannot be read) is reported in the returned Status, one line
-  // each in load order; its code is that of the first failure. Libraries that loaded stay
-  // loaded and registered.
+  // are loaded in file-name order). An empty entry and an absolute folder that does not exist
+  // are skipped. A relative entry and an untrusted folder or library file are refused (see
+  // CheckPluginPathTrusted; nothing of them is loaded) unless untrusted plugins are allowed.
+  // Every failure (a library, a refused entry or file, or a folder that cannot be read) is
+  // reported in the returned Status, one line each in load order; its code is that of the
+  // first failure. Libraries that loaded stay loaded and registered.
   util::Status LoadFolders(const std::vector<std::string>& folders, Registry& registry);
 
   // Every library this Loader loaded, in load order.
   const std::vector<LoadedLibrary>& libraries() const { return libraries_; }
 
+  const LoaderOptions& options() const { return options_; }
+  void set_options(const LoaderOptions& options) { options_ = options; }
+
  private:
+  LoaderOptions options_;
   std::vector<LoadedLibrary> libraries_;
 };
 
-// The search path: `config_plugin_path`, then POSEVOTE_PLUGIN_PATH (empty entries ignored),
+// The search path: `config_plugin_path`, then POSEVOTE_PLUGIN_PATH (empty entries ignored; a
+// relative entry is kept as written, and LoadFolders refuses it),
 // then the build tree's plugin folder, then the install prefix's (both fixed at compile
 // time). Entries are lexically normalised ("a/./b/" → "a/b"); an entry naming the same folder
 // as an earlier one (after resolving symlinks of the parts that exist) is dropped.

@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""Python binding benchmarks (docs/python.md, "Benchmarks"), all in one run:
+
+1. Per-call overhead of the binding: posevote.vote('voter/wvwv', ...) at M = 2 000 (9 fields,
+   5° angular noise, 10 % outlier directions, confidences) against the C++ voting benchmark's
+   BM_Voter/wvwv_top80 and wvwv_all at the same sizes (benchmarks/voting_benchmark.cc, run as a
+   subprocess of this script, so both are measured at the same machine load).
+2. posevote.compat's MeanShift (FFB6D blurring) and WVWV (DFTr linear_decode_point) against
+   straightforward torch / numpy implementations of the same definitions, in this process.
+
+Usage: PYTHONPATH=build/python /usr/bin/python3 benchmarks/python_binding_benchmark.py [BUILD_DIR]
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+
+import posevote
+from posevote.compat import dftr, ffb6d
+
+
+def votes(m, fields=9, seed=7):
+    rng = np.random.default_rng(seed)
+    kps = rng.uniform(-0.05, 0.05, size=(fields, 3)) + [0, 0, 0.8]
+    pts = rng.uniform(-0.1, 0.1, size=(m, 3)) + [0, 0, 0.8]
+    off = pts[None] - kps[:, None]
+    norm = np.linalg.norm(off, axis=2, keepdims=True)
+    d = off / norm
+    d = d + rng.normal(scale=math.radians(5.0), size=d.shape)  # ≈ 5° angular noise
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    out = rng.random(size=(fields, m)) < 0.1
+    rnd = rng.normal(size=d.shape)
+    d[out] = (rnd / np.linalg.norm(rnd, axis=2, keepdims=True))[out]
+    conf = np.where(out, rng.uniform(0.0, 0.3, size=out.shape), rng.uniform(0.5, 1.0, size=out.shape))
+    return pts.astype(np.float32), (d * norm).astype(np.float32), conf.astype(np.float32)
+
+
+def best_time(fn, min_time=0.5):
+    """Mean seconds per call over ≥ min_time, best of 3 repetitions."""
+    fn()
+    best = float("inf")
+    for _ in range(3):
+        n, start = 0, time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            elapsed = time.perf_counter() - start
+            if elapsed >= min_time:
+                break
+        best = min(best, elapsed / n)
+    return best
+
+
+def cpp_voting(build_dir):
+    exe = os.path.join(build_dir, "bin", "voting_benchmark")
+    out = subprocess.run([exe, "--benchmark_filter=BM_Voter/wvwv_(top80|all)/M:2000/simd:(-1|2)$",
+                          "--benchmark_min_time=0.5", "--benchmark_repetitions=3",
+                          "--benchmark_report_aggregates_only=true", "--benchmark_format=json"],
+                         check=True, capture_output=True, text=True).stdout
+    result = {}
+    for b in json.loads(out)["benchmarks"]:
+        if b.get("aggregate_name") == "median":
+            scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3}[b["time_unit"]]
+            result["top80" if "top80" in b["name"] else "all"] = b["real_time"] * scale
+    return result
+
+
+def meanshift_torch(a, h=0.05, max_iter=300):
+    """Blurring Gaussian MeanShift, straight from its definition, vectorised in torch."""
+    c = a.clone()
+    for it in range(max_iter + 1):
+        w = torch.exp(-0.5 * (torch.cdist(c, c) / h) ** 2)
+        new = (w @ c) / w.sum(1, keepdim=True)
+        move = (new - c).norm(dim=1).max()
+        c = new
+        if move < h * 1e-3:
+            break
+    inside = (torch.cdist(c, c) < h).sum(1)
+    return c[int(torch.argmax(inside))]
+
+
+def wvwv_numpy(p, v, c, k=80):
+    """Weighted vector-wise voting, straight from its definition, vectorised in numpy."""
+    out = np.empty((v.shape[0], 3))
+    top = np.argsort(-c, axis=1)[:, :k]
+    for f in range(v.shape[0]):
+        vv = v[f, top[f]].astype(np.float64)
+        vv /= np.linalg.norm(vv, axis=1, keepdims=True)
+        w = c[f, top[f]].astype(np.float64)
+        P = np.eye(3)[None] - vv[:, :, None] * vv[:, None, :]
+        A = (w[:, None, None] * P).sum(0)
+        b = (w[:, None, None] * P @ p[top[f]].astype(np.float64)[:, :, None]).sum(0)[:, 0]
+        out[f] = np.linalg.lstsq(A, b, rcond=None)[0]
+    return out
+
+
+def main():
+    build_dir = sys.argv[1] if len(sys.argv) > 1 else "build"
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+    torch.set_num_threads(os.cpu_count() or 1)
+    cpp = cpp_voting(build_dir)
+    pts, off, conf = votes(2000)
+    rows = []
+    for name, params in (("top80", {}), ("all", {"top_k": 0})):
+        py = best_time(lambda: posevote.vote("voter/wvwv", pts, off, conf, **params))
+        rows.append((f"posevote.vote('voter/wvwv', {name}) M=2000", py, cpp[name]))
+    print(f"{'what':48s} {'python':>10s} {'C++':>10s} {'ratio':>6s}")
+    for what, py, c in rows:
+        print(f"{what:48s} {py * 1e6:8.1f}µs {c * 1e6:8.1f}µs {py / c:6.2f}")
+
+    print()
+    a = votes(2000, fields=1)
+    centers = torch.from_numpy(a[0] - a[1][0])
+    ms = ffb6d.MeanShiftTorch(bandwidth=0.05)
+    t_compat = best_time(lambda: ms.fit(centers), min_time=1.0)
+    t_torch = best_time(lambda: meanshift_torch(centers), min_time=1.0)
+    print(f"MeanShift blurring M=2000, 1 field: compat {t_compat * 1e3:.1f} ms, torch (cdist, "
+          f"{torch.get_num_threads()} threads) {t_torch * 1e3:.1f} ms, speed-up {t_torch / t_compat:.1f}x")
+    p, v, c = votes(2000)
+    dec = dftr.vector2Kps()
+    t_compat = best_time(lambda: dec.linear_decode_point(p, v, c[:, :, None], K=80))
+    t_numpy = best_time(lambda: wvwv_numpy(p, v, c, 80))
+    print(f"WVWV top-80 M=2000, 9 fields: compat {t_compat * 1e6:.1f} µs, numpy {t_numpy * 1e6:.1f} µs, "
+          f"speed-up {t_numpy / t_compat:.1f}x")
+    print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
+
+
+if __name__ == "__main__":
+    main()
