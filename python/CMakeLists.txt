@@ -1,5 +1,5 @@
 # The `posevote` Python package (docs/python.md): the pybind11 extension posevote._posevote over
-# the torch-free core, plus the pure-Python modules (compat, replay helpers) and type stubs.
+# the torch-free core, plus the pure-Python modules (compat) and type stubs.
 # Built into ${CMAKE_BINARY_DIR}/python/posevote, so `PYTHONPATH=BUILD/python python3 -c "import
 # posevote"` works from the build tree; installed under POSEVOTE_PYTHON_INSTALL_DIR.
 # The learned predictor is reached through the plugin loader (its library links LibTorch; this

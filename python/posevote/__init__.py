@@ -8,7 +8,6 @@ The C++ core (posevote._posevote) with numpy in and out; see docs/python.md.
 
 posevote.compat holds drop-ins for the reference implementations' voting functions
 (FFB6D/PVN3D MeanShiftTorch, DFTr's linear_decode_point, best_fit_transform, cal_auc);
-posevote.replay writes network outputs for predictor/replay.
 """
 from . import _posevote
 from ._posevote import (  # noqa: F401
@@ -71,4 +70,4 @@ def _pipeline_run(self, rgb, depth, K, objects, *, depth_scale=None, label_map=N
 
 Pipeline.run = _pipeline_run
 
-from . import compat, replay  # noqa: E402,F401
+from . import compat  # noqa: E402,F401
