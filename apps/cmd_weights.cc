@@ -100,10 +100,12 @@ int RunImport(const WeightsArgs& args) {
   }
   PluginContext& ctx = Plugins();
   nn::SetComponentRegistry(&ctx.registry);
-  config::OptionsSchema<nn::NetworkConfig> net_schema;
-  nn::AddNetworkSpecs(net_schema);
-  const nn::NetworkConfig net_config = net_schema.Read(options.predictor.params);
-  auto network = nn::Network::Create(net_config, ctx.registry);
+  auto net_config = nn::NetworkConfigFromParams(options.predictor.params);
+  if (!net_config.ok()) {
+    std::cerr << "error: " << args.config << ": predictor.params: " << net_config.status().message() << "\n";
+    return kExitUsage;
+  }
+  auto network = nn::Network::Create(net_config.value(), ctx.registry);
   if (!network.ok()) {
     std::cerr << "error: " << args.config << ": predictor: " << network.status().message() << "\n";
     return kExitUsage;
