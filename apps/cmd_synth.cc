@@ -50,7 +50,16 @@ struct KeypointsArgs {
   std::string out;
   int count = 8;
   double scale = 0.001;
+  int obj_id = -1;  // -1: from the file name obj_NNNNNN.ply
 };
+
+// The id of a BOP model file name "obj_NNNNNN.ply" (any number of digits), or -1.
+int ObjIdFromFileName(const std::filesystem::path& model) {
+  const std::string stem = model.stem().string();
+  if (!stem.starts_with("obj_") || stem.size() == 4 || stem.size() > 13) return -1;
+  if (stem.find_first_not_of("0123456789", 4) != std::string::npos) return -1;
+  return std::stoi(stem.substr(4));
+}
 
 int RunKeypoints(const KeypointsArgs& args) {
   io::PlyReadOptions read;
@@ -67,6 +76,12 @@ int RunKeypoints(const KeypointsArgs& args) {
   }
   const geometry::ModelInfo info = geometry::ComputeModelInfo(mesh->vertices);
   io::KeypointSet set;
+  set.obj_id = args.obj_id >= 0 ? args.obj_id : ObjIdFromFileName(args.model);
+  if (set.obj_id < 0) {
+    set.obj_id = 0;
+    std::cerr << "warning: " << args.model << ": the file name is not obj_NNNNNN.ply, so the object id is unknown; "
+              << "wrote obj_id 0 (pass --obj-id N for the id the dataset's models_info.json gives it)\n";
+  }
   set.center = info.center;
   set.keypoints = *keypoints;
   set.method = "fps";
@@ -120,6 +135,8 @@ void AddKeypointsCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--out", args->out, "keypoint JSON file (default: MODEL_keypoints.json)");
   cmd->add_option("--count", args->count, "number of keypoints")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--scale", args->scale, "metres per PLY unit (0.001 for BOP models in mm)")->capture_default_str();
+  cmd->add_option("--obj-id", args->obj_id, "the object id written to the file (default: from the name obj_NNNNNN.ply)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([args, exit_code] { *exit_code = RunKeypoints(*args); });
 }
 

@@ -721,3 +721,33 @@ TEST(Cli, RefusedFramesAreCountedMissesAndAllRefusedIsAFailure) {
 }
 
 }  // namespace
+
+namespace {
+
+// `posevote keypoints` writes the object id of the model's file name, or --obj-id's.
+TEST(Cli, KeypointsWriteTheObjectIdOfTheFileNameOrOfObjId) {
+  const auto dir = std::filesystem::temp_directory_path() / "posevote_cli_keypoints";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto source = RunDataset() / "models" / "obj_000001.ply";
+  ASSERT_TRUE(std::filesystem::exists(source));
+  std::filesystem::copy_file(source, dir / "obj_000007.ply");
+  std::filesystem::copy_file(source, dir / "bunny.ply");
+  const auto obj_id = [&](const std::filesystem::path& json) { return ReadJson(json)["obj_id"].get<int>(); };
+
+  const CliRun named = Posevote("keypoints " + (dir / "obj_000007.ply").string());
+  ASSERT_EQ(named.exit_code, 0) << named.output;
+  EXPECT_EQ(obj_id(dir / "obj_000007_keypoints.json"), 7);
+
+  const CliRun given = Posevote("keypoints " + (dir / "bunny.ply").string() + " --obj-id 9");
+  ASSERT_EQ(given.exit_code, 0) << given.output;
+  EXPECT_EQ(obj_id(dir / "bunny_keypoints.json"), 9);
+
+  const CliRun unknown = Posevote("keypoints " + (dir / "bunny.ply").string());
+  ASSERT_EQ(unknown.exit_code, 0) << unknown.output;
+  EXPECT_TRUE(Contains(unknown.output, "pass --obj-id N")) << unknown.output;
+  EXPECT_EQ(obj_id(dir / "bunny_keypoints.json"), 0);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
