@@ -1,7 +1,8 @@
-# posevote_add_test(NAME name SOURCES ... [LIBS ...]): one GoogleTest binary, one CTest entry.
+# posevote_add_test(NAME name SOURCES ... [LIBS ...] [PLUGINS]): one GoogleTest binary, one CTest
+# entry. PLUGINS: the test loads the build tree's plugin libraries, so it depends on all of them.
 # A binary per module keeps process start-up cheap (torch-linked binaries cost ~0.5 s each).
 function(posevote_add_test)
-  cmake_parse_arguments(T "" "NAME" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "PLUGINS" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${T_NAME} ${T_SOURCES})
   posevote_warnings(${T_NAME})
   target_link_libraries(${T_NAME} PRIVATE posevote_core GTest::gtest GTest::gtest_main ${T_LIBS})
@@ -11,6 +12,12 @@ function(posevote_add_test)
     POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}")
   add_test(NAME ${T_NAME} COMMAND ${T_NAME} --gtest_brief=1)
   set_tests_properties(${T_NAME} PROPERTIES ENVIRONMENT "POSEVOTE_PLUGIN_PATH=")
+  if(T_PLUGINS)
+    get_property(plugin_targets GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)
+    if(plugin_targets)
+      add_dependencies(${T_NAME} ${plugin_targets})
+    endif()
+  endif()
 endfunction()
 
 # Each folder under tests/ with a CMakeLists.txt holds the tests of one module or family.

@@ -4,10 +4,5 @@
 if(POSEVOTE_WITH_TORCH)
   posevote_add_test(NAME ffb6d_pvn3d_units_test SOURCES units_test.cc
     LIBS posevote_fusion_impl posevote_backbones_impl posevote_nn)
-  posevote_add_test(NAME ffb6d_pvn3d_network_test SOURCES network_test.cc LIBS posevote_nn)
-  foreach(family backbones fusion heads learned voting solvers predictors)
-    if(TARGET posevote_${family})
-      add_dependencies(ffb6d_pvn3d_network_test posevote_${family})
-    endif()
-  endforeach()
+  posevote_add_test(NAME ffb6d_pvn3d_network_test SOURCES network_test.cc LIBS posevote_nn PLUGINS)
 endif()
