@@ -72,25 +72,6 @@ std::string FindShippedWeights() {
   return {};
 }
 
-// Keeps every frame and its outcome for the overlays, drawn once the poses are scored.
-class OverlayKeeper : public pipeline::ExperimentSink {
- public:
-  explicit OverlayKeeper(int count) : count_(count) {}
-  struct Kept {
-    pipeline::Frame frame;
-    pipeline::ExperimentFrame outcome;
-  };
-  util::Status OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) override {
-    if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
-    return util::Status();
-  }
-  const std::vector<Kept>& kept() const { return kept_; }
-
- private:
-  int count_;
-  std::vector<Kept> kept_;
-};
-
 // The keypoint count of the held-out dataset's keypoint files (`posevote synth` writes FPS 8 +
 // center, which is also what DFTr-tiny's head predicts).
 constexpr int kDemoKeypoints = 8;
@@ -184,7 +165,7 @@ int RunDemo(const DemoArgs& args) {
   std::cout << "voters: " << composed->pipeline->options().voter.type
             << ", then voter/meanshift re-voting the same fields of the same forward pass; solver/kabsch\n\n";
 
-  OverlayKeeper kept(static_cast<int>(source.value().size()));
+  KeptFrames kept(static_cast<int>(source.value().size()));
   std::vector<pipeline::ExperimentSink*> sinks = {&kept};
   auto run = pipeline::RunExperiment(*composed->pipeline, composed->compare, source.value(), {}, sinks);
   if (!run.ok()) {
@@ -236,24 +217,16 @@ int RunDemo(const DemoArgs& args) {
 
   // Overlays: each frame and voter; the scorer says which estimates are correct.
   std::vector<std::string> images;
-  for (const OverlayKeeper::Kept& k : kept.kept()) {
+  for (const KeptFrames::Kept& k : kept.kept()) {
     for (std::size_t v = 0; v < report.voters.size(); ++v) {
-      std::vector<int> verdicts;
-      for (const pipeline::PoseEstimate& p : k.outcome.poses[v]) {
-        int verdict = -1;
-        for (const eval::InstanceScore& s : scores[v].instance_scores) {
-          if (s.scene_id != k.outcome.scene_id || s.im_id != k.outcome.im_id || s.obj_id != p.obj_id) continue;
-          verdict = p.status.ok() && s.add_or_adds_correct && s.add_or_adds_result >= 0 &&
-                            report.voters[v].results[static_cast<std::size_t>(s.add_or_adds_result)].cam_from_obj.translation ==
-                                p.cam_from_obj.translation
-                        ? 1
-                        : 0;
-        }
-        verdicts.push_back(verdict);
-      }
+      const std::vector<int> verdicts = Verdicts(k, v, report.voters[v], scores[v]);
       const std::string image = (fs::path(args.out) / ("frame" + std::to_string(k.outcome.index) + "_" + labels[v] + ".png")).string();
-      cv::imwrite(image, DrawOverlay(k.frame, k.outcome.poses[v], verdicts, objects,
-                                     "posevote demo: " + labels[v] + " (" + k.outcome.frame_id + ")"));
+      if (util::Status s = WritePng(image, DrawOverlay(k.frame, k.outcome.poses[v], verdicts, objects,
+                                                       "posevote demo: " + labels[v] + " (" + k.outcome.frame_id + ")"));
+          !s.ok()) {
+        std::cerr << "error: demo: " << s.message() << "\n";
+        return kExitFailure;
+      }
       images.push_back(image);
     }
   }

@@ -256,13 +256,7 @@ int WriteReports(const SplitEvalArgs& args, const std::string& results_file, con
   const std::string png_path = args.out + "/accuracy_threshold.png";
   const std::string title = "accuracy vs threshold (AUC: ADD-S " + Fixed(scored[0].report.add_s_auc_all, 2) +
                             ", ADD(-S) " + Fixed(scored[0].report.add_or_adds_auc_all, 2) + ")";
-  std::vector<unsigned char> png;
-  if (!cv::imencode(".png", DrawLineChart(series, title, "threshold (cm)", "accuracy (%)"), png)) {
-    std::cerr << "error: " << png_path << ": cannot encode the chart\n";
-    return kExitFailure;
-  }
-  if (util::Status s = util::WriteFileAtomically(png_path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
-      !s.ok()) {
+  if (util::Status s = WritePng(png_path, DrawLineChart(series, title, "threshold (cm)", "accuracy (%)")); !s.ok()) {
     std::cerr << "error: " << s.message() << "\n";
     return kExitFailure;
   }
@@ -293,53 +287,6 @@ std::string FileNameWord(const std::string& text) {
   return word.empty() ? "x" : word;
 }
 
-// Keeps the first `count` frames for overlays, drawn once the poses are scored.
-class OverlaySink : public pipeline::ExperimentSink {
- public:
-  explicit OverlaySink(int count) : count_(count) {}
-  util::Status OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) override {
-    if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
-    return util::Status();
-  }
-  struct Kept {
-    pipeline::Frame frame;
-    pipeline::ExperimentFrame outcome;
-  };
-  const std::vector<Kept>& kept() const { return kept_; }
-
- private:
-  int count_;
-  std::vector<Kept> kept_;
-};
-
-// Per estimate of a kept frame: 1 correct (ADD(-S) < 0.1 d as matched by the scorer), 0 a miss,
-// −1 not scored. Estimates are found in the voter's results by (scene, image, object, order).
-std::vector<int> Verdicts(const OverlaySink::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
-                          const eval::EvaluationReport& report) {
-  std::set<int> correct;
-  for (const eval::InstanceScore& s : report.instance_scores) {
-    if (s.add_or_adds_correct && s.add_or_adds_result >= 0) correct.insert(s.add_or_adds_result);
-  }
-  std::set<std::tuple<int, int, int>> targets;
-  for (const eval::InstanceScore& s : report.instance_scores) targets.insert({s.scene_id, s.im_id, s.obj_id});
-  std::vector<int> out;
-  for (const pipeline::PoseEstimate& p : kept.outcome.poses[voter]) {
-    int verdict = -1;
-    if (p.status.ok() && targets.count({kept.outcome.scene_id, kept.outcome.im_id, p.obj_id}) > 0) {
-      verdict = 0;
-      for (std::size_t r = 0; r < results.results.size(); ++r) {
-        const io::BopResult& b = results.results[r];
-        if (b.scene_id == kept.outcome.scene_id && b.im_id == kept.outcome.im_id && b.obj_id == p.obj_id &&
-            b.cam_from_obj.translation == p.cam_from_obj.translation && correct.count(static_cast<int>(r)) > 0) {
-          verdict = 1;
-        }
-      }
-    }
-    out.push_back(verdict);
-  }
-  return out;
-}
-
 }  // namespace
 
 int RunSplitEval(const SplitEvalArgs& args) {
@@ -361,7 +308,7 @@ int RunSplitEval(const SplitEvalArgs& args) {
     std::cerr << "error: " << source.status().message() << "\n";
     return kExitFailure;
   }
-  OverlaySink overlays(args.overlays);
+  KeptFrames overlays(args.overlays);
   std::vector<pipeline::ExperimentSink*> sinks = {&overlays};
   pipeline::ExperimentOptions run_options;
   run_options.fail_fast = args.fail_fast;
@@ -427,17 +374,15 @@ int RunSplitEval(const SplitEvalArgs& args) {
               << FormatTable({"voter", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm", "AR %", "vote ms"}, rows)
               << "\n";
   }
-  for (const OverlaySink::Kept& kept : overlays.kept()) {
+  for (const KeptFrames::Kept& kept : overlays.kept()) {
     for (std::size_t v = 0; v < report.voters.size(); ++v) {
       std::string name = kept.outcome.frame_id;
       std::replace(name.begin(), name.end(), '/', '_');
       const std::string label = report.voters[v].voter.substr(report.voters[v].voter.find('/') + 1);
-      std::vector<unsigned char> png;
-      cv::imencode(".png", DrawOverlay(kept.frame, kept.outcome.poses[v], Verdicts(kept, v, report.voters[v], scored[v].report),
-                                       source.value().objects(), "posevote: " + kept.outcome.frame_id + " " + label),
-                   png);
       const std::string path = (fs::path(args.out) / (name + "_" + label + ".png")).string();
-      if (util::Status s = util::WriteFileAtomically(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+      if (util::Status s = WritePng(path, DrawOverlay(kept.frame, kept.outcome.poses[v],
+                                                      Verdicts(kept, v, report.voters[v], scored[v].report),
+                                                      source.value().objects(), "posevote: " + kept.outcome.frame_id + " " + label));
           !s.ok()) {
         std::cerr << "error: " << s.message() << "\n";
         return kExitFailure;

@@ -166,8 +166,12 @@ int RunFrame(const RunArgs& args) {
   if (!args.out.empty()) {
     fs::create_directories(args.out);
     const std::string image = (fs::path(args.out) / "overlay.png").string();
-    cv::imwrite(image, DrawOverlay(frame.value(), result.value().poses, std::vector<int>{}, objects.value(),
-                                   "posevote run: " + fs::path(args.rgb).filename().string()));
+    if (util::Status s = WritePng(image, DrawOverlay(frame.value(), result.value().poses, std::vector<int>{},
+                                                     objects.value(), "posevote run: " + fs::path(args.rgb).filename().string()));
+        !s.ok()) {
+      std::cerr << "error: " << s.message() << "\n";
+      return kExitFailure;
+    }
     j["overlay"] = image;
   }
   if (!WriteJson(j, args.json_path)) return kExitFailure;

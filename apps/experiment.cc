@@ -6,12 +6,16 @@
 #include <limits>
 #include <numeric>
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <iostream>
+#include <set>
+#include <tuple>
 
 #include "cli_util.h"
 #include "posevote/eval/metrics.h"
+#include "posevote/util/files.h"
 #include "posevote/util/timer.h"
 
 namespace posevote::apps {
@@ -104,6 +108,43 @@ std::string StageLine(const pipeline::StageTimes& times) {
     line += s.stage + " " + Fixed(s.mean_ms, 2) + " (p95 " + Fixed(s.p95_ms, 2) + ")  ";
   }
   return line;
+}
+
+util::Status KeptFrames::OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) {
+  if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
+  return util::Status();
+}
+
+std::vector<int> Verdicts(const KeptFrames::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
+                          const eval::EvaluationReport& report) {
+  std::set<int> correct;
+  std::set<std::tuple<int, int, int>> targets;
+  for (const eval::InstanceScore& s : report.instance_scores) {
+    if (s.add_or_adds_correct && s.add_or_adds_result >= 0) correct.insert(s.add_or_adds_result);
+    targets.insert({s.scene_id, s.im_id, s.obj_id});
+  }
+  std::vector<int> out;
+  for (const pipeline::PoseEstimate& p : kept.outcome.poses[voter]) {
+    int verdict = -1;
+    if (p.status.ok() && targets.count({kept.outcome.scene_id, kept.outcome.im_id, p.obj_id}) > 0) {
+      verdict = 0;
+      for (std::size_t r = 0; r < results.results.size(); ++r) {
+        const io::BopResult& b = results.results[r];
+        if (b.scene_id == kept.outcome.scene_id && b.im_id == kept.outcome.im_id && b.obj_id == p.obj_id &&
+            b.cam_from_obj.translation == p.cam_from_obj.translation && correct.count(static_cast<int>(r)) > 0) {
+          verdict = 1;
+        }
+      }
+    }
+    out.push_back(verdict);
+  }
+  return out;
+}
+
+util::Status WritePng(const std::string& path, const cv::Mat& image) {
+  std::vector<unsigned char> png;
+  if (!cv::imencode(".png", image, png)) return util::IoError(path + ": cannot encode the image as PNG");
+  return util::WriteFileAtomically(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 std::string Fixed(double value, int decimals) {

@@ -53,6 +53,28 @@ std::string RefusalSummary(const pipeline::ExperimentReport& run, std::size_t mo
 // "preprocess 5.22 (p95 6.46)  predict 176.43 (p95 338.27)  …"
 std::string StageLine(const pipeline::StageTimes& times);
 
+// Keeps the first `count` frames and their outcomes, for overlays drawn once the poses are scored.
+class KeptFrames : public pipeline::ExperimentSink {
+ public:
+  explicit KeptFrames(int count) : count_(count) {}
+  util::Status OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) override;
+  struct Kept {
+    pipeline::Frame frame;
+    pipeline::ExperimentFrame outcome;
+  };
+  const std::vector<Kept>& kept() const { return kept_; }
+
+ private:
+  int count_;
+  std::vector<Kept> kept_;
+};
+
+// DrawOverlay's verdicts for voter `voter`'s estimates of a kept frame: 1 correct (ADD(-S) < 0.1 d
+// as the scorer matched it), 0 a miss, −1 not scored (no target, or a failed estimate). An
+// estimate is found among the voter's results by scene, image, object and translation.
+std::vector<int> Verdicts(const KeptFrames::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
+                          const eval::EvaluationReport& report);
+
 // eval --config and run --dataset (the same command): the pipeline over a split, the voters
 // compared on its fields, the BOP'19 CSVs, every figure from eval::EvaluateBopResults, the JSON
 // report, overlays of the first frames. Exit code 0, 1 (bad data, or every frame refused), 2.
@@ -112,6 +134,10 @@ ScoreSummary Summarise(const std::vector<ObjectScore>& scores);
 // A plain-text table with aligned columns.
 std::string FormatTable(const std::vector<std::string>& header, const std::vector<std::vector<std::string>>& rows);
 std::string Fixed(double value, int decimals);
+
+// `image` (BGR) as a PNG at `path`, written atomically (util::WriteFileAtomically). Errors:
+// kIoError naming the file.
+util::Status WritePng(const std::string& path, const cv::Mat& image);
 
 // A line chart (x → y per series) drawn with OpenCV, written as PNG. Series keep their order.
 struct ChartSeries {
