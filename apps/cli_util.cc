@@ -56,4 +56,37 @@ std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& p
   return composed;
 }
 
+void AddModelCheckOptions(CLI::App* cmd, io::ModelCheckOptions* options, bool center) {
+  cmd->add_option_function<double>(
+         "--scale",
+         [options](double scale) {
+           options->scale = scale;
+           options->scale_given = true;
+         },
+         "metres per PLY unit (default 0.001: millimetres, as BOP models; a model under 5 mm or over 5 m across "
+         "is refused unless --scale is given)")
+      ->check(CLI::PositiveNumber);
+  if (center) {
+    cmd->add_flag("--center", options->center,
+                  "move the model's origin to its bounding-box centre (BOP models are centred there)");
+  }
+}
+
+std::optional<io::CheckedModel> ReadCheckedModelOrReport(const std::string& path, const io::ModelCheckOptions& options,
+                                                         int* exit_code) {
+  util::Result<io::CheckedModel> model = io::ReadCheckedModel(path, options);
+  if (!model.ok()) {
+    std::cerr << "error: " << model.status().ToString() << "\n";
+    *exit_code = kExitFailure;
+    return std::nullopt;
+  }
+  std::cout << io::FormatModelReport(model->report) << std::flush;
+  if (!model->report.ok()) {
+    std::cerr << "error: " << model->report.status().ToString() << "\n";
+    *exit_code = kExitFailure;
+    return std::nullopt;
+  }
+  return std::move(model).value();
+}
+
 }  // namespace posevote::apps

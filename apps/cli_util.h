@@ -2,12 +2,14 @@
 // same way everywhere.
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <iosfwd>
 #include <memory>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "posevote/io/model_check.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/plugin/loader.h"
@@ -43,5 +45,14 @@ std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& p
                                                             const std::vector<std::string>& overrides);
 
 void PrintDiagnostics(const util::Diagnostics& diagnostics, std::ostream& os);
+
+// --scale S (metres per PLY unit; giving it sets options->scale_given, so that the model check
+// refuses nothing by its extent) and, with `center`, --center (io/model_check.h).
+void AddModelCheckOptions(CLI::App* cmd, io::ModelCheckOptions* options, bool center);
+
+// io::ReadCheckedModel with the report printed to stdout; nullopt (the error or the refusal
+// printed to stderr, `*exit_code` set to 1) when the model cannot be read or is refused.
+std::optional<io::CheckedModel> ReadCheckedModelOrReport(const std::string& path, const io::ModelCheckOptions& options,
+                                                         int* exit_code);
 
 }  // namespace posevote::apps

@@ -7,6 +7,8 @@
 // trained by `posevote train` on `posevote synth` data: docs/training.md); `--predictor oracle`
 // swaps in ground-truth fields degraded by noise. The held-out scene is written by the same
 // generator as the training data, with a seed the training never used.
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -19,6 +21,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "experiment.h"
+#include "overlay.h"
 #include "posevote/config/node.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/eval/evaluation.h"
@@ -187,50 +190,77 @@ int RunDemo(const DemoArgs& args) {
     }
     scores.push_back(std::move(evaluated).value());
   }
-  // One row per ground-truth instance and voter.
+  // One row per ground-truth instance and voter; hits and misses marked in colour on a terminal.
+  const auto verdict = [](bool found, bool hit) -> std::string { return hit ? "HIT" : found ? "MISS" : "MISS (no pose)"; };
   std::vector<std::vector<std::string>> rows;
   for (std::size_t v = 0; v < scores.size(); ++v) {
     for (const eval::InstanceScore& s : scores[v].instance_scores) {
       const auto model = objects.find(s.obj_id);
       const bool found = std::isfinite(s.add_s_m);
       rows.push_back({io::BopId(s.scene_id) + "/" + io::BopId(s.im_id), model != objects.end() ? model->second.name : "?",
-                      labels[v], found ? Fixed(1e3 * s.add_s_m, 2) : "not found",
-                      found ? (s.add_or_adds_correct ? "HIT" : "miss") : "miss",
-                      std::isfinite(s.keypoint_error_m) ? Fixed(1e3 * s.keypoint_error_m, 2) : "-"});
+                      labels[v], verdict(found, s.add_or_adds_correct),
+                      found ? Fixed(1e3 * s.add_or_adds_m, 1) : "-", found ? Fixed(1e3 * s.add_s_m, 1) : "-",
+                      std::isfinite(s.keypoint_error_m) ? Fixed(1e3 * s.keypoint_error_m, 1) : "-"});
     }
   }
-  std::cout << FormatTable({"frame", "object", "voter", "ADD-S mm", "ADD(-S)<0.1d", "kp err mm"}, rows);
+  std::string table = FormatTable({"frame", "object", "voter", "ADD(-S) < 0.1 d", "ADD(-S) mm", "ADD-S mm", "kp err mm"}, rows);
+  if (isatty(STDOUT_FILENO) == 1) {  // green HIT, red MISS (after the columns are aligned)
+    for (const auto& [word, code] : {std::pair<std::string, std::string>{" HIT ", "\033[1;32m"}, {" MISS", "\033[1;31m"}}) {
+      for (std::size_t at = table.find(word); at != std::string::npos; at = table.find(word, at + word.size() + 12)) {
+        table.replace(at + 1, word.size() - 1, code + word.substr(1) + "\033[0m");
+      }
+    }
+  }
+  std::cout << table;
   std::vector<std::vector<std::string>> summary;
   for (std::size_t v = 0; v < scores.size(); ++v) {
     const eval::EvaluationReport& r = scores[v];
-    summary.push_back({labels[v], std::to_string(r.instances), Fixed(r.add_s_auc_all, 2), Fixed(r.add_or_adds_auc_all, 2),
-                       Fixed(100 * r.add_or_adds_accuracy, 1),
-                       r.keypoint_instances > 0 ? Fixed(1e3 * r.keypoint_error_mean_m, 2) : "-",
+    int hits = 0;
+    for (const eval::InstanceScore& s : r.instance_scores) hits += s.add_or_adds_correct ? 1 : 0;
+    summary.push_back({labels[v], std::to_string(hits) + " / " + std::to_string(r.instances),
+                       Fixed(100 * r.add_or_adds_accuracy, 1), Fixed(r.add_s_auc_all, 2), Fixed(r.add_or_adds_auc_all, 2),
+                       r.keypoint_instances > 0 ? Fixed(1e3 * r.keypoint_error_mean_m, 1) : "-",
                        Fixed(MeanVoteMs(report.voters[v]), 3)});
   }
-  std::cout << "\n"
-            << FormatTable({"voter", "objects", "ADD-S AUC", "ADD(-S) AUC", "ADD(-S)<0.1d %", "kp err mm", "vote ms"},
-                           summary);
+  const std::string summary_table = FormatTable(
+      {"voter", "hits / objects", "ADD(-S)<0.1d %", "ADD-S AUC", "ADD(-S) AUC", "kp err mm", "vote ms"}, summary);
+  std::cout << "\n" << summary_table;
   const double wvwv_ms = MeanVoteMs(report.voters[0]), ms_ms = MeanVoteMs(report.voters[1]);
-  std::cout << "\nMeanShift / WVWV voting time: "
-            << (wvwv_ms > 0 ? Fixed(ms_ms / wvwv_ms, 1) + "x" : std::string("n/a (no object was detected)")) << "\n";
+  const std::string speed = "MeanShift / WVWV voting time: " +
+                            (wvwv_ms > 0 ? Fixed(ms_ms / wvwv_ms, 1) + "x" : std::string("n/a (no object was detected)"));
+  std::cout << "\n" << speed << "\n";
 
-  // Overlays: each frame and voter; the scorer says which estimates are correct.
+  // Overlays: each frame and voter (the scorer says which estimates are correct), and the summary
+  // sheet: the frames side by side for both voters, with the table.
   std::vector<std::string> images;
+  std::vector<std::vector<cv::Mat>> tiles;
   for (const KeptFrames::Kept& k : kept.kept()) {
+    tiles.emplace_back();
     for (std::size_t v = 0; v < report.voters.size(); ++v) {
-      const std::vector<int> verdicts = Verdicts(k, v, report.voters[v], scores[v]);
       const std::string image = (fs::path(args.out) / ("frame" + std::to_string(k.outcome.index) + "_" + labels[v] + ".png")).string();
-      if (util::Status s = WritePng(image, DrawOverlay(k.frame, k.outcome.poses[v], verdicts, objects,
-                                                       "posevote demo: " + labels[v] + " (" + k.outcome.frame_id + ")"));
-          !s.ok()) {
+      cv::Mat overlay = DrawOverlay(k.frame, k.outcome.poses[v], OverlayMarks(k, v, report.voters[v], scores[v]), objects,
+                                    "posevote demo: " + labels[v] + " (frame " + k.outcome.frame_id + ")");
+      if (util::Status s = WritePng(image, overlay); !s.ok()) {
         std::cerr << "error: demo: " << s.message() << "\n";
         return kExitFailure;
       }
       images.push_back(image);
+      tiles.back().push_back(std::move(overlay));
     }
   }
-  std::cout << "\noverlays (green: correct pose, red: miss; yellow crosses: voted keypoints, blue circles: true):\n";
+  const std::string sheet_path = (fs::path(args.out) / "summary.png").string();
+  const cv::Mat sheet = DrawSummarySheet(
+      "posevote demo: " + std::string(learned ? "DFTr-tiny" : "oracle fields") + ", " +
+          std::to_string(source.value().size()) + " held-out frames (seed " + std::to_string(args.seed) + ")",
+      {"WVWV (" + composed->pipeline->options().voter.type + ")", "MeanShift (voter/meanshift), same fields"}, tiles,
+      summary_table + "\n" + speed);
+  if (util::Status s = WritePng(sheet_path, sheet); !s.ok()) {
+    std::cerr << "error: demo: " << s.message() << "\n";
+    return kExitFailure;
+  }
+  std::cout << "\nsummary sheet (every frame, both voters, the table): " << sheet_path << "\n";
+  std::cout << "overlays (green: correct pose, red: miss; yellow crosses: voted keypoints, blue circles: true, "
+               "white lines: the keypoint errors):\n";
   for (const auto& image : images) std::cout << "  " << image << "\n";
   return kExitOk;
 }

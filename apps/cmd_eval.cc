@@ -14,6 +14,7 @@
 //                        grouped by reason; --fail-fast stops at the first; all refused: exit 1.
 #include <algorithm>
 #include <cctype>
+#include <map>
 #include <set>
 #include <tuple>
 #include <filesystem>
@@ -28,6 +29,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "experiment.h"
+#include "overlay.h"
 #include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/results.h"
@@ -277,6 +279,15 @@ util::Result<io::BopDataset> OpenScoringDataset(const SplitEvalArgs& args, const
   return io::BopDataset::Open(args.dataset, options);
 }
 
+// The frames the run goes over: args.split of args.dataset (at most args.max_frames).
+util::Result<pipeline::SplitSource> OpenRunSource(const SplitEvalArgs& args) {
+  pipeline::SplitSource::Options source_options;
+  source_options.split = args.split;
+  source_options.num_keypoints = args.keypoints;
+  source_options.max_frames = args.max_frames;
+  return pipeline::SplitSource::Open(args.dataset, source_options);
+}
+
 // Letters and digits only: bop_toolkit splits a results file name METHOD_DATASET-SPLIT.csv at
 // '_' and '-'.
 std::string FileNameWord(const std::string& text) {
@@ -289,37 +300,18 @@ std::string FileNameWord(const std::string& text) {
 
 }  // namespace
 
-int RunSplitEval(const SplitEvalArgs& args) {
+namespace {
+
+// The run of one shard (eval --shard) beside its first CSV.
+std::string ShardSidecar(const std::string& csv) { return csv + ".shard.json"; }
+
+// The second half of RunSplitEval, on a run of the split (one process's, or joined from shards):
+// the CSVs, the scores, the overlays, OUT/eval.json; with `shard_info` (eval --shard) also the
+// sidecar of the partial run.
+int ReportSplitRun(const SplitEvalArgs& args, const pipeline::ExperimentReport& report,
+                   const pipeline::SplitSource& source, const io::BopDataset& dataset, const std::string& models_dir,
+                   const KeptFrames& overlays, const nlohmann::json& shard_info) {
   namespace fs = std::filesystem;
-  auto composed = ComposeExperiment(FileConfigLoader(args.config, args.overrides), args.compare_voters);
-  if (!composed) return kExitUsage;
-  const std::string models_dir = ScoringModelsDir(args);
-  auto dataset = OpenScoringDataset(args, models_dir);
-  if (!dataset.ok()) {
-    std::cerr << "error: " << dataset.status().message() << "\n";
-    return kExitFailure;
-  }
-  pipeline::SplitSource::Options source_options;
-  source_options.split = args.split;
-  source_options.num_keypoints = args.keypoints;
-  source_options.max_frames = args.max_frames;
-  auto source = pipeline::SplitSource::Open(args.dataset, source_options);
-  if (!source.ok()) {
-    std::cerr << "error: " << source.status().message() << "\n";
-    return kExitFailure;
-  }
-  KeptFrames overlays(args.overlays);
-  std::vector<pipeline::ExperimentSink*> sinks = {&overlays};
-  pipeline::ExperimentOptions run_options;
-  run_options.fail_fast = args.fail_fast;
-  util::ProgressBar bar(static_cast<std::int64_t>(source.value().size()), "eval " + args.split, std::cerr);
-  auto run = pipeline::RunExperiment(*composed->pipeline, composed->compare, source.value(), run_options, sinks, &bar);
-  bar.Finish();
-  if (!run.ok()) {
-    std::cerr << "error: " << run.status().message() << "\n";
-    return kExitFailure;
-  }
-  const pipeline::ExperimentReport& report = run.value();
   std::cout << "eval: ran " << args.config << " over " << report.frames << " images of " << args.dataset << "/"
             << args.split << "; voters " << report.voters[0].voter;
   for (std::size_t v = 1; v < report.voters.size(); ++v) std::cout << ", " << report.voters[v].voter;
@@ -332,7 +324,10 @@ int RunSplitEval(const SplitEvalArgs& args) {
 
   // The BOP'19 CSVs: the first voter's at --csv (or OUT/posevote-CONFIG_DATASET-SPLIT.csv), the
   // others beside it with the voter in the method name.
-  const std::string method = "posevote-" + FileNameWord(fs::path(args.config).stem().string());
+  const std::string method = "posevote-" + FileNameWord(fs::path(args.config).stem().string()) +
+                             (shard_info.is_null() ? std::string()
+                                                   : "-shard" + std::to_string(shard_info["shard"].get<int>()) + "of" +
+                                                         std::to_string(shard_info["num_shards"].get<int>()));
   const std::string tail = "_" + FileNameWord(fs::path(args.dataset).filename().string()) + "-" + FileNameWord(args.split) + ".csv";
   nlohmann::json csvs = nlohmann::json::array();
   std::vector<Scored> scored;
@@ -351,8 +346,8 @@ int RunSplitEval(const SplitEvalArgs& args) {
                     {"failed_objects", voter.failed_objects}});
     Scored sc;
     sc.label = voter.voter;
-    sc.options = ScoringOptions(report, v, source.value().objects(), BaseOptions(args));
-    auto evaluated = eval::EvaluateBopResults(dataset.value(), voter.results, sc.options);
+    sc.options = ScoringOptions(report, v, source.objects(), BaseOptions(args));
+    auto evaluated = eval::EvaluateBopResults(dataset, voter.results, sc.options);
     if (!evaluated.ok()) {
       std::cerr << "error: " << evaluated.status().message() << "\n";
       return kExitFailure;
@@ -361,6 +356,18 @@ int RunSplitEval(const SplitEvalArgs& args) {
     sc.vote_ms = MeanVoteMs(voter);
     PrintReport(args, models_dir, sc.report, report.voters.size() > 1 ? voter.voter : "");
     scored.push_back(std::move(sc));
+  }
+  if (!shard_info.is_null()) {
+    // The partial run beside its first CSV, for eval --merge.
+    nlohmann::json sidecar = shard_info;
+    sidecar["run"] = RunToJson(report);
+    const std::string path = ShardSidecar(csvs[0]["csv"]);
+    if (util::Status s = util::WriteFileAtomically(path, sidecar.dump() + "\n"); !s.ok()) {
+      std::cerr << "error: " << s.message() << "\n";
+      return kExitFailure;
+    }
+    std::cout << "shard " << shard_info["shard"] << "/" << shard_info["num_shards"] << ": wrote " << path
+              << " (join the shards with: posevote eval --merge CSV... --dataset " << args.dataset << ")\n";
   }
   if (scored.size() > 1) {
     std::vector<std::vector<std::string>> rows;
@@ -381,8 +388,8 @@ int RunSplitEval(const SplitEvalArgs& args) {
       const std::string label = report.voters[v].voter.substr(report.voters[v].voter.find('/') + 1);
       const std::string path = (fs::path(args.out) / (name + "_" + label + ".png")).string();
       if (util::Status s = WritePng(path, DrawOverlay(kept.frame, kept.outcome.poses[v],
-                                                      Verdicts(kept, v, report.voters[v], scored[v].report),
-                                                      source.value().objects(), "posevote: " + kept.outcome.frame_id + " " + label));
+                                                      OverlayMarks(kept, v, report.voters[v], scored[v].report),
+                                                      source.objects(), "posevote: " + kept.outcome.frame_id + " " + label));
           !s.ok()) {
         std::cerr << "error: " << s.message() << "\n";
         return kExitFailure;
@@ -408,9 +415,228 @@ int RunSplitEval(const SplitEvalArgs& args) {
   return kExitOk;
 }
 
+
+// eval --merge: the sidecars of every shard's first CSV, joined in shard order and reported as
+// the one run they make.
+int RunMergedEval(const SplitEvalArgs& args) {
+  struct Part {
+    nlohmann::json info;
+    pipeline::ExperimentReport run;
+  };
+  std::map<int, Part> parts;
+  int num_shards = -1;
+  for (const std::string& csv : args.merge) {
+    const std::string path = ShardSidecar(csv);
+    std::ifstream is(path);
+    if (!is) {
+      std::cerr << "error: " << path << ": cannot open (eval --merge takes the first CSV of each `eval --shard` run; "
+                << "its run is in CSV.shard.json beside it)\n";
+      return kExitFailure;
+    }
+    Part part;
+    int shard = -1;
+    try {
+      is >> part.info;
+      shard = part.info.at("shard").get<int>();
+      const int of = part.info.at("num_shards").get<int>();
+      if (num_shards < 0) num_shards = of;
+      if (of != num_shards) {
+        std::cerr << "error: " << path << ": num_shards: " << of << ", but " << args.merge.front() << " is of "
+                  << num_shards << "\n";
+        return kExitFailure;
+      }
+      if (parts.count(shard) > 0) {
+        std::cerr << "error: " << path << ": shard " << shard << " is given twice\n";
+        return kExitFailure;
+      }
+      auto run = RunFromJson(part.info.at("run"));
+      if (!run.ok()) {
+        std::cerr << "error: " << path << ": " << run.status().message() << "\n";
+        return kExitFailure;
+      }
+      part.run = std::move(run).value();
+      part.info.erase("run");
+      parts.emplace(shard, std::move(part));
+    } catch (const std::exception& e) {
+      std::cerr << "error: " << path << ": " << e.what() << "\n";
+      return kExitFailure;
+    }
+    auto rows = io::ReadBopResults(csv);
+    if (!rows.ok()) {
+      std::cerr << "error: " << rows.status().message() << "\n";
+      return kExitFailure;
+    }
+    const pipeline::ExperimentReport& run = parts.at(shard).run;
+    if (run.voters.empty() || rows.value().size() != run.voters[0].results.size()) {
+      std::cerr << "error: " << csv << ": " << rows.value().size() << " estimates, but " << path << " has "
+                << (run.voters.empty() ? 0 : run.voters[0].results.size()) << " (the files are not of one run)\n";
+      return kExitFailure;
+    }
+  }
+  for (int i = 0; i < num_shards; ++i) {
+    if (parts.count(i) == 0) {
+      std::cerr << "error: eval --merge: shard " << i << " of " << num_shards << " is missing\n";
+      return kExitFailure;
+    }
+  }
+  const nlohmann::json& first = parts.at(0).info;
+  for (const auto& [i, part] : parts) {
+    for (const char* key : {"config", "split", "frames_total", "keypoints", "max_frames"}) {
+      if (part.info.at(key) != first.at(key)) {
+        std::cerr << "error: eval --merge: shard " << i << " has " << key << " " << part.info.at(key).dump()
+                  << ", shard 0 has " << first.at(key).dump() << " (not shards of one run)\n";
+        return kExitFailure;
+      }
+    }
+  }
+  SplitEvalArgs merged_args = args;
+  merged_args.config = first.at("config").get<std::string>();
+  merged_args.overrides = first.at("overrides").get<std::vector<std::string>>();
+  merged_args.split = first.at("split").get<std::string>();
+  merged_args.keypoints = first.at("keypoints").get<int>();
+  merged_args.max_frames = first.at("max_frames").get<int>();
+  const std::string models_dir = ScoringModelsDir(merged_args);
+  auto dataset = OpenScoringDataset(merged_args, models_dir);
+  if (!dataset.ok()) {
+    std::cerr << "error: " << dataset.status().message() << "\n";
+    return kExitFailure;
+  }
+  auto source = OpenRunSource(merged_args);
+  if (!source.ok()) {
+    std::cerr << "error: " << source.status().message() << "\n";
+    return kExitFailure;
+  }
+  if (source.value().size() != first.at("frames_total").get<std::size_t>()) {
+    std::cerr << "error: eval --merge: " << args.dataset << "/" << merged_args.split << " has " << source.value().size()
+              << " frames, the shards were run over " << first.at("frames_total") << "\n";
+    return kExitFailure;
+  }
+  std::vector<pipeline::ExperimentReport> runs;
+  for (auto& [i, part] : parts) runs.push_back(std::move(part.run));
+  std::cout << "eval --merge: " << num_shards << " shards of " << merged_args.config << "\n";
+  return ReportSplitRun(merged_args, MergeRuns(runs), source.value(), dataset.value(), models_dir, KeptFrames(0),
+                        nullptr);
+}
+
+}  // namespace
+
+int RunSplitEval(const SplitEvalArgs& args) {
+  if (!args.merge.empty()) return RunMergedEval(args);
+  auto composed = ComposeExperiment(FileConfigLoader(args.config, args.overrides), args.compare_voters);
+  if (!composed) return kExitUsage;
+  const std::string models_dir = ScoringModelsDir(args);
+  auto dataset = OpenScoringDataset(args, models_dir);
+  if (!dataset.ok()) {
+    std::cerr << "error: " << dataset.status().message() << "\n";
+    return kExitFailure;
+  }
+  auto source = OpenRunSource(args);
+  if (!source.ok()) {
+    std::cerr << "error: " << source.status().message() << "\n";
+    return kExitFailure;
+  }
+  // Which frames this process runs: all, shard I/N (--shard), or its rank's shard in a process group.
+  int shard = 0, num_shards = 1;
+  if (!args.shard.empty()) {
+    auto parsed = ParseShard(args.shard);
+    if (!parsed.ok()) {
+      std::cerr << "error: " << parsed.status().message() << "\n";
+      return kExitUsage;
+    }
+    std::tie(shard, num_shards) = parsed.value();
+  }
+#ifdef POSEVOTE_WITH_TORCH
+  std::unique_ptr<nn::ProcessGroup> group;
+  auto dist = nn::ResolveDistributed(args.dist);
+  if (!dist.ok()) {
+    std::cerr << "error: " << dist.status().message() << "\n";
+    return kExitUsage;
+  }
+  if (dist.value()) {
+    if (!args.shard.empty()) {
+      std::cerr << "error: eval: --shard runs one shard alone; in a process group each rank runs its own\n";
+      return kExitUsage;
+    }
+    auto joined = nn::ProcessGroup::Create(*dist.value());
+    if (!joined.ok()) {
+      std::cerr << "error: " << joined.status().message() << "\n";
+      return kExitFailure;
+    }
+    group = std::move(joined).value();
+    shard = group->rank(), num_shards = group->world_size();
+  }
+  const bool root = group == nullptr || group->is_root();
+#else
+  const bool root = true;
+#endif
+  const auto [first_frame, end_frame] = SceneShard(source.value(), shard, num_shards);
+  const pipeline::SplitSource part = source.value().Slice(first_frame, end_frame);
+  if (!args.shard.empty() && part.size() == 0) {
+    std::cerr << "error: --shard " << args.shard << ": shard " << shard << " is empty: " << args.dataset << "/"
+              << args.split << " has fewer scenes than " << num_shards << " shards\n";
+    return kExitUsage;
+  }
+  if (num_shards > 1) {
+    std::cerr << "eval: shard " << shard << "/" << num_shards << ": frames [" << first_frame << ", " << end_frame
+              << ") of " << source.value().size() << "\n";
+  }
+  KeptFrames overlays(args.overlays);
+  std::vector<pipeline::ExperimentSink*> sinks = {&overlays};
+  pipeline::ExperimentOptions run_options;
+  run_options.fail_fast = args.fail_fast;
+  util::ProgressBar bar(static_cast<std::int64_t>(part.size()), "eval " + args.split, std::cerr);
+  auto run = pipeline::RunExperiment(*composed->pipeline, composed->compare, part, run_options, sinks,
+                                     root ? &bar : nullptr);
+  if (root) bar.Finish();
+  if (!run.ok()) {
+    std::cerr << "error: " << run.status().message() << "\n";
+    return kExitFailure;
+  }
+#ifdef POSEVOTE_WITH_TORCH
+  if (group != nullptr) {
+    // Every rank's run to rank 0, which reports the split as one process would.
+    auto gathered = group->GatherToRoot(RunToJson(run.value()).dump(), "eval: gathering the runs of the shards");
+    if (!gathered.ok()) {
+      std::cerr << "error: " << gathered.status().message() << "\n";
+      return kExitFailure;
+    }
+    if (!root) return kExitOk;
+    std::vector<pipeline::ExperimentReport> runs;
+    for (std::size_t r = 0; r < gathered.value().size(); ++r) {
+      auto one = RunFromJson(nlohmann::json::parse(gathered.value()[r]));
+      if (!one.ok()) {
+        std::cerr << "error: the run of rank " << r << ": " << one.status().message() << "\n";
+        return kExitFailure;
+      }
+      runs.push_back(std::move(one).value());
+    }
+    return ReportSplitRun(args, MergeRuns(runs), source.value(), dataset.value(), models_dir, overlays, nullptr);
+  }
+#endif
+  nlohmann::json shard_info;
+  if (!args.shard.empty()) {
+    shard_info = {{"shard", shard},           {"num_shards", num_shards},   {"config", args.config},
+                  {"overrides", args.overrides}, {"split", args.split},     {"keypoints", args.keypoints},
+                  {"max_frames", args.max_frames}, {"frames_total", source.value().size()},
+                  {"frames", {first_frame, end_frame}}};
+  }
+  return ReportSplitRun(args, run.value(), part, dataset.value(), models_dir, overlays, shard_info);
+}
+
 namespace {
 
 int RunEval(const EvalArgs& args) {
+  if (!args.merge.empty()) {
+    if (!args.results.empty() || !args.config.empty() || !args.shard.empty()) {
+      std::cerr << "error: eval: --merge joins the shards of a --config run; it takes no --results, --config or --shard\n";
+      return kExitUsage;
+    }
+    return RunSplitEval(args);
+  }
+  if (!args.shard.empty() && args.config.empty()) {
+    std::cerr << "error: eval: --shard belongs to --config\n";
+    return kExitUsage;
+  }
   if (args.results.empty() == args.config.empty()) {
     std::cerr << "error: eval: give either --results FILE.csv (score a results file) or --config FILE (run a "
                  "pipeline over the split and score it)\n";
@@ -431,7 +657,9 @@ int RunEval(const EvalArgs& args) {
   auto results = io::ReadBopResults(args.results);
   if (!results.ok()) {
     std::cerr << "error: " << results.status().message() << "\n";
-    return kExitFailure;
+    // A --results path that does not exist is a usage error, like every missing path of the
+    // command line (CLI11's ExistingFile checks); a file that is there but bad is bad data.
+    return results.status().code() == util::StatusCode::kNotFound ? kExitUsage : kExitFailure;
   }
   Scored sc;
   sc.options = BaseOptions(args);
@@ -451,7 +679,7 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<EvalArgs>();
   CLI::App* cmd =
       app.add_subcommand("eval", "score a pipeline (--config) or BOP'19 results (--results) on a BOP dataset split (ADD(-S) AUC, VSD/MSSD/MSPD AR)");
-  cmd->add_option("--dataset", args->dataset, "BOP dataset root")->required();
+  cmd->add_option("--dataset", args->dataset, "BOP dataset root")->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--split", args->split, "split folder under the root")->capture_default_str();
   cmd->add_option("--results", args->results, "BOP'19 results CSV (scene_id,im_id,obj_id,score,R,t,time)");
   cmd->add_option("--config", args->config, "run this pipeline config over the split and score its estimates")
@@ -466,6 +694,15 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--compare-voter", args->compare_voters,
                   "with --config: also vote the same fields with this voter (repeatable; no second network)");
   cmd->add_flag("--fail-fast", args->fail_fast, "with --config: stop at the first frame the pipeline refuses");
+  cmd->add_option("--shard", args->shard,
+                  "with --config: run only shard I of N (I/N; whole scenes, balanced by frames) and write its partial "
+                  "CSVs and CSV.shard.json (docs/scale-out.md)");
+  cmd->add_option("--merge", args->merge,
+                  "join the first CSVs of every `--shard` run (their CSV.shard.json beside them) and score them as one run")
+      ->expected(1, -1);
+#ifdef POSEVOTE_WITH_TORCH
+  AddDistributedOptions(cmd, &args->dist);  // with --config: each rank runs its shard, rank 0 reports
+#endif
   cmd->add_option("--overlays", args->overlays, "with --config: overlay PNGs of the first N frames per voter")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--json", args->json, "JSON output file (default OUT/eval.json)");

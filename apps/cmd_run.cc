@@ -31,6 +31,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "experiment.h"
+#include "overlay.h"
 #include "posevote/io/bop.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
@@ -166,7 +167,7 @@ int RunFrame(const RunArgs& args) {
   if (!args.out.empty()) {
     fs::create_directories(args.out);
     const std::string image = (fs::path(args.out) / "overlay.png").string();
-    if (util::Status s = WritePng(image, DrawOverlay(frame.value(), result.value().poses, std::vector<int>{},
+    if (util::Status s = WritePng(image, DrawOverlay(frame.value(), result.value().poses, std::vector<OverlayMark>{},
                                                      objects.value(), "posevote run: " + fs::path(args.rgb).filename().string()));
         !s.ok()) {
       std::cerr << "error: " << s.message() << "\n";

@@ -4,12 +4,14 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "posevote/geometry/keypoints.h"
 #include "posevote/geometry/mesh.h"
+#include "posevote/io/dataset_objects.h"
 #include "posevote/io/keypoints.h"
 #include "posevote/io/ply.h"
 #include "posevote/pipeline/synthetic_dataset.h"
@@ -21,11 +23,20 @@ struct SynthArgs {
   std::string out;
   pipeline::SyntheticDatasetOptions options;
   std::string models;
+  io::ModelCheckOptions models_check;  // --scale, --center for the --models files
+  bool overwrite = false, resume = false;
 };
 
 int RunSynth(const SynthArgs& args) {
   pipeline::SyntheticDatasetOptions options = args.options;
   options.models_dir = args.models;
+  options.models_scale = args.models_check.scale;
+  options.models_scale_given = args.models_check.scale_given;
+  options.models_center = args.models_check.center;
+  options.warning = [](const std::string& warning) { std::cerr << "warning: " << warning << "\n"; };
+  options.output = args.overwrite ? pipeline::SyntheticOutputMode::kOverwrite
+                   : args.resume  ? pipeline::SyntheticOutputMode::kResume
+                                  : pipeline::SyntheticOutputMode::kNew;
   std::cout << "posevote synth: " << options.num_scenes << " scene(s) × " << options.frames_per_scene << " frame(s), "
             << options.width << "×" << options.height << ", seed " << options.seed << " → " << args.out << "\n";
   const auto progress = [](const pipeline::SyntheticProgress& p) {
@@ -37,11 +48,20 @@ int RunSynth(const SynthArgs& args) {
       pipeline::GenerateSyntheticDataset(args.out, options, progress);
   if (!summary.ok()) {
     std::cerr << "error: " << summary.status().ToString() << "\n";
-    return summary.status().code() == util::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+    // Options, or an --out that needs --overwrite / --resume: usage. A busy folder (another
+    // writer's lock), a model that cannot be read, a write that failed: the work failed.
+    const util::StatusCode code = summary.status().code();
+    return code == util::StatusCode::kInvalidArgument || code == util::StatusCode::kAlreadyExists ? kExitUsage
+                                                                                                  : kExitFailure;
+  }
+  if (summary->scenes_kept > 0) {
+    std::cout << "kept " << summary->scenes_kept << " scene(s) an earlier run finished"
+              << (summary->num_frames == 0 ? " (the dataset was complete)" : "") << "\n";
   }
   std::cout << "wrote " << summary->num_frames << " frames, " << summary->num_objects << " objects, "
             << summary->num_instances << " instances (" << summary->num_occluded << " partly occluded) in "
-            << summary->seconds << " s: " << summary->num_frames / summary->seconds << " fps\n";
+            << summary->seconds << " s: " << (summary->seconds > 0 ? summary->num_frames / summary->seconds : 0.0)
+            << " fps\n";
   return kExitOk;
 }
 
@@ -49,40 +69,27 @@ struct KeypointsArgs {
   std::string model;
   std::string out;
   int count = 8;
-  double scale = 0.001;
-  int obj_id = -1;  // -1: from the file name obj_NNNNNN.ply
+  io::ModelCheckOptions check;  // --scale: metres per file unit (0.001 by default)
+  int obj_id = -1;              // -1: from the file name obj_NNNNNN.ply
 };
 
-// The id of a BOP model file name "obj_NNNNNN.ply" (any number of digits), or -1.
-int ObjIdFromFileName(const std::filesystem::path& model) {
-  const std::string stem = model.stem().string();
-  if (!stem.starts_with("obj_") || stem.size() == 4 || stem.size() > 13) return -1;
-  if (stem.find_first_not_of("0123456789", 4) != std::string::npos) return -1;
-  return std::stoi(stem.substr(4));
-}
-
 int RunKeypoints(const KeypointsArgs& args) {
-  io::PlyReadOptions read;
-  read.scale = args.scale;
-  util::Result<io::MeshData> mesh = io::ReadPly(args.model, read);
-  if (!mesh.ok()) {
-    std::cerr << "error: " << mesh.status().ToString() << "\n";
-    return kExitFailure;
-  }
-  util::Result<Points3d> keypoints = geometry::SelectKeypoints(mesh->vertices, args.count);
+  int exit_code = kExitOk;
+  const std::optional<io::CheckedModel> mesh = ReadCheckedModelOrReport(args.model, args.check, &exit_code);
+  if (!mesh) return exit_code;
+  util::Result<Points3d> keypoints = geometry::SelectKeypoints(mesh->mesh.vertices, args.count);
   if (!keypoints.ok()) {
     std::cerr << "error: " << args.model << ": " << keypoints.status().ToString() << "\n";
     return kExitUsage;
   }
-  const geometry::ModelInfo info = geometry::ComputeModelInfo(mesh->vertices);
   io::KeypointSet set;
-  set.obj_id = args.obj_id >= 0 ? args.obj_id : ObjIdFromFileName(args.model);
+  set.obj_id = args.obj_id >= 0 ? args.obj_id : io::ObjIdFromModelFileName(args.model);
   if (set.obj_id < 0) {
     set.obj_id = 0;
     std::cerr << "warning: " << args.model << ": the file name is not obj_NNNNNN.ply, so the object id is unknown; "
               << "wrote obj_id 0 (pass --obj-id N for the id the dataset's models_info.json gives it)\n";
   }
-  set.center = info.center;
+  set.center = geometry::BoundingBoxCenter(mesh->mesh.vertices);
   set.keypoints = *keypoints;
   set.method = "fps";
   set.first = "center";
@@ -90,13 +97,10 @@ int RunKeypoints(const KeypointsArgs& args) {
                                                           "_keypoints.json")
                                            : args.out;
   char line[160];
-  std::cout << args.model << ": " << mesh->vertices.rows() << " vertices (metres = file units × " << args.scale << ")\n";
-  std::snprintf(line, sizeof(line), "  diameter %.6f m, radius %.6f m\n", info.diameter, info.radius);
-  std::cout << line;
-  std::snprintf(line, sizeof(line), "  center      % .6f % .6f % .6f\n", info.center.x(), info.center.y(), info.center.z());
+  std::snprintf(line, sizeof(line), "  center      % .6f % .6f % .6f m\n", set.center.x(), set.center.y(), set.center.z());
   std::cout << line;
   for (Eigen::Index i = 0; i < set.keypoints.rows(); ++i) {
-    std::snprintf(line, sizeof(line), "  keypoint %2d % .6f % .6f % .6f\n", static_cast<int>(i), set.keypoints(i, 0),
+    std::snprintf(line, sizeof(line), "  keypoint %2d % .6f % .6f % .6f m\n", static_cast<int>(i), set.keypoints(i, 0),
                   set.keypoints(i, 1), set.keypoints(i, 2));
     std::cout << line;
   }
@@ -105,7 +109,7 @@ int RunKeypoints(const KeypointsArgs& args) {
     std::cerr << "error: " << written.ToString() << "\n";
     return kExitFailure;
   }
-  std::cout << "wrote " << out << "\n";
+  std::cout << "wrote " << out << " (obj_id " << set.obj_id << ")\n";
   return kExitOk;
 }
 
@@ -119,22 +123,51 @@ void AddSynthCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--scenes", o.num_scenes, "number of scenes")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--frames", o.frames_per_scene, "frames per scene")->capture_default_str()->check(CLI::Range(1, 100000));
   cmd->add_option("--seed", o.seed, "random seed (same seed: byte-identical files)")->capture_default_str();
-  cmd->add_option("--models", args->models, "folder of extra PLY models (mm) added to the built-in objects");
+  cmd->add_option("--models", args->models, "folder of PLY models added to the built-in objects (ids: obj_NNNNNN.ply's N, else from 7; "
+                  "each through the model check: docs/datasets.md)")
+      ->check(CLI::ExistingDirectory);
+  AddModelCheckOptions(cmd, &args->models_check, /*center=*/true);  // of the --models files
   cmd->add_option("--width", o.width, "image width (intrinsics scale with it)")->capture_default_str();
   cmd->add_option("--height", o.height, "image height")->capture_default_str();
-  cmd->add_option("--min-objects", o.min_objects, "objects per scene, at least")->capture_default_str();
-  cmd->add_option("--max-objects", o.max_objects, "objects per scene, at most")->capture_default_str();
+  cmd->add_option("--objects", o.objects,
+                  "object ids, comma-separated: exactly these objects, each in every scene unless --max-objects "
+                  "(default: all)")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 999999));
+  cmd->add_flag_function("--no-builtin", [args](std::int64_t) { args->options.builtin = false; },
+                "leave out the six built-in objects (ids 1-6): only the --models files");
+  cmd->add_option_function<int>(
+         "--min-objects",
+         [args](int n) {
+           args->options.min_objects = n;
+           args->options.min_objects_given = true;
+         },
+         "objects per scene, at least (default 3; with --objects: all of them)");
+  cmd->add_option_function<int>(
+         "--max-objects",
+         [args](int n) {
+           args->options.max_objects = n;
+           args->options.max_objects_given = true;
+         },
+         "objects per scene, at most (default 6; with --objects: all of them)");
   cmd->add_option("--threads", o.num_threads, "renderer threads (output does not depend on it)")->capture_default_str();
+  CLI::Option* overwrite =
+      cmd->add_flag("--overwrite", args->overwrite,
+                    "replace what synth writes in a non-empty --out (posevote_dataset.json, camera.json, models/, "
+                    "models_eval/, posevote_objects.json, test/, test_targets_bop19.json)");
+  cmd->add_flag("--resume", args->resume,
+                "finish the interrupted synth run of --out (its posevote_dataset.json; the same arguments)")
+      ->excludes(overwrite);
   cmd->callback([args, exit_code] { *exit_code = RunSynth(*args); });
 }
 
 void AddKeypointsCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<KeypointsArgs>();
   CLI::App* cmd = app.add_subcommand("keypoints", "FPS keypoints (+ center, radius, diameter) of a PLY model");
-  cmd->add_option("model", args->model, "MODEL.ply")->required();
+  cmd->add_option("model", args->model, "MODEL.ply")->required()->check(CLI::ExistingFile);
   cmd->add_option("--out", args->out, "keypoint JSON file (default: MODEL_keypoints.json)");
   cmd->add_option("--count", args->count, "number of keypoints")->capture_default_str()->check(CLI::Range(1, 100000));
-  cmd->add_option("--scale", args->scale, "metres per PLY unit (0.001 for BOP models in mm)")->capture_default_str();
+  AddModelCheckOptions(cmd, &args->check, /*center=*/false);  // keypoints are of the file's frame
   cmd->add_option("--obj-id", args->obj_id, "the object id written to the file (default: from the name obj_NNNNNN.ply)")
       ->check(CLI::NonNegativeNumber);
   cmd->callback([args, exit_code] { *exit_code = RunKeypoints(*args); });

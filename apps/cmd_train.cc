@@ -14,6 +14,7 @@
 #include "commands.h"
 #include "experiment.h"
 #include "posevote/eval/evaluation.h"
+#include "posevote/nn/distributed.h"
 #include "posevote/nn/network.h"
 #include "posevote/nn/trainer.h"
 #include "posevote/pipeline/experiment.h"
@@ -34,15 +35,18 @@ struct TrainArgs {
   std::string out;
   int epochs = 0;  // 0 = the config's train.epochs
   bool resume = false;
+  bool profile = false;  // print where each epoch's steps spent their time
   std::string recalibrate_bn;  // weights to recalibrate instead of training
   std::vector<std::string> overrides;
+  nn::DistributedFlags dist;   // data-parallel training (docs/scale-out.md)
 };
 
 std::atomic<bool> g_stop{false};
 
-// ADD-S AUC ("All": the pooled list of every ground-truth instance; a miss counts as +inf) of a
-// pipeline over the validation frames: the experiment runner and the one scorer, as eval does.
-util::Result<double> ValidationAuc(const pipeline::Pipeline& pipeline, const nn::TrainingSet& frames) {
+// The validation figures of a pipeline over the held-out frames: ADD-S AUC ("All": the pooled list
+// of every ground-truth instance; a miss counts as +inf), ADD(-S) < 0.1 d and the mean keypoint
+// error, from the experiment runner and the one scorer, as eval computes them.
+util::Result<nn::ValidationFigures> Validate(const pipeline::Pipeline& pipeline, const nn::TrainingSet& frames) {
   if (frames.dataset() == nullptr) return util::FailedPrecondition("validation needs frames of a BOP dataset");
   auto run = pipeline::RunExperiment(pipeline, {}, frames, {}, {});
   if (!run.ok()) return run.status();
@@ -51,19 +55,34 @@ util::Result<double> ValidationAuc(const pipeline::Pipeline& pipeline, const nn:
   auto scored = eval::EvaluateBopResults(*frames.dataset(), run.value().voters[0].results,
                                          ScoringOptions(run.value(), 0, frames.objects(), options));
   if (!scored.ok()) return scored.status();
-  return scored.value().add_s_auc_all;
+  nn::ValidationFigures figures;
+  figures.add_s_auc = scored.value().add_s_auc_all;
+  figures.add_or_adds_01d = 100.0 * scored.value().add_or_adds_accuracy;
+  if (scored.value().keypoint_instances > 0) figures.keypoint_error_mm = 1000.0 * scored.value().keypoint_error_mean_m;
+  return figures;
 }
 
-void WriteLossChart(const fs::path& steps_csv, const fs::path& png) {
-  std::ifstream is(steps_csv);
+// Rows of a CSV with a header line, as numbers (rows of fewer than `min_columns` cells skipped).
+std::vector<std::vector<double>> ReadNumericCsv(const fs::path& csv, std::size_t min_columns) {
+  std::ifstream is(csv);
   std::string line;
   std::getline(is, line);
-  ChartSeries total{"total", {}, {}}, seg{"2 x seg (focal)", {}, {}}, kp{"kp", {}, {}}, ctr{"ctr", {}, {}};
+  std::vector<std::vector<double>> rows;
   while (std::getline(is, line)) {
     std::vector<double> v;
     std::stringstream ss(line);
     for (std::string cell; std::getline(ss, cell, ',');) v.push_back(std::stod(cell));
-    if (v.size() < 7) continue;
+    if (v.size() >= min_columns) rows.push_back(std::move(v));
+  }
+  return rows;
+}
+
+// loss.png: the loss terms per step (left) and, once an epoch has been validated, the validation
+// figures per epoch's last step (right: ADD-S AUC and ADD(-S) < 0.1 d in percent, keypoint error
+// in mm).
+void WriteLossChart(const fs::path& out_dir) {
+  ChartSeries total{"total", {}, {}}, seg{"2 x seg (focal)", {}, {}}, kp{"kp", {}, {}}, ctr{"ctr", {}, {}};
+  for (const std::vector<double>& v : ReadNumericCsv(out_dir / "steps.csv", 7)) {
     for (ChartSeries* s : {&total, &seg, &kp, &ctr}) s->x.push_back(v[1]);
     total.y.push_back(v[3]);
     seg.y.push_back(2 * v[4]);
@@ -71,7 +90,27 @@ void WriteLossChart(const fs::path& steps_csv, const fs::path& png) {
     ctr.y.push_back(v[6]);
   }
   if (total.x.empty()) return;
-  cv::imwrite(png.string(), DrawLineChart({total, seg, kp, ctr}, "posevote train: loss per step", "step", "loss"));
+  cv::Mat chart = DrawLineChart({total, seg, kp, ctr}, "posevote train: loss per step", "step", "loss");
+  ChartSeries auc{"ADD-S AUC", {}, {}}, add{"ADD(-S) < 0.1 d %", {}, {}}, kpe{"keypoint error mm", {}, {}};
+  for (const std::vector<double>& v : ReadNumericCsv(out_dir / "metrics.csv", 5)) {
+    for (auto [series, value] : {std::pair{&auc, v[2]}, std::pair{&add, v[3]}, std::pair{&kpe, v[4]}}) {
+      if (value < 0) continue;
+      series->x.push_back(v[1]);
+      series->y.push_back(value);
+    }
+  }
+  if (!auc.x.empty()) {
+    std::vector<ChartSeries> figures;
+    for (ChartSeries* s : {&auc, &add, &kpe}) {
+      if (!s->x.empty()) figures.push_back(*s);
+    }
+    cv::Mat right = DrawLineChart(figures, "validation per epoch", "step", "percent / mm");
+    if (right.rows == chart.rows && right.type() == chart.type()) cv::hconcat(chart, right, chart);
+  }
+  // A chart that cannot be written is a warning: the run itself (checkpoints, CSVs) is intact.
+  if (util::Status st = WritePng((out_dir / "loss.png").string(), chart); !st.ok()) {
+    std::cerr << "warning: " << st.message() << "\n";
+  }
 }
 
 // --recalibrate-bn: the weights' BatchNorm statistics recomputed over the training split (no
@@ -102,12 +141,14 @@ int RecalibrateOnly(const TrainArgs& args, const pipeline::TrainOptions& train_o
             << train_options.bn_recalibration_batches << " batches of " << train_options.batch_size << " in "
             << Fixed(clock.ElapsedSeconds(), 1) << " s: " << out.string() << "\n";
   if (cb.validate) {
-    auto auc = cb.validate(out.string(), 0);
-    if (!auc.ok()) {
-      std::cerr << "error: validation: " << auc.status().message() << "\n";
+    auto figures = cb.validate(out.string(), 0);
+    if (!figures.ok()) {
+      std::cerr << "error: validation: " << figures.status().message() << "\n";
       return kExitFailure;
     }
-    std::cout << "validation ADD-S AUC " << Fixed(auc.value(), 2) << "\n";
+    std::cout << "validation ADD-S AUC " << Fixed(figures.value().add_s_auc, 2) << ", ADD(-S) < 0.1 d "
+              << Fixed(figures.value().add_or_adds_01d, 1) << " %, keypoint error "
+              << Fixed(figures.value().keypoint_error_mm, 1) << " mm\n";
   }
   return kExitOk;
 }
@@ -115,6 +156,26 @@ int RecalibrateOnly(const TrainArgs& args, const pipeline::TrainOptions& train_o
 int RunTrain(const TrainArgs& args) {
   auto loaded = LoadConfigOrReport(args.config, args.overrides);
   if (!loaded) return kExitUsage;
+  // Data-parallel when launched by torchrun or with --dist-url (nn/distributed.h).
+  auto dist = nn::ResolveDistributed(args.dist);
+  if (!dist.ok()) {
+    std::cerr << "error: " << dist.status().message() << "\n";
+    return kExitUsage;
+  }
+  if (dist.value() && !args.recalibrate_bn.empty()) {
+    std::cerr << "error: --recalibrate-bn runs in one process (not in a process group)\n";
+    return kExitUsage;
+  }
+  std::unique_ptr<nn::ProcessGroup> group;
+  if (dist.value()) {
+    auto joined = nn::ProcessGroup::Create(*dist.value());
+    if (!joined.ok()) {
+      std::cerr << "error: " << joined.status().message() << "\n";
+      return kExitFailure;
+    }
+    group = std::move(joined).value();
+  }
+  const bool root = group == nullptr || group->is_root();
   pipeline::PipelineOptions options = loaded->options;
   if (options.predictor.type != "predictor/learned") {
     std::cerr << "error: " << args.config << ": predictor.type: train needs predictor/learned, got '"
@@ -175,11 +236,17 @@ int RunTrain(const TrainArgs& args) {
   model.num_keypoints = net->num_keypoints();
   model.num_classes = net->num_classes();
 
-  std::cout << "posevote train: " << train.size() << " training frames, " << val.size() << " validation frames, "
-            << train.objects().size() << " objects; " << net->num_parameters() << " parameters; "
-            << options.train.epochs << " epochs of " << (train.size() + options.train.batch_size - 1) / options.train.batch_size
-            << " steps (batch " << options.train.batch_size << ")\n";
-  auto trainer = nn::Trainer::Create(model, options.train, options.preprocess, train, args.out);
+  const std::size_t world = group == nullptr ? 1 : static_cast<std::size_t>(group->world_size());
+  const std::int64_t per_epoch = static_cast<std::int64_t>(
+      ((train.size() + world - 1) / world + options.train.batch_size - 1) / options.train.batch_size);
+  if (root) {
+    std::cout << "posevote train: " << train.size() << " training frames, " << val.size() << " validation frames, "
+              << train.objects().size() << " objects; " << net->num_parameters() << " parameters; "
+              << options.train.epochs << " epochs of " << per_epoch << " steps (batch " << options.train.batch_size;
+    if (world > 1) std::cout << " per rank × " << world << " ranks = " << world * options.train.batch_size;
+    std::cout << ")\n";
+  }
+  auto trainer = nn::Trainer::Create(model, options.train, options.preprocess, train, args.out, group.get());
   if (!trainer.ok()) {
     std::cerr << "error: " << trainer.status().message() << "\n";
     return kExitFailure;
@@ -188,7 +255,6 @@ int RunTrain(const TrainArgs& args) {
   nn::TrainerCallbacks cb;
   std::unique_ptr<util::ProgressBar> bar;
   int bar_epoch = 0;
-  const std::int64_t per_epoch = (static_cast<std::int64_t>(train.size()) + options.train.batch_size - 1) / options.train.batch_size;
   cb.on_step = [&](const nn::StepRecord& r) {
     if (r.epoch != bar_epoch) {
       bar_epoch = r.epoch;
@@ -207,13 +273,27 @@ int RunTrain(const TrainArgs& args) {
   cb.on_epoch = [&](const nn::EpochRecord& e) {
     std::cout << "epoch " << e.epoch << ": loss " << Fixed(e.total, 4) << " (seg " << Fixed(e.seg, 4) << ", kp "
               << Fixed(e.kp, 4) << ", ctr " << Fixed(e.ctr, 4) << ")";
-    if (e.val_add_s_auc >= 0) std::cout << ", validation ADD-S AUC " << Fixed(e.val_add_s_auc, 2);
+    if (e.val_add_s_auc >= 0) {
+      std::cout << ", validation ADD-S AUC " << Fixed(e.val_add_s_auc, 2) << ", ADD(-S) < 0.1 d "
+                << Fixed(e.val_add_or_adds_01d, 1) << " %";
+      if (e.val_keypoint_error_mm >= 0) std::cout << ", kp error " << Fixed(e.val_keypoint_error_mm, 1) << " mm";
+    }
     std::cout << ", " << Fixed(e.seconds, 1) << " s" << std::endl;
-    WriteLossChart(fs::path(args.out) / "steps.csv", fs::path(args.out) / "loss.png");
+    if (args.profile && e.profile.steps > 0) {
+      const nn::StepProfile& p = e.profile;
+      const double total = p.data_wait_s + p.forward_s + p.backward_s + p.optimizer_s + p.logging_s;
+      const auto share = [&](double s) { return Fixed(total > 0 ? 100.0 * s / total : 0.0, 1) + " %"; };
+      std::cout << "  profile: " << p.steps << " steps in " << Fixed(total, 1) << " s, "
+                << Fixed(total > 0 ? p.steps / total : 0.0, 2) << " steps/s; per step " << Fixed(1e3 * total / p.steps, 0)
+                << " ms: data wait " << share(p.data_wait_s) << ", forward + loss " << share(p.forward_s)
+                << ", backward " << share(p.backward_s) << ", optimiser " << share(p.optimizer_s) << ", logging "
+                << share(p.logging_s) << std::endl;
+    }
+    WriteLossChart(fs::path(args.out));
   };
   cb.stop_requested = [] { return g_stop.load(); };
   if (val.size() > 0) {
-    cb.validate = [&](const std::string& weights, int) -> util::Result<double> {
+    cb.validate = [&](const std::string& weights, int) -> util::Result<nn::ValidationFigures> {
       util::Diagnostics diagnostics;
       std::vector<std::string> overrides = args.overrides;
       overrides.push_back("predictor.params.weights=" + fs::absolute(weights).string());
@@ -224,26 +304,49 @@ int RunTrain(const TrainArgs& args) {
         PrintDiagnostics(diagnostics, std::cerr);
         return util::InvalidArgument("cannot compose the validation pipeline");
       }
-      return ValidationAuc(*composed, val);
+      return Validate(*composed, val);
     };
   }
   if (!args.recalibrate_bn.empty()) return RecalibrateOnly(args, options.train, options.preprocess, *net, model, train, cb);
-  std::signal(SIGINT, [](int) { g_stop = true; });
+  // Ctrl-C stops after the current epoch; afterwards main's handler (util/interrupt.h) again.
+  const auto previous = std::signal(SIGINT, [](int) { g_stop = true; });
   auto summary = trainer.value()->Run(args.resume, cb);
-  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGINT, previous);
   if (!summary.ok()) {
     std::cerr << "error: " << summary.status().message() << "\n";
     return summary.status().code() == util::StatusCode::kAlreadyExists ? kExitUsage : kExitFailure;
   }
-  WriteLossChart(fs::path(args.out) / "steps.csv", fs::path(args.out) / "loss.png");
+  if (!root) return kExitOk;  // rank 0 reports the run
+  if (group != nullptr && group->gradient_stats().calls > 0) {
+    const nn::ProcessGroup::GradientStats& g = group->gradient_stats();
+    std::cout << "data-parallel: " << group->world_size() << " ranks; gradient all-reduce " << g.bytes << " bytes in "
+              << g.buckets << " bucket" << (g.buckets == 1 ? "" : "s") << " per step, "
+              << Fixed(1e3 * g.seconds / static_cast<double>(g.calls), 2) << " ms per step on average over " << g.calls
+              << " steps\n";
+  }
+  WriteLossChart(fs::path(args.out));
   std::cout << "weights: " << summary.value().last_weights << "\nlog: " << (fs::path(args.out) / "steps.csv").string()
-            << ", " << (fs::path(args.out) / "epochs.csv").string() << "\nloss curves: "
+            << ", " << (fs::path(args.out) / "epochs.csv").string() << ", "
+            << (fs::path(args.out) / "metrics.csv").string() << "\nloss curves: "
             << (fs::path(args.out) / "loss.png").string() << "\n";
   if (g_stop) std::cout << "stopped after an epoch by Ctrl-C; continue with --resume\n";
   return kExitOk;
 }
 
 }  // namespace
+
+void AddDistributedOptions(CLI::App* cmd, nn::DistributedFlags* flags) {
+  cmd->add_option("--dist-url", flags->url,
+                  "join a process group: tcp://HOST:PORT of rank 0 (or env://: MASTER_ADDR, MASTER_PORT); without it "
+                  "the torchrun environment (WORLD_SIZE, RANK, ...) when set");
+  cmd->add_option("--world-size", flags->world_size, "processes in the group (default WORLD_SIZE)")
+      ->check(CLI::Range(1, 1 << 20));
+  cmd->add_option("--rank", flags->rank, "this process's rank, 0..N-1 (default RANK)")->check(CLI::Range(0, 1 << 20));
+  cmd->add_option("--dist-backend", flags->backend, "auto | gloo | nccl (auto: gloo on CPU)")->capture_default_str();
+  cmd->add_option("--dist-timeout", flags->timeout_s,
+                  "seconds any rank waits for the others in a collective or at the rendezvous")
+      ->capture_default_str();
+}
 
 void AddTrainCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<TrainArgs>();
@@ -256,12 +359,16 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--out", args->out, "output folder: checkpoints, logs, loss curves")->required();
   cmd->add_option("--epochs", args->epochs, "epochs in total (overrides train.epochs)")->check(CLI::Range(1, 100000));
   cmd->add_flag("--resume", args->resume, "continue the run in --out from its last checkpoint");
+  cmd->add_flag("--profile", args->profile,
+                "after each epoch, print steps/s and the share of the step time spent waiting for data, in the "
+                "forward pass and loss, the backward pass, the optimiser and logging");
   cmd->add_option("--recalibrate-bn", args->recalibrate_bn,
                   "no training: recompute these weights' BatchNorm statistics over the training split "
                   "(train.bn_recalibration_batches batches), write OUT/recalibrated.pt and validate it")
       ->check(CLI::ExistingFile)
       ->excludes("--resume");
   cmd->add_option("--set", args->overrides, "override a config value (repeatable)")->take_all();
+  AddDistributedOptions(cmd, &args->dist);
   cmd->callback([args, exit_code] { *exit_code = RunTrain(*args); });
 }
 

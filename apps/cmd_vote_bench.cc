@@ -1,21 +1,23 @@
 // vote-bench: the voter swap experiment. The same inputs (synthetic frames, oracle fields at
 // each noise level, the same vote subsets) go through each voter and then the same solver.
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <algorithm>
 #include <numeric>
+#include <optional>
 #include <random>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "experiment.h"
 #include "posevote/config/schema.h"
+#include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
+#include "posevote/util/files.h"
 #include "posevote/util/strings.h"
 
 namespace posevote::apps {
@@ -28,8 +30,10 @@ struct VoteBenchArgs {
   std::vector<double> noise_deg;
   std::vector<double> outliers;
   std::vector<int> points;
-  int frames = 5;
-  int objects = 3;
+  int frames = -1;             // -1: 5 synthetic frames, or every image of the dataset's split
+  std::vector<int> objects;    // synthetic: one number (default 3); --dataset: the ids to score (default all)
+  std::string dataset;         // a BOP dataset: its frames, ground truth and objects instead of synthetic ones
+  std::string split = "test";
   int seed = 100;
   std::string out = "vote-bench-out";
   std::string json;
@@ -97,10 +101,43 @@ int RunVoteBench(const VoteBenchArgs& args) {
                                                                    : args.outliers;
   const std::vector<int> point_counts = args.points.empty() ? std::vector<int>{0} : args.points;
 
-  auto objects = pipeline::MakeSyntheticObjects(args.objects);
-  if (!objects.ok()) {
-    std::cerr << "error: " << objects.status().ToString() << "\n";
-    return kExitFailure;
+  // The frames and objects: a dataset's split, or synthetic frames rendered here.
+  std::optional<pipeline::SplitSource> source;
+  util::Result<pipeline::ObjectSet> objects = pipeline::ObjectSet();
+  int num_frames = args.frames > 0 ? args.frames : 5;
+  std::vector<int> scored_ids;  // empty: every object
+  if (!args.dataset.empty()) {
+    pipeline::SplitSource::Options split;
+    split.split = args.split;
+    split.max_frames = std::max(args.frames, 0);
+    util::Result<pipeline::SplitSource> opened = pipeline::SplitSource::Open(args.dataset, split);
+    if (!opened.ok()) {
+      std::cerr << "error: " << opened.status().ToString() << "\n";
+      return kExitFailure;
+    }
+    source = std::move(opened).value();
+    objects = source->objects();
+    num_frames = static_cast<int>(source->size());
+    for (const int id : args.objects) {
+      if (objects->count(id) == 0) {
+        std::string known;
+        for (const auto& [known_id, unused] : *objects) known += (known.empty() ? "" : ", ") + std::to_string(known_id);
+        std::cerr << "error: --objects " << id << ": " << args.dataset << " has no such object (it has " << known
+                  << ")\n";
+        return kExitUsage;
+      }
+    }
+    scored_ids = args.objects;
+  } else {
+    if (args.objects.size() > 1 || (!args.objects.empty() && (args.objects[0] < 1 || args.objects[0] > 8))) {
+      std::cerr << "error: --objects: without --dataset, the number of synthetic objects (1 to 8)\n";
+      return kExitUsage;
+    }
+    objects = pipeline::MakeSyntheticObjects(args.objects.empty() ? 3 : args.objects[0]);
+    if (!objects.ok()) {
+      std::cerr << "error: " << objects.status().ToString() << "\n";
+      return kExitFailure;
+    }
   }
 
   std::vector<Cell> cells;
@@ -116,11 +153,13 @@ int RunVoteBench(const VoteBenchArgs& args) {
   };
 
   const pipeline::Pipeline& reference = *pipelines.front();
-  for (int f = 0; f < args.frames; ++f) {
+  for (int f = 0; f < num_frames; ++f) {
     const std::uint64_t frame_seed = static_cast<std::uint64_t>(args.seed) + static_cast<std::uint64_t>(f);
-    auto frame = pipeline::RenderSyntheticFrame(objects.value(), {}, frame_seed);
+    auto frame = source ? source->LoadFrame(static_cast<std::size_t>(f))
+                        : pipeline::RenderSyntheticFrame(objects.value(), {}, frame_seed);
     if (!frame.ok()) {
-      std::cerr << "error: synthetic frame " << frame_seed << ": " << frame.status().ToString() << "\n";
+      std::cerr << "error: " << (source ? "frame " + std::to_string(f) : "synthetic frame " + std::to_string(frame_seed))
+                << ": " << frame.status().ToString() << "\n";
       return kExitFailure;
     }
     auto observation = reference.Preprocess(frame.value());
@@ -150,6 +189,9 @@ int RunVoteBench(const VoteBenchArgs& args) {
           for (const pipeline::VoteInput& full : inputs) {
             auto model = objects.value().find(full.obj_id);
             if (model == objects.value().end()) continue;
+            if (!scored_ids.empty() && std::find(scored_ids.begin(), scored_ids.end(), full.obj_id) == scored_ids.end()) {
+              continue;
+            }
             const pipeline::VoteInput votes = Subsample(full, point_counts[p], frame_seed * 1000 + full.obj_id);
             for (std::size_t v = 0; v < pipelines.size(); ++v) {
               const auto estimate = pipelines[v]->EstimatePose(votes, model->second, prediction.value().has_center);
@@ -160,7 +202,7 @@ int RunVoteBench(const VoteBenchArgs& args) {
         }
       }
     }
-    std::cerr << "\rvote-bench: frame " << (f + 1) << "/" << args.frames << std::flush;
+    std::cerr << "\rvote-bench: frame " << (f + 1) << "/" << num_frames << std::flush;
   }
   std::cerr << "\n";
 
@@ -169,7 +211,7 @@ int RunVoteBench(const VoteBenchArgs& args) {
   nlohmann::json json_rows = nlohmann::json::array();
   std::filesystem::create_directories(args.out);
   const std::string csv_path = args.out + "/vote_bench.csv";
-  std::ofstream csv(csv_path);
+  std::ostringstream csv;
   csv << "voter,noise_deg,outliers,points,trials,failures,kp_err_mean_mm,kp_err_median_mm,add_s_mean_mm,"
          "accuracy_adds_01d,add_s_auc,vote_ms_mean\n";
   for (const Cell& c : cells) {
@@ -191,10 +233,21 @@ int RunVoteBench(const VoteBenchArgs& args) {
                             "ADD-S mm", "ADD(-S)<0.1d %", "vote ms"},
                            rows);
   const std::string json_path = args.json.empty() ? args.out + "/vote_bench.json" : args.json;
-  std::ofstream(json_path) << nlohmann::json{{"config", args.config}, {"frames", args.frames}, {"seed", args.seed},
-                                             {"rows", json_rows}}
-                                  .dump(2)
-                           << "\n";
+  const std::string json_text =
+      nlohmann::json{{"config", args.config},
+                     {"frames", num_frames},
+                     {"seed", args.seed},
+                     {"dataset", args.dataset},
+                     {"split", args.dataset.empty() ? "" : args.split},
+                     {"rows", json_rows}}
+          .dump(2) +
+      "\n";
+  for (const auto& [path, text] : {std::pair{csv_path, csv.str()}, std::pair{json_path, json_text}}) {
+    if (util::Status st = util::WriteFileAtomically(path, text); !st.ok()) {
+      std::cerr << "error: " << st.message() << "\n";
+      return kExitFailure;
+    }
+  }
 
   // Chart: keypoint error against outlier fraction, one series per (voter, noise, points).
   std::vector<ChartSeries> series;
@@ -214,8 +267,12 @@ int RunVoteBench(const VoteBenchArgs& args) {
     }
   }
   const std::string png_path = args.out + "/error_vs_outliers.png";
-  cv::imwrite(png_path, DrawLineChart(series, "keypoint error vs outlier fraction", "outlier fraction",
-                                      "mean keypoint error (mm)"));
+  if (util::Status st = WritePng(png_path, DrawLineChart(series, "keypoint error vs outlier fraction",
+                                                         "outlier fraction", "mean keypoint error (mm)"));
+      !st.ok()) {
+    std::cerr << "error: " << st.message() << "\n";
+    return kExitFailure;
+  }
   std::cout << "\nwrote " << csv_path << ", " << json_path << ", " << png_path << "\n";
   return kExitOk;
 }
@@ -232,8 +289,18 @@ void AddVoteBenchCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--outliers", args->outliers, "oracle outlier fractions, comma-separated")->delimiter(',');
   cmd->add_option("--points", args->points, "votes per object (subsampled), comma-separated; default all")
       ->delimiter(',');
-  cmd->add_option("--frames", args->frames, "synthetic frames")->capture_default_str()->check(CLI::Range(1, 100000));
-  cmd->add_option("--objects", args->objects, "synthetic objects")->capture_default_str()->check(CLI::Range(1, 8));
+  cmd->add_option("--frames", args->frames, "synthetic frames (default 5), or at most this many of the dataset's images "
+                                           "(default all)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--objects", args->objects,
+                  "without --dataset: the number of synthetic objects (1-8, default 3); with --dataset: the object "
+                  "ids to score, comma-separated (default all)")
+      ->delimiter(',');
+  cmd->add_option("--dataset", args->dataset,
+                  "a BOP dataset: its images, ground truth and models (with their keypoint files) instead of "
+                  "synthetic frames")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--split", args->split, "the dataset's split")->capture_default_str();
   cmd->add_option("--seed", args->seed, "seed of the first synthetic frame")->capture_default_str();
   cmd->add_option("--out", args->out, "output folder (CSV, JSON, PNG)")->capture_default_str();
   cmd->add_option("--json", args->json, "JSON output file (default OUT/vote_bench.json)");

@@ -138,7 +138,7 @@ void AddWeightsCommand(CLI::App& app, int* exit_code) {
   weights->require_subcommand(1);
   CLI::App* inspect = weights->add_subcommand(
       "inspect", "list what a checkpoint holds (format, keys, shapes, dtypes, other entries), reading no code");
-  inspect->add_option("file", args->file, "a file torch.save or posevote wrote")->required();
+  inspect->add_option("file", args->file, "a file torch.save or posevote wrote")->required()->check(CLI::ExistingFile);
   inspect->add_option("--max-items", args->max_items,
                       "entries shown per nested container other than the state_dict (0: all)")
       ->check(CLI::NonNegativeNumber);

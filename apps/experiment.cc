@@ -13,6 +13,8 @@
 #include <set>
 #include <tuple>
 
+#include <nlohmann/json.hpp>
+
 #include "cli_util.h"
 #include "posevote/eval/metrics.h"
 #include "posevote/util/files.h"
@@ -39,12 +41,6 @@ double Median(std::vector<double> values) {
   return m;
 }
 
-// Projects a camera-frame point; false when it is behind the camera.
-bool Project(const geometry::CameraIntrinsics& k, const Eigen::Vector3d& x, cv::Point2d& uv) {
-  if (x.z() <= 1e-6) return false;
-  uv = {k.fx * x.x() / x.z() + k.cx, k.fy * x.y() / x.z() + k.cy};
-  return true;
-}
 }  // namespace
 
 ConfigLoader FileConfigLoader(const std::string& path, const std::vector<std::string>& overrides) {
@@ -113,32 +109,6 @@ std::string StageLine(const pipeline::StageTimes& times) {
 util::Status KeptFrames::OnFrame(const pipeline::Frame& frame, const pipeline::ExperimentFrame& outcome) {
   if (static_cast<int>(kept_.size()) < count_) kept_.push_back({frame, outcome});
   return util::Status();
-}
-
-std::vector<int> Verdicts(const KeptFrames::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
-                          const eval::EvaluationReport& report) {
-  std::set<int> correct;
-  std::set<std::tuple<int, int, int>> targets;
-  for (const eval::InstanceScore& s : report.instance_scores) {
-    if (s.add_or_adds_correct && s.add_or_adds_result >= 0) correct.insert(s.add_or_adds_result);
-    targets.insert({s.scene_id, s.im_id, s.obj_id});
-  }
-  std::vector<int> out;
-  for (const pipeline::PoseEstimate& p : kept.outcome.poses[voter]) {
-    int verdict = -1;
-    if (p.status.ok() && targets.count({kept.outcome.scene_id, kept.outcome.im_id, p.obj_id}) > 0) {
-      verdict = 0;
-      for (std::size_t r = 0; r < results.results.size(); ++r) {
-        const io::BopResult& b = results.results[r];
-        if (b.scene_id == kept.outcome.scene_id && b.im_id == kept.outcome.im_id && b.obj_id == p.obj_id &&
-            b.cam_from_obj.translation == p.cam_from_obj.translation && correct.count(static_cast<int>(r)) > 0) {
-          verdict = 1;
-        }
-      }
-    }
-    out.push_back(verdict);
-  }
-  return out;
 }
 
 util::Status WritePng(const std::string& path, const cv::Mat& image) {
@@ -298,58 +268,182 @@ cv::Mat DrawLineChart(const std::vector<ChartSeries>& series, const std::string&
   return img;
 }
 
-cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::PoseEstimate>& estimates,
-                    const std::vector<int>& verdicts, const pipeline::ObjectSet& objects, const std::string& caption) {
-  cv::Mat bgr;
-  cv::cvtColor(frame.rgb, bgr, cv::COLOR_RGB2BGR);
-  cv::Mat dim = bgr * 0.6;
-  bgr = dim;
-  const auto& k = frame.camera;
-  for (std::size_t e = 0; e < estimates.size(); ++e) {
-    const auto& est = estimates[e];
-    auto model = objects.find(est.obj_id);
-    if (model == objects.end() || !est.status.ok()) continue;
-    const bool scored = e < verdicts.size() && verdicts[e] >= 0;
-    const bool correct = scored && verdicts[e] == 1;
-    const cv::Scalar colour = !scored ? cv::Scalar(230, 200, 40) : correct ? cv::Scalar(80, 220, 80) : cv::Scalar(60, 60, 230);
-    const Points3f& v = model->second.vertices;
-    const int step = std::max<int>(1, static_cast<int>(v.rows()) / 800);
-    for (int i = 0; i < v.rows(); i += step) {
-      cv::Point2d uv;
-      if (Project(k, est.cam_from_obj * Eigen::Vector3d(v.row(i).cast<double>().transpose()), uv)) {
-        cv::circle(bgr, uv, 1, colour, cv::FILLED);
-      }
+// ---- sharded runs ------------------------------------------------------------------------------
+
+std::pair<std::size_t, std::size_t> SceneShard(const pipeline::SplitSource& source, int shard, int num_shards) {
+  const std::size_t n = source.size();
+  // Scene boundaries: 0, the first frame of each later scene, n (m scenes: m + 1 boundaries).
+  std::vector<std::size_t> bounds = {0};
+  for (std::size_t i = 1; i < n; ++i) {
+    if (source.image(i).first != source.image(i - 1).first) bounds.push_back(i);
+  }
+  if (n > 0) bounds.push_back(n);
+  const std::size_t m = bounds.size() - 1;
+  const std::size_t shards = static_cast<std::size_t>(std::max(1, num_shards));
+  // Cut k (1..shards-1): the boundary nearest to k/shards of the frames (the earlier on a tie),
+  // after the previous cut and, while there are scenes enough, leaving one per later shard.
+  std::vector<std::size_t> cut = {0};
+  for (std::size_t k = 1; k < shards; ++k) {
+    const double target = static_cast<double>(n) * static_cast<double>(k) / static_cast<double>(shards);
+    std::size_t lo = cut.back(), hi = m;
+    if (m >= shards) lo = cut.back() + 1, hi = m - (shards - k);
+    std::size_t best = lo;
+    for (std::size_t i = lo; i <= hi; ++i) {
+      if (std::abs(static_cast<double>(bounds[i]) - target) < std::abs(static_cast<double>(bounds[best]) - target)) best = i;
     }
-    cv::Point2d origin;
-    if (Project(k, est.cam_from_obj.translation, origin)) {
-      const double axis = 0.5 * model->second.radius;
-      const cv::Scalar axis_colour[3] = {{0, 0, 255}, {0, 255, 0}, {255, 0, 0}};  // x red, y green, z blue (BGR)
-      for (int a = 0; a < 3; ++a) {
-        cv::Point2d tip;
-        if (Project(k, est.cam_from_obj * (axis * Eigen::Vector3d::Unit(a)), tip)) {
-          cv::line(bgr, origin, tip, axis_colour[a], 2, cv::LINE_AA);
-        }
-      }
-      cv::putText(bgr, model->second.name + (!scored ? "" : correct ? " ok" : " miss"), origin + cv::Point2d(8, -8),
-                  cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv::LINE_AA);
-    }
-    for (int f = 0; f < est.keypoints.positions.rows(); ++f) {
-      cv::Point2d uv;
-      if (Project(k, est.keypoints.positions.row(f).transpose(), uv)) {
-        cv::drawMarker(bgr, uv, cv::Scalar(0, 230, 255), cv::MARKER_CROSS, 10, 2);
-      }
-    }
-    for (const auto& gt : frame.ground_truth) {
-      if (gt.obj_id != est.obj_id) continue;
-      const Points3d fields = gt.cam_from_obj.Apply(model->second.FieldPoints(true));
-      for (int f = 0; f < fields.rows(); ++f) {
-        cv::Point2d uv;
-        if (Project(k, fields.row(f).transpose(), uv)) cv::circle(bgr, uv, 4, cv::Scalar(255, 160, 0), 1, cv::LINE_AA);
-      }
+    cut.push_back(best);
+  }
+  cut.push_back(m);
+  const std::size_t s = static_cast<std::size_t>(std::clamp(shard, 0, num_shards - 1));
+  return {bounds[cut[s]], bounds[cut[s + 1]]};
+}
+
+util::Result<std::pair<int, int>> ParseShard(const std::string& text) {
+  const std::size_t slash = text.find('/');
+  int i = -1, n = -1;
+  if (slash != std::string::npos) {
+    try {
+      std::size_t used_i = 0, used_n = 0;
+      i = std::stoi(text.substr(0, slash), &used_i);
+      n = std::stoi(text.substr(slash + 1), &used_n);
+      if (used_i != slash || used_n != text.size() - slash - 1) i = -1;
+    } catch (const std::exception&) {
+      i = -1;
     }
   }
-  cv::putText(bgr, caption, {10, 22}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
-  return bgr;
+  if (i < 0 || n < 1 || i >= n) {
+    return util::InvalidArgument("--shard: expected I/N with 0 <= I < N (e.g. 0/4), got '" + text + "'");
+  }
+  return std::pair<int, int>{i, n};
+}
+
+namespace {
+
+nlohmann::json CountsJson(const std::vector<std::pair<std::string, int>>& counts) {
+  nlohmann::json j = nlohmann::json::array();
+  for (const auto& [reason, n] : counts) j.push_back({reason, n});
+  return j;
+}
+
+std::vector<std::pair<std::string, int>> CountsFromJson(const nlohmann::json& j) {
+  std::vector<std::pair<std::string, int>> counts;
+  for (const auto& c : j) counts.emplace_back(c.at(0).get<std::string>(), c.at(1).get<int>());
+  return counts;
+}
+
+// Counts added up over runs, most common first (stable: first seen first among equal counts).
+void AddCounts(std::vector<std::pair<std::string, int>>& into, const std::vector<std::pair<std::string, int>>& more) {
+  for (const auto& [reason, n] : more) {
+    auto it = std::find_if(into.begin(), into.end(), [&](const auto& c) { return c.first == reason; });
+    if (it == into.end()) {
+      into.emplace_back(reason, n);
+    } else {
+      it->second += n;
+    }
+  }
+  std::stable_sort(into.begin(), into.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
+}
+
+}  // namespace
+
+nlohmann::json RunToJson(const pipeline::ExperimentReport& run) {
+  nlohmann::json voters = nlohmann::json::array();
+  for (const pipeline::VoterResults& v : run.voters) {
+    nlohmann::json results = nlohmann::json::array(), keypoints = nlohmann::json::array();
+    for (const io::BopResult& r : v.results) {
+      const Eigen::Matrix3d& rot = r.cam_from_obj.rotation;
+      const Eigen::Vector3d& t = r.cam_from_obj.translation;
+      results.push_back({r.scene_id, r.im_id, r.obj_id, r.score,
+                         {rot(0, 0), rot(0, 1), rot(0, 2), rot(1, 0), rot(1, 1), rot(1, 2), rot(2, 0), rot(2, 1), rot(2, 2)},
+                         {t.x(), t.y(), t.z()}, r.time_s});
+    }
+    for (const Points3d& k : v.keypoints) keypoints.push_back(std::vector<double>(k.data(), k.data() + k.size()));
+    voters.push_back({{"voter", v.voter}, {"results", results}, {"keypoints", keypoints}, {"vote_ms", v.vote_ms},
+                      {"failed_objects", v.failed_objects}, {"failures", CountsJson(v.failures)}});
+  }
+  nlohmann::json images = nlohmann::json::array(), stages = nlohmann::json::array();
+  for (const auto& [scene, im] : run.images) images.push_back({scene, im});
+  for (const auto& [stage, ms] : run.stage_times.Samples()) stages.push_back({stage, ms});
+  return {{"frames", run.frames},   {"refused_frames", run.refused_frames}, {"refusals", CountsJson(run.refusals)},
+          {"images", images},       {"voters", voters},                     {"stage_ms", stages},
+          {"has_center", run.has_center}};
+}
+
+util::Result<pipeline::ExperimentReport> RunFromJson(const nlohmann::json& j) {
+  pipeline::ExperimentReport run;
+  try {
+    run.frames = j.at("frames").get<std::size_t>();
+    run.refused_frames = j.at("refused_frames").get<std::size_t>();
+    run.refusals = CountsFromJson(j.at("refusals"));
+    for (const auto& im : j.at("images")) run.images.emplace_back(im.at(0).get<int>(), im.at(1).get<int>());
+    for (const auto& jv : j.at("voters")) {
+      pipeline::VoterResults v;
+      v.voter = jv.at("voter").get<std::string>();
+      for (const auto& jr : jv.at("results")) {
+        io::BopResult r;
+        r.scene_id = jr.at(0).get<int>();
+        r.im_id = jr.at(1).get<int>();
+        r.obj_id = jr.at(2).get<int>();
+        r.score = jr.at(3).get<double>();
+        for (int e = 0; e < 9; ++e) r.cam_from_obj.rotation(e / 3, e % 3) = jr.at(4).at(e).get<double>();
+        for (int e = 0; e < 3; ++e) r.cam_from_obj.translation(e) = jr.at(5).at(e).get<double>();
+        r.time_s = jr.at(6).get<double>();
+        v.results.push_back(r);
+      }
+      for (const auto& jk : jv.at("keypoints")) {
+        const std::vector<double> flat = jk.get<std::vector<double>>();
+        if (flat.size() % 3 != 0) return util::ParseError("voters[].keypoints: expected x, y, z triples");
+        v.keypoints.push_back(Eigen::Map<const Points3d>(flat.data(), static_cast<Eigen::Index>(flat.size() / 3), 3));
+      }
+      v.vote_ms = jv.at("vote_ms").get<std::vector<double>>();
+      v.failed_objects = jv.at("failed_objects").get<int>();
+      v.failures = CountsFromJson(jv.at("failures"));
+      if (v.keypoints.size() != v.results.size() || v.vote_ms.size() != v.results.size()) {
+        return util::ParseError("voters[]: results, keypoints and vote_ms must have the same length");
+      }
+      run.voters.push_back(std::move(v));
+    }
+    for (const auto& st : j.at("stage_ms")) {
+      const std::string stage = st.at(0).get<std::string>();
+      for (double ms : st.at(1).get<std::vector<double>>()) run.stage_times.Add({{stage, ms}});
+    }
+    run.has_center = j.at("has_center").get<bool>();
+  } catch (const std::exception& e) {
+    return util::ParseError(std::string("run: ") + e.what());
+  }
+  return run;
+}
+
+pipeline::ExperimentReport MergeRuns(const std::vector<pipeline::ExperimentReport>& runs) {
+  pipeline::ExperimentReport merged;
+  bool center_known = false;
+  for (const pipeline::ExperimentReport& run : runs) {
+    merged.frames += run.frames;
+    merged.refused_frames += run.refused_frames;
+    AddCounts(merged.refusals, run.refusals);
+    merged.images.insert(merged.images.end(), run.images.begin(), run.images.end());
+    // The first shard that ran a frame says whether the fields have the center (as one process).
+    if (!center_known && run.frames > run.refused_frames) {
+      merged.has_center = run.has_center;
+      center_known = true;
+    }
+    if (merged.voters.empty()) {
+      for (const pipeline::VoterResults& v : run.voters) merged.voters.push_back({v.voter, {}, {}, {}, 0, {}});
+    }
+    for (std::size_t i = 0; i < run.voters.size() && i < merged.voters.size(); ++i) {
+      pipeline::VoterResults& into = merged.voters[i];
+      const pipeline::VoterResults& v = run.voters[i];
+      into.results.insert(into.results.end(), v.results.begin(), v.results.end());
+      into.keypoints.insert(into.keypoints.end(), v.keypoints.begin(), v.keypoints.end());
+      into.vote_ms.insert(into.vote_ms.end(), v.vote_ms.begin(), v.vote_ms.end());
+      into.failed_objects += v.failed_objects;
+      AddCounts(into.failures, v.failures);
+    }
+    for (const auto& [stage, ms] : run.stage_times.Samples()) {
+      for (double m : ms) merged.stage_times.Add({{stage, m}});
+    }
+  }
+  return merged;
 }
 
 }  // namespace posevote::apps

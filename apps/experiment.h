@@ -12,10 +12,12 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
 #include <opencv2/core/mat.hpp>
 
 #include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
+#include "posevote/nn/distributed.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/experiment.h"
 #include "posevote/pipeline/pipeline.h"
@@ -69,12 +71,6 @@ class KeptFrames : public pipeline::ExperimentSink {
   std::vector<Kept> kept_;
 };
 
-// DrawOverlay's verdicts for voter `voter`'s estimates of a kept frame: 1 correct (ADD(-S) < 0.1 d
-// as the scorer matched it), 0 a miss, −1 not scored (no target, or a failed estimate). An
-// estimate is found among the voter's results by scene, image, object and translation.
-std::vector<int> Verdicts(const KeptFrames::Kept& kept, std::size_t voter, const pipeline::VoterResults& results,
-                          const eval::EvaluationReport& report);
-
 // eval --config and run --dataset (the same command): the pipeline over a split, the voters
 // compared on its fields, the BOP'19 CSVs, every figure from eval::EvaluateBopResults, the JSON
 // report, overlays of the first frames. Exit code 0, 1 (bad data, or every frame refused), 2.
@@ -96,8 +92,32 @@ struct SplitEvalArgs {
   std::vector<int> symmetric;
   bool no_vsd = false;
   int threads = 0;
+  // Sharding (docs/scale-out.md): "I/N" runs shard I of N (SceneShard) and writes its CSVs plus
+  // the run beside the first (CSV.shard.json); `merge` lists such first CSVs of every shard, to
+  // join and score as one run; `dist` (torch builds) joins a process group whose ranks run the
+  // shards, rank 0 gathering the runs and writing the one CSV and report.
+  std::string shard;
+  std::vector<std::string> merge;
+  nn::DistributedFlags dist;
 };
 int RunSplitEval(const SplitEvalArgs& args);
+
+// ---- sharded runs -----------------------------------------------------------------------------
+
+// The frames [begin, end) of shard `shard` (0-based) of `num_shards`: consecutive whole scenes
+// (the frames are in scene order), cut at the scene boundary nearest to k/num_shards of the
+// frame count (at least one scene per shard), so the shards are balanced by frames and, joined in
+// shard order, are the one process's order. A shard is empty only with fewer scenes than shards.
+std::pair<std::size_t, std::size_t> SceneShard(const pipeline::SplitSource& source, int shard, int num_shards);
+// "I/N" → (I, N); kInvalidArgument naming --shard otherwise.
+util::Result<std::pair<int, int>> ParseShard(const std::string& text);
+// A run as JSON (every estimate, voted keypoints, failures, refusals, per-stage times; numbers
+// round-trip exactly) and back (kParseError naming the field).
+nlohmann::json RunToJson(const pipeline::ExperimentReport& run);
+util::Result<pipeline::ExperimentReport> RunFromJson(const nlohmann::json& json);
+// The runs of consecutive shards, in shard order, as one run: what one process would report
+// (failure and refusal counts added up, most common first).
+pipeline::ExperimentReport MergeRuns(const std::vector<pipeline::ExperimentReport>& runs);
 
 // ---- vote-bench's per-trial statistics (in-memory synthetic frames, no BOP split) ----------
 
@@ -147,10 +167,5 @@ struct ChartSeries {
 cv::Mat DrawLineChart(const std::vector<ChartSeries>& series, const std::string& title, const std::string& x_label,
                       const std::string& y_label);
 
-// The frame's RGB with, per estimate, the posed model points (green when verdicts[e] is 1:
-// correct, red when 0: a miss, cyan when −1 or absent: not scored), its axes, the voted keypoints
-// (yellow) and the true keypoints (blue), as BGR for imwrite.
-cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::PoseEstimate>& estimates,
-                    const std::vector<int>& verdicts, const pipeline::ObjectSet& objects, const std::string& caption);
 
 }  // namespace posevote::apps

@@ -7,11 +7,14 @@
 
 #include "commands.h"
 #include "cli_util.h"
+#include "posevote/util/interrupt.h"
 #ifdef POSEVOTE_WITH_TORCH
 #include "posevote/nn/runtime.h"
 #endif
 
 int main(int argc, char** argv) {
+  // SIGINT/SIGTERM: a message, temporaries removed, 130/143; SIGXFSZ: a write error (util/interrupt.h).
+  posevote::util::InstallInterruptHandlers("posevote");
 #ifdef POSEVOTE_WITH_TORCH
   // torch defaults to half the hardware threads here (1 of 2); use them all (docs/blas.md).
   posevote::nn::ConfigureTorchRuntime();
@@ -30,6 +33,7 @@ int main(int argc, char** argv) {
   posevote::apps::AddVoteBenchCommand(app, &exit_code);
   posevote::apps::AddSynthCommand(app, &exit_code);
   posevote::apps::AddKeypointsCommand(app, &exit_code);
+  posevote::apps::AddModelCommands(app, &exit_code);
   posevote::apps::AddEvalCommand(app, &exit_code);
   posevote::apps::AddRunCommand(app, &exit_code);
   posevote::apps::AddWeightsCommand(app, &exit_code);

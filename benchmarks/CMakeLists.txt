@@ -30,6 +30,9 @@ if(POSEVOTE_WITH_TORCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/network_benchmark.
   target_compile_definitions(network_benchmark PRIVATE
     POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}" POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}")
 endif()
+if(POSEVOTE_WITH_TORCH AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/distributed_benchmark.cc)
+  posevote_add_benchmark(NAME distributed_benchmark SOURCES distributed_benchmark.cc LIBS posevote_nn)
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/eval_benchmark.cc)
   posevote_add_benchmark(NAME eval_benchmark SOURCES eval_benchmark.cc)
 endif()

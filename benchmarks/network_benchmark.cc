@@ -7,6 +7,8 @@
 // (VmHWM, MiB) after the run; run each full config alone to read its peak:
 //   build/bin/network_benchmark --benchmark_filter=tiny        (all three tiny configs)
 //   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full/' for DFTr alone)
+// Every config also runs as NAME_bf16: the forward under nn::ScopedBf16Autocast, as
+// predictor/learned's `precision: bf16` runs it (skipped on a CPU without AVX-512 BF16).
 // Threads: nn::ConfigureTorchRuntime as predictor/learned uses it (OpenBLAS on all hardware
 // threads, torch intra-op 1).
 #include <benchmark/benchmark.h>
@@ -52,7 +54,8 @@ double PeakRssMiB() {
   return 0.0;
 }
 
-void BM_Forward(benchmark::State& state, const std::string& config_name) {
+void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf16) {
+  if (bf16 && !nn::CpuSupportsBf16()) return state.SkipWithError("this CPU has no AVX-512 BF16");
   const int blas_threads = nn::ConfigureTorchRuntime(0);
   util::Diagnostics diagnostics;
   auto loaded = pipeline::LoadPipelineConfig(std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + config_name, {},
@@ -88,6 +91,7 @@ void BM_Forward(benchmark::State& state, const std::string& config_name) {
   // Inference mode: no autograd bookkeeping at all (predictor/learned's NoGradGuard takes the same
   // eval paths, e.g. the head's fused one).
   c10::InferenceMode inference;
+  const nn::ScopedBf16Autocast autocast(bf16);  // precision: bf16 of predictor/learned
   {
     auto warm = (*net)->Forward(*input);  // warm-up (allocator, thread pool), not timed
     benchmark::DoNotOptimize(warm.offsets.data_ptr());
@@ -111,13 +115,19 @@ void BM_Forward(benchmark::State& state, const std::string& config_name) {
   state.counters["torch_threads"] = at::get_num_threads();
 }
 
-BENCHMARK_CAPTURE(BM_Forward, tiny, std::string("dftr-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK_CAPTURE(BM_Forward, full, std::string("dftr.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, tiny, std::string("dftr-tiny.yaml"), false)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, tiny_bf16, std::string("dftr-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, full, std::string("dftr.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, full_bf16, std::string("dftr.yaml"), true)->Unit(benchmark::kMillisecond)->Iterations(2);
 // [FFB6D] and [PVN3D] (issue 6): the same forward for the README's three-network table.
-BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny, std::string("ffb6d-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK_CAPTURE(BM_Forward, ffb6d_full, std::string("ffb6d.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
-BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny, std::string("pvn3d-tiny.yaml"))->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK_CAPTURE(BM_Forward, pvn3d_full, std::string("pvn3d.yaml"))->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny, std::string("ffb6d-tiny.yaml"), false)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny_bf16, std::string("ffb6d-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_full, std::string("ffb6d.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_full_bf16, std::string("ffb6d.yaml"), true)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny, std::string("pvn3d-tiny.yaml"), false)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny_bf16, std::string("pvn3d-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_full, std::string("pvn3d.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);
+BENCHMARK_CAPTURE(BM_Forward, pvn3d_full_bf16, std::string("pvn3d.yaml"), true)->Unit(benchmark::kMillisecond)->Iterations(2);
 
 }  // namespace
 }  // namespace posevote

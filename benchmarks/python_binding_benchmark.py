@@ -2,9 +2,12 @@
 """Python binding benchmarks (docs/python.md, "Benchmarks"), all in one run:
 
 1. Per-call overhead of the binding: posevote.vote('voter/wvwv', ...) at M = 2 000 (9 fields,
-   5° angular noise, 10 % outlier directions, confidences) against the C++ voting benchmark's
-   BM_Voter/wvwv_top80 and wvwv_all at the same sizes (benchmarks/voting_benchmark.cc, run as a
-   subprocess of this script, so both are measured at the same machine load).
+   5° angular noise, 10 % outlier directions, confidences) against the C++ voting benchmark on
+   the same votes: this script writes them to an .npz that voting_benchmark's BM_VoterFile reads
+   (POSEVOTE_VOTES_NPZ), top-80 and all votes (benchmarks/voting_benchmark.cc, run as a
+   subprocess, alternating with the Python timings over two rounds, the best of each side kept,
+   so both are measured at the same machine load). BM_Voter's own synthetic votes of the same
+   sizes are listed beside them.
 2. posevote.compat's MeanShift (FFB6D blurring) and WVWV (DFTr linear_decode_point) against
    straightforward torch / numpy implementations of the same definitions, in this process.
 
@@ -15,6 +18,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -40,11 +44,11 @@ def votes(m, fields=9, seed=7):
     return pts.astype(np.float32), (d * norm).astype(np.float32), conf.astype(np.float32)
 
 
-def best_time(fn, min_time=0.5):
-    """Mean seconds per call over ≥ min_time, best of 3 repetitions."""
+def best_time(fn, min_time=0.5, repetitions=3):
+    """Mean seconds per call over ≥ min_time, best of `repetitions`."""
     fn()
     best = float("inf")
-    for _ in range(3):
+    for _ in range(repetitions):
         n, start = 0, time.perf_counter()
         while True:
             fn()
@@ -56,17 +60,22 @@ def best_time(fn, min_time=0.5):
     return best
 
 
-def cpp_voting(build_dir):
+def cpp_voting(build_dir, votes_npz):
+    """Seconds per call of voting_benchmark's wvwv rows, the best of 10 repetitions of ≥ 0.05 s (as
+    the Python side is timed): {("file" | "synthetic", "top80" | "all"): s}."""
     exe = os.path.join(build_dir, "bin", "voting_benchmark")
-    out = subprocess.run([exe, "--benchmark_filter=BM_Voter/wvwv_(top80|all)/M:2000/simd:(-1|2)$",
-                          "--benchmark_min_time=0.5", "--benchmark_repetitions=3",
-                          "--benchmark_report_aggregates_only=true", "--benchmark_format=json"],
-                         check=True, capture_output=True, text=True).stdout
+    out = subprocess.run([exe, "--benchmark_filter=(BM_VoterFile/wvwv_(top80|all)$)|"
+                          "(BM_Voter/wvwv_(top80|all)/M:2000/simd:(-1|2)$)",
+                          "--benchmark_min_time=0.05", "--benchmark_repetitions=10", "--benchmark_format=json"],
+                         check=True, capture_output=True, text=True,
+                         env={**os.environ, "POSEVOTE_VOTES_NPZ": votes_npz}).stdout
     result = {}
     for b in json.loads(out)["benchmarks"]:
-        if b.get("aggregate_name") == "median":
+        if b.get("run_type") == "iteration":
             scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3}[b["time_unit"]]
-            result["top80" if "top80" in b["name"] else "all"] = b["real_time"] * scale
+            source = "file" if b["name"].startswith("BM_VoterFile/") else "synthetic"
+            key = (source, "top80" if "top80" in b["name"] else "all")
+            result[key] = min(result.get(key, float("inf")), b["real_time"] * scale)
     return result
 
 
@@ -103,15 +112,41 @@ def main():
     build_dir = sys.argv[1] if len(sys.argv) > 1 else "build"
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
     torch.set_num_threads(os.cpu_count() or 1)
-    cpp = cpp_voting(build_dir)
     pts, off, conf = votes(2000)
-    rows = []
-    for name, params in (("top80", {}), ("all", {"top_k": 0})):
-        py = best_time(lambda: posevote.vote("voter/wvwv", pts, off, conf, **params))
-        rows.append((f"posevote.vote('voter/wvwv', {name}) M=2000", py, cpp[name]))
-    print(f"{'what':48s} {'python':>10s} {'C++':>10s} {'ratio':>6s}")
-    for what, py, c in rows:
-        print(f"{what:48s} {py * 1e6:8.1f}µs {c * 1e6:8.1f}µs {py / c:6.2f}")
+    cpp, py = {}, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        votes_npz = os.path.join(tmp, "votes.npz")
+        np.savez(votes_npz, points=pts, offsets=off, confidences=conf)
+        for _ in range(2):  # alternate the two sides; keep the best of each
+            for key, t in cpp_voting(build_dir, votes_npz).items():
+                cpp[key] = min(cpp.get(key, float("inf")), t)
+            for name, params in (("top80", {}), ("all", {"top_k": 0})):
+                t = best_time(lambda: posevote.vote("voter/wvwv", pts, off, conf, **params), 0.05, 10)
+                py[name] = min(py.get(name, float("inf")), t)
+    print(f"{'what':44s} {'python':>10s} {'C++ same votes':>15s} {'ratio':>6s} {'C++ BM_Voter':>13s}")
+    for name in ("top80", "all"):
+        c = cpp[("file", name)]
+        print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {py[name] * 1e6:8.1f}µs {c * 1e6:13.1f}µs "
+              f"{py[name] / c:6.2f} {cpp[('synthetic', name)] * 1e6:11.1f}µs")
+    # The same ratio inside this process, call by call: posevote.vote's wall time against the C++
+    # voter's own time on the same VoteInput (Pipeline.estimate's "vote" stage: util::Stopwatch
+    # around Voter::Vote), the minimum of 4 000 alternating calls each, which a loaded machine
+    # disturbs far less than means over time.
+    objects = posevote.ObjectSet.synthetic(1)
+    print(f"{'in process, min of 4000 calls':44s} {'python':>10s} {'C++ voter':>15s} {'ratio':>6s}")
+    for name, top_k in (("top80", 80), ("all", 0)):
+        params = {} if top_k == 80 else {"top_k": 0}
+        pipe = posevote.Pipeline.from_string(
+            "posevote: 1\npredictor: {type: predictor/oracle}\n"
+            f"voter: {{type: voter/wvwv, params: {{top_k: {top_k}}}}}\nsolver: {{type: solver/kabsch}}\n")
+        t_py, t_cpp = float("inf"), float("inf")
+        for _ in range(4000):
+            start = time.perf_counter()
+            posevote.vote("voter/wvwv", pts, off, conf, **params)
+            t_py = min(t_py, time.perf_counter() - start)
+            t_cpp = min(t_cpp, pipe.estimate(pts, off, conf, 1, objects).timings["vote"] * 1e-3)
+        print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {t_py * 1e6:8.1f}µs {t_cpp * 1e6:13.1f}µs "
+              f"{t_py / t_cpp:6.2f}")
 
     print()
     a = votes(2000, fields=1)

@@ -8,6 +8,8 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config
   libeigen3-dev libopencv-dev libpcl-dev libceres-dev libyaml-cpp-dev
   libbenchmark-dev libgtest-dev libgmock-dev libtorch-dev libnanoflann-dev libcli11-dev
+  # Gloo headers: torch's c10d ProcessGroupGloo.hpp includes <gloo/...> (docs/scale-out.md).
+  libgloo-dev
   libspdlog-dev nlohmann-json3-dev libtbb-dev zlib1g-dev
   # OpenBLAS: torch's sgemm must not bind to ATLAS (pulled in by Ceres); see docs/blas.md.
   libopenblas0-pthread libopenblas-dev

@@ -231,7 +231,10 @@ nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::ForwardFused(const at::Te
     // Layer 0 of all branches as one GEMM over the varying channels; the constant channels add
     // W_c·x_c (one matrix-vector product) to the bias.
     at::Tensor bias = bias0;
-    if (varying < channels) bias = at::addmv(bias, w0_constant, x.narrow(0, varying, channels - varying).select(1, 0));
+    // (addmv is not on autocast's list: under bf16 autocast `x` is bfloat16, the folded weights float.)
+    if (varying < channels) {
+      bias = at::addmv(bias, w0_constant, x.narrow(0, varying, channels - varying).select(1, 0).to(w0_constant.scalar_type()));
+    }
     at::Tensor h = at::addmm(bias.unsqueeze(1), w0_varying, x.narrow(0, 0, varying));  // R×N
     if (uniform && trunk_layers > 0) {
       h.relu_();

@@ -33,11 +33,24 @@ config::OptionsSchema<LearnedPredictor::Options> LearnedPredictor::Schema() {
   s.Add("device", &Options::device).Choices({"cpu", "cuda"}).Help("where the network runs");
   s.Add("num_threads", &Options::num_threads).Min(0).Help("torch threads; 0 = all hardware threads");
   s.Add("seed", &Options::seed).Min(0).Help("initialisation seed (used when weights is empty)");
+  s.Add("precision", &Options::precision)
+      .Choices({"float32", "bf16"})
+      .Help("float32, or bf16: the forward under torch's CPU autocast in bfloat16 (needs AVX-512 BF16; inference only)");
   return s;
 }
 
 util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const Options& options) {
   std::unique_ptr<LearnedPredictor> p(new LearnedPredictor(options));
+  if (options.precision == "bf16") {
+    if (options.device != "cpu") {
+      return util::InvalidArgument("predictor/learned: precision bf16 is implemented for device cpu, got " + options.device);
+    }
+    if (!nn::CpuSupportsBf16()) {
+      return util::FailedPrecondition(
+          "predictor/learned: precision bf16 needs a CPU with AVX-512 BF16 (cpuid leaf 7.1 EAX bit 5; "
+          "`grep avx512_bf16 /proc/cpuinfo`), which this one lacks; use precision: float32");
+    }
+  }
   if (options.device == "cuda" && !torch::cuda::is_available()) {
     return util::FailedPrecondition("predictor/learned: device cuda requested, but torch has no CUDA device here");
   }
@@ -112,6 +125,7 @@ util::Result<pipeline::FieldPrediction> LearnedPredictor::Predict(const pipeline
                                                      : std::move(built).value();
   nn::VectorFieldHead::Output out;
   try {
+    const nn::ScopedBf16Autocast autocast(options_.precision == "bf16");
     out = network_->Forward(input);
   } catch (const std::exception& e) {
     return util::Internal(where + ": forward failed: " + e.what());

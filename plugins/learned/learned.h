@@ -24,7 +24,7 @@
 // set with nn::SetComponentRegistry). Construction sets torch's threads (num_threads, 0 = all
 // cores: torch's own default is one thread on a 2-core machine).
 //
-// Thread-safety: Predict may run from several threads (eval mode, no grad).
+// Thread-safety: Predict may run from several threads (eval mode, no grad; autocast is per thread).
 #pragma once
 
 #include <memory>
@@ -45,6 +45,10 @@ class LearnedPredictor final : public pipeline::FieldPredictor {
     std::string device = "cpu";             // cpu | cuda
     int num_threads = 0;                    // torch intra-op threads; 0 = all hardware threads
     int seed = 0;                           // initialisation seed (matters only without weights)
+    // float32 | bf16: bf16 runs the forward under torch's CPU autocast in bfloat16 (convolutions,
+    // linear layers, matrix products and attention through oneDNN; BatchNorm, softmax and the
+    // index gathers stay float32), inference only; refused on a CPU without AVX-512 BF16.
+    std::string precision = "float32";
   };
   static config::OptionsSchema<Options> Schema();
 

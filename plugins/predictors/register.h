@@ -1,4 +1,4 @@
-// Registration of the torch-free predictor plugins (predictor/oracle).
+// Registration of the torch-free predictor plugins (predictor/oracle, predictor/replay).
 #pragma once
 
 #include "posevote/plugin/registry.h"

@@ -39,6 +39,7 @@ from ._posevote import (  # noqa: F401
     mssd,
     plugin_load_errors,
     plugins,
+    proj,
     read_bop_results,
     refine,
     render_synthetic_frame,
@@ -71,3 +72,4 @@ def _pipeline_run(self, rgb, depth, K, objects, *, depth_scale=None, label_map=N
 Pipeline.run = _pipeline_run
 
 from . import compat  # noqa: E402,F401
+from . import replay  # noqa: E402,F401

@@ -183,13 +183,14 @@ void FloatArray::RequireFinite() const {
 
 namespace {
 template <typename Matrix>
-Matrix ReadRows3(const FloatArray& a, const char* base, py::ssize_t rows, py::ssize_t row_stride, py::ssize_t col_stride) {
-  Matrix out(rows, 3);
+void ReadRows3(const FloatArray& a, const char* base, py::ssize_t rows, py::ssize_t row_stride, py::ssize_t col_stride,
+               Matrix& out) {
+  out.resize(rows, 3);  // no reallocation when the size is unchanged
   using Scalar = typename Matrix::Scalar;
   if constexpr (std::is_same_v<Scalar, float>) {
     if (a.is_float32() && col_stride == 4 && row_stride == 12) {
       if (rows > 0) std::memcpy(out.data(), base, static_cast<std::size_t>(rows) * 12);
-      return out;
+      return;
     }
   }
   for (py::ssize_t i = 0; i < rows; ++i) {
@@ -206,21 +207,28 @@ Matrix ReadRows3(const FloatArray& a, const char* base, py::ssize_t rows, py::ss
       }
     }
   }
-  return out;
 }
 }  // namespace
 
-Points3f ToPoints3f(const FloatArray& a) {
+void ReadPoints3f(const FloatArray& a, Points3f& out) {
   a.RequireShape({-1, 3}, "an (N, 3) array");
-  return ReadRows3<Points3f>(a, a.data(), a.shape(0), a.stride(0), a.stride(1));
+  ReadRows3(a, a.data(), a.shape(0), a.stride(0), a.stride(1), out);
+}
+void ReadFieldPoints3f(const FloatArray& a, py::ssize_t field, Points3f& out) {
+  ReadRows3(a, a.data() + field * a.stride(0), a.shape(1), a.stride(1), a.stride(2), out);
+}
+Points3f ToPoints3f(const FloatArray& a) {
+  Points3f out;
+  ReadPoints3f(a, out);
+  return out;
 }
 Points3d ToPoints3d(const FloatArray& a) {
   a.RequireShape({-1, 3}, "an (N, 3) array");
-  return ReadRows3<Points3d>(a, a.data(), a.shape(0), a.stride(0), a.stride(1));
+  Points3d out;
+  ReadRows3(a, a.data(), a.shape(0), a.stride(0), a.stride(1), out);
+  return out;
 }
-Points3f FieldToPoints3f(const FloatArray& a, py::ssize_t field) {
-  return ReadRows3<Points3f>(a, a.data() + field * a.stride(0), a.shape(1), a.stride(1), a.stride(2));
-}
+
 
 Eigen::Matrix3d ToMatrix3d(const py::handle& object, const std::string& name) {
   FloatArray a(object, name);
@@ -499,8 +507,9 @@ std::shared_ptr<const Interface> GetPlugin(const std::string& key, const py::kwa
   if (key.rfind(kind + "/", 0) != 0) {
     throw py::value_error("key: expected a '" + kind + "/...' plugin key, got '" + key + "'");
   }
-  // Fast path: the same key and keyword values as an earlier call (repr of the kwargs dict).
-  const std::string call_key = key + "|" + py::repr(params).cast<std::string>();
+  // Fast path: the same key and keyword values as an earlier call (repr of the kwargs dict; none
+  // without kwargs, the common case of a voter's defaults).
+  const std::string call_key = params.empty() ? key + "|" : key + "|" + py::repr(params).cast<std::string>();
   PluginCache& cache = GetPluginCache();
   {
     std::lock_guard cache_lock(cache.mutex);

@@ -113,8 +113,10 @@ class FloatArray {
 // N × 3 rows of `a` (shape (N, 3)) into float / double points.
 Points3f ToPoints3f(const FloatArray& a);
 Points3d ToPoints3d(const FloatArray& a);
-// Rows [field] of an (F, M, 3) array into an M × 3 matrix.
-Points3f FieldToPoints3f(const FloatArray& a, py::ssize_t field);
+// ToPoints3f into `out`, and rows [field] of an (F, M, 3) array into an M × 3 `out` (resized;
+// its storage is kept when it has the size already).
+void ReadPoints3f(const FloatArray& a, Points3f& out);
+void ReadFieldPoints3f(const FloatArray& a, py::ssize_t field, Points3f& out);
 Eigen::Matrix3d ToMatrix3d(const py::handle& object, const std::string& name);
 Eigen::Vector3d ToVector3d(const py::handle& object, const std::string& name);
 std::vector<double> ToDoubleVector(const py::handle& object, const std::string& name);

@@ -349,6 +349,20 @@ void BindData(py::module_& m) {
       py::arg("symmetries") = py::none(),
       "MSPD (px) [BOP'19] through the pinhole K (3×3), without the 640/width rescaling of scoring.");
   m.def(
+      "proj",
+      [](const py::handle& pts, const py::handle& re, const py::handle& te, const py::handle& rg, const py::handle& tg,
+         const py::handle& k) {
+        const Points3f p = ModelPoints(pts);
+        const auto e = ToRigid(re, te, "R_est, t_est"), g = ToRigid(rg, tg, "R_gt, t_gt");
+        const auto camera = ToCamera(k, 0, 0, "K");
+        py::gil_scoped_release release;
+        return eval::ProjError(p, e, g, camera);
+      },
+      py::arg("model_points"), py::arg("R_est"), py::arg("t_est"), py::arg("R_gt"), py::arg("t_gt"), py::arg("K"),
+      "proj (px), the 2D projection metric (bop_toolkit's pose_error.proj; LineMOD's, correct below 5 px):\n"
+      "the mean over the model points of the distance between their projections through K (3×3)\n"
+      "under the two poses. No symmetries.");
+  m.def(
       "vsd",
       [](const py::handle& depth_test, const py::handle& depth_est, const py::handle& depth_gt, const py::handle& k,
          double diameter, double delta, const py::handle& taus, bool normalized_by_diameter) {

@@ -300,7 +300,7 @@ void BindPipeline(py::module_& m) {
             const py::ssize_t n = p.num_points(), f = p.num_fields();
             py::dict d;
             d["points"] = ToNumpy(r.points);
-            d["pixel_index"] = py::array_t<int>(n, r.pixel_index.data());
+            d["pixel_index"] = py::array_t<int>(r.pixel_index.size(), r.pixel_index.data());
             d["labels"] = py::array_t<int>(n, p.labels.data());
             if (!p.label_scores.empty()) d["label_scores"] = py::array_t<float>(n, p.label_scores.data());
             py::array_t<float> offsets({f, n, py::ssize_t{3}});
@@ -323,7 +323,7 @@ void BindPipeline(py::module_& m) {
             return d;
           },
           "The predictor's output after the mask filter, with the sampled points: points (N, 3), pixel_index\n"
-          "(N,) row·width + column, labels (N,), label_scores (N,), offsets (F, N, 3) (field K is the center\n"
+          "(N,) row·width + column ((0,) for predictor/replay's own points), labels (N,), label_scores (N,), offsets (F, N, 3) (field K is the center\n"
           "when has_center), confidences (F, N), num_keypoints, has_center, offsets_have_magnitude.");
 
   py::class_<PyPipeline>(m, "Pipeline",
@@ -391,8 +391,9 @@ void BindPipeline(py::module_& m) {
                 } else {
                   out.result = std::move(result).value();
                   out.result.timings.stages_ms.insert(out.result.timings.stages_ms.begin(), {"preprocess", preprocess_ms});
-                  out.points = std::move(observation.value().points);
-                  out.pixel_index = std::move(observation.value().pixel_index);
+                  out.points = out.result.prediction.PointsOr(observation.value().points);
+                  // Replayed fields have their own points, of no pixel of this frame.
+                  if (!out.result.prediction.has_points()) out.pixel_index = std::move(observation.value().pixel_index);
                   out.width = frame.depth.cols;
                   out.height = frame.depth.rows;
                 }

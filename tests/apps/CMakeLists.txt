@@ -6,3 +6,9 @@ target_compile_definitions(cli_test PRIVATE POSEVOTE_EXE="$<TARGET_FILE:posevote
 if(POSEVOTE_WITH_TORCH)
   target_compile_definitions(cli_test PRIVATE POSEVOTE_WITH_TORCH=1)
 endif()
+
+# The custom-object path (docs/datasets.md): model check, synth --models --objects, dataset
+# add-object, eval and vote-bench on the result; PLY files written by tests/io/make_model_plys.py.
+posevote_add_test(NAME custom_objects_test SOURCES custom_objects_test.cc LIBS nlohmann_json::nlohmann_json PLUGINS)
+add_dependencies(custom_objects_test posevote)
+target_compile_definitions(custom_objects_test PRIVATE POSEVOTE_EXE="$<TARGET_FILE:posevote>")

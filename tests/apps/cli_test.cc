@@ -20,6 +20,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "../eval/bop_scene_fixture.h"
+#include "cli_run.h"
 #include "posevote/io/results.h"
 #include "posevote/util/strings.h"
 
@@ -30,27 +31,12 @@ namespace io = posevote::io;
 namespace util = posevote::util;
 using posevote::Points3d;
 
-struct CliRun {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr together
-};
-
-CliRun Posevote(const std::string& args) {
-  const std::string command = std::string(POSEVOTE_EXE) + " " + args + " 2>&1";
-  CliRun run;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return run;
-  std::array<char, 4096> buffer{};
-  while (std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) run.output += buffer.data();
-  const int status = pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
-}
+using posevote::testing::CliRun;
+using posevote::testing::Contains;
+using posevote::testing::Posevote;
 
 std::string Data(const std::string& name) { return std::string(POSEVOTE_SOURCE_DIR) + "/tests/apps/data/" + name; }
 std::string Config(const std::string& name) { return std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + name; }
-
-bool Contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
 TEST(Cli, ShippedOracleConfigChecks) {
   const CliRun r = Posevote("check-config " + Config("oracle.yaml"));
@@ -748,6 +734,90 @@ TEST(Cli, KeypointsWriteTheObjectIdOfTheFileNameOrOfObjId) {
   EXPECT_TRUE(Contains(unknown.output, "pass --obj-id N")) << unknown.output;
   EXPECT_EQ(obj_id(dir / "bunny_keypoints.json"), 0);
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+
+namespace {
+
+// One exit-code rule for every command (docs/reliability.md, "Exit codes"): 1 when the data or
+// the work failed (a file that exists but is bad: images, camera.json, scene files, results,
+// PLY, checkpoints; an incomplete dataset; a busy output folder), 2 for usage or config (options,
+// a path of the command line that does not exist, a config that does not load or compose, an
+// output folder that needs --overwrite). One row per command and category.
+TEST(Cli, ExitCodesFollowOneRule) {
+  namespace fs = std::filesystem;
+  posevote::io::testing::TempDir dir;
+  const auto copy = [&](const std::string& name) {
+    fs::copy(RunDataset(), dir / name, fs::copy_options::recursive);
+    return dir / name;
+  };
+  const fs::path bad_camera = copy("bad_camera"), bad_scene = copy("bad_scene"), bad_depth = copy("bad_depth");
+  posevote::io::testing::WriteFile(bad_camera / "camera.json", "{\"fx\": ");
+  posevote::io::testing::WriteFile(bad_scene / "test" / "000000" / "scene_gt.json", "[1, 2");
+  const fs::path depth = bad_depth / "test" / "000000" / "depth" / "000000.png";
+  posevote::io::testing::WriteFile(depth, "not a png");
+  const std::string good = RunDataset().string();
+  const std::string rgb = (RunDataset() / "test" / "000000" / "rgb" / "000000.png").string();
+  const std::string camera = (RunDataset() / "camera.json").string();
+  const std::string results = posevote::io::testing::WriteFile(dir / "r.csv", "scene_id,im_id,obj_id,score,R,t,time\n").string();
+  const std::string bad_results = posevote::io::testing::WriteFile(dir / "bad.csv", "scene,im\n1,2\n").string();
+  const std::string bad_ply = posevote::io::testing::WriteFile(dir / "models" / "obj_000001.ply", "ply\nformat nope\n").string();
+  const std::string bad_pt = posevote::io::testing::WriteFile(dir / "bad.pt", "not a checkpoint").string();
+  const std::string oracle = Config("oracle.yaml");
+  const std::string run_one = "run --config " + oracle + " --rgb " + rgb + " --camera " + camera + " --objects " +
+                              (RunDataset() / "models").string() + " --depth ";
+  struct Case {
+    std::string args;
+    int code;
+    std::string part;  // a part of the message
+  };
+  const std::vector<Case> cases = {
+      // usage or config: 2
+      {"nosuchcommand", 2, "A subcommand is required"},
+      {"check-config " + Data("bad_keys.yaml"), 2, "preprocess.sed"},
+      {"doctor --matmul-size 1", 2, "--matmul-size"},
+      {"synth --out " + (dir / "s").string() + " --scenes 0", 2, "--scenes"},
+      {"synth --out " + good, 2, "the output folder is not empty"},
+      {"synth --out " + (dir / "s").string() + " --models /nonexistent/models", 2, "/nonexistent/models"},
+      {"keypoints /nonexistent/obj_000001.ply", 2, "/nonexistent/obj_000001.ply"},
+      {"eval --dataset /nonexistent/ds --results " + results, 2, "/nonexistent/ds"},
+      {"eval --dataset " + good + " --results /nonexistent/r.csv", 2, "/nonexistent/r.csv"},
+      {"eval --dataset " + good + " --config " + Data("bad_keys.yaml"), 2, "preprocess.sed"},
+      {"run --config " + oracle + " --rgb /nonexistent/rgb.png --depth " + rgb + " --camera " + camera, 2,
+       "/nonexistent/rgb.png"},
+      {"run --config " + Data("bad_keys.yaml") + " --dataset " + good, 2, "preprocess.sed"},
+      {"run --config " + oracle + " --dataset /nonexistent/ds", 2, "/nonexistent/ds"},
+      {"weights inspect /nonexistent/w.pt", 2, "/nonexistent/w.pt"},
+      // the data or the work failed: 1
+      {"synth --out " + (dir / "s2").string() + " --models " + (dir / "models").string() +
+           " --scenes 1 --frames 1 --width 32 --height 32",
+       1, bad_ply},
+      {"keypoints " + bad_ply, 1, bad_ply},
+      {"eval --dataset " + good + " --results " + bad_results, 1, bad_results},
+      {"eval --dataset " + bad_camera.string() + " --results " + results, 1, (bad_camera / "camera.json").string()},
+      {"eval --dataset " + bad_scene.string() + " --results " + results, 1,
+       (bad_scene / "test" / "000000" / "scene_gt.json").string()},
+      {"eval --dataset " + bad_scene.string() + " --config " + oracle + " --no-vsd --out " + (dir / "o1").string(), 1,
+       "scene_gt.json"},
+      {"eval --dataset " + bad_depth.string() + " --config " + oracle + " --no-vsd --fail-fast --out " +
+           (dir / "o2").string(),
+       1, depth.string()},
+      {"run --config " + oracle + " --dataset " + bad_camera.string() + " --out " + (dir / "o3").string(), 1,
+       "camera.json"},
+      {"run --config " + oracle + " --dataset " + bad_scene.string() + " --out " + (dir / "o4").string(), 1,
+       "scene_gt.json"},
+      {run_one + depth.string(), 1, depth.string()},
+      {"run --config " + oracle + " --rgb " + rgb + " --depth " + (RunDataset() / "test/000000/depth/000000.png").string() +
+           " --camera " + (bad_camera / "camera.json").string(),
+       1, (bad_camera / "camera.json").string()},
+      {"weights inspect " + bad_pt, 1, bad_pt},
+  };
+  for (const Case& c : cases) {
+    const CliRun r = Posevote(c.args);
+    EXPECT_EQ(r.exit_code, c.code) << c.args << "\n" << r.output;
+    EXPECT_TRUE(Contains(r.output, c.part)) << c.args << "\n" << r.output;
+  }
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <vector>
 
 #include "bop_scene_fixture.h"
@@ -71,6 +72,68 @@ TEST(EvaluationTest, GroundTruthPosesScorePerfectly) {
   EvaluationOptions one_thread;
   one_thread.num_threads = 1;
   EXPECT_EQ(EvaluateBopResults(dataset, results, one_thread).value().bop.ar, 1.0);
+}
+
+// The keypoint error of a pipeline's estimate: the mean distance of its voted fields to the
+// object's fields posed by the ground truth; for a symmetric object the smallest over its
+// symmetries (a symmetric object's keypoints are defined only up to them).
+TEST(EvaluationTest, KeypointErrorIsTheMinimumOverTheSymmetries) {
+  io::testing::TempDir dir;
+  const BopSceneFixture fixture(dir.path());
+  const io::BopDataset dataset = Open(fixture);
+  const std::vector<io::BopResult> results = fixture.GroundTruthResults();
+  Points3d fields(3, 3);
+  fields << 0.02, 0.01, 0.005, -0.01, 0.015, -0.02, 0.0, 0.0, 0.0;  // two keypoints, then the center
+  const double shift = 0.003;
+  const geometry::Rigid3d half_x{Eigen::AngleAxisd(std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix(),
+                                 Eigen::Vector3d::Zero()};
+  const double turn = 0.7;  // rad about z: object 3's continuous symmetry
+  const geometry::Rigid3d about_z{Eigen::AngleAxisd(turn, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+                                  Eigen::Vector3d::Zero()};
+  std::vector<Points3d> voted;
+  for (const io::BopResult& r : results) {
+    if (r.obj_id == 1) {  // asymmetric: shifted by 3 mm along x
+      voted.push_back((r.cam_from_obj.Apply(fields).rowwise() + Eigen::RowVector3d(shift, 0, 0)).eval());
+    } else if (r.obj_id == 2) {  // the box: the fields of the pose turned by its 180° symmetry about x
+      voted.push_back((r.cam_from_obj * half_x).Apply(fields));
+    } else {  // the cylinder: turned about its axis
+      voted.push_back((r.cam_from_obj * about_z).Apply(fields));
+    }
+  }
+  EvaluationOptions options;
+  options.vsd = false;
+  options.result_keypoints = voted;
+  for (int obj_id = 1; obj_id <= 3; ++obj_id) options.model_fields[obj_id] = fields;
+  const EvaluationReport report = EvaluateBopResults(dataset, results, options).value();
+  ASSERT_EQ(report.instances, fixture.num_instances());
+  // Object 3's continuous symmetry is discretised (max_sym_disc_step 0.01): the nearest step is
+  // within half a step of the turn, which moves a field point at radius r by at most r·step/2.
+  const int steps = static_cast<int>(std::ceil(std::numbers::pi / options.max_sym_disc_step));
+  const double half_step = std::numbers::pi / steps;
+  double bound = 0;
+  for (int f = 0; f < fields.rows(); ++f) bound += fields.row(f).head<2>().norm() * half_step / fields.rows();
+  for (const InstanceScore& s : report.instance_scores) {
+    if (s.obj_id == 1) {
+      EXPECT_NEAR(s.keypoint_error_m, shift, 1e-12) << s.scene_id << "/" << s.im_id;
+    } else if (s.obj_id == 2) {
+      EXPECT_NEAR(s.keypoint_error_m, 0.0, 1e-12) << s.scene_id << "/" << s.im_id;
+    } else {
+      EXPECT_LE(s.keypoint_error_m, bound + 1e-12) << s.scene_id << "/" << s.im_id;
+    }
+  }
+  EXPECT_EQ(report.keypoint_instances, report.instances);
+
+  // Without symmetries (object 2 scored as asymmetric) the turned fields are far off: the error is
+  // the mean distance of each field point to its half-turned self, 2·sqrt(y² + z²).
+  options.symmetric_obj_ids = {3};
+  const EvaluationReport asym = EvaluateBopResults(dataset, results, options).value();
+  double expected = 0;
+  for (int f = 0; f < fields.rows(); ++f) expected += 2.0 * fields.row(f).tail<2>().norm() / fields.rows();
+  for (const InstanceScore& s : asym.instance_scores) {
+    if (s.obj_id == 2) {
+      EXPECT_NEAR(s.keypoint_error_m, expected, 1e-12);
+    }
+  }
 }
 
 // Brute-force MSPD of an asymmetric object: the largest 2D displacement of a vertex.

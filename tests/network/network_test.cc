@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <set>
 
 #include "posevote/nn/input.h"
@@ -16,6 +17,7 @@
 #include "posevote/nn/targets.h"
 #include "posevote/nn/network.h"
 #include "posevote/pipeline/config.h"
+#include "posevote/nn/runtime.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
 #include "posevote/plugin/loader.h"
@@ -547,6 +549,57 @@ TEST(LearnedPredictor, ProducesAValidFieldPredictionThroughTheRealLoader) {
   for (int f = 0; f < p.num_fields(); ++f) {
     const at::Tensor ours = torch::from_blob(const_cast<float*>(p.offsets[f].data()), {c.num_points, 3});
     EXPECT_TRUE(at::allclose(ours, offsets[f], 1e-5, 1e-6)) << "field " << f;
+  }
+}
+
+// precision: bf16 (torch's CPU autocast in bfloat16) against float32, the shipped weights on the
+// same observation through the real plugin: the labels agree almost everywhere and the offsets
+// move by millimetres (bfloat16 keeps 8 significant bits; the bounds are loose on purpose: they
+// catch a broken cast, e.g. offsets left in bfloat16 layout or a wrong head, not rounding). On a
+// CPU without AVX-512 BF16 the option is refused with a message saying so.
+TEST(LearnedPredictor, Bf16IsCloseToFloat32OrRefusedWithoutAvx512Bf16) {
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  const Sample& s = TinySample();
+  const auto predict = [&](const std::string& precision, std::string* error) -> std::optional<pipeline::FieldPrediction> {
+    const pipeline::LoadedConfig loaded = LoadConfig("dftr-tiny.yaml", {"predictor.params.precision=" + precision});
+    util::Diagnostics diagnostics;
+    auto composed = pipeline::Pipeline::Compose(loaded.options, GetPlugins().registry, diagnostics);
+    if (composed == nullptr) {
+      *error = diagnostics.ToString();
+      return std::nullopt;
+    }
+    auto prediction = composed->predictor().Predict(s.frame, s.observation, {});
+    if (!prediction.ok()) {
+      *error = prediction.status().message();
+      return std::nullopt;
+    }
+    return std::move(prediction).value();
+  };
+  std::string error;
+  const auto f32 = predict("float32", &error);
+  ASSERT_TRUE(f32.has_value()) << error;
+  const auto b16 = predict("bf16", &error);
+  if (!nn::CpuSupportsBf16()) {
+    ASSERT_FALSE(b16.has_value());
+    EXPECT_NE(error.find("AVX-512 BF16"), std::string::npos) << error;
+    GTEST_SKIP() << "no AVX-512 BF16 here: only the refusal is tested";
+  }
+  ASSERT_TRUE(b16.has_value()) << error;
+  const int n = f32->num_points();
+  ASSERT_EQ(b16->num_points(), n);
+  int same = 0;
+  for (int i = 0; i < n; ++i) same += f32->labels[i] == b16->labels[i] ? 1 : 0;
+  EXPECT_GE(same, 0.95 * n) << "labels agree on " << same << " of " << n << " points";
+  std::printf("bf16 vs float32: labels agree on %d of %d points; mean offset change per field (mm):", same, n);
+  for (int f = 0; f < f32->num_fields(); ++f) {
+    std::printf(" %.2f", 1e3 * (f32->offsets[f] - b16->offsets[f]).rowwise().norm().mean());
+  }
+  std::printf("\n");
+  for (int f = 0; f < f32->num_fields(); ++f) {
+    const double mean_mm = 1e3 * (f32->offsets[f] - b16->offsets[f]).rowwise().norm().mean();
+    EXPECT_LT(mean_mm, 5.0) << "field " << f;
+    EXPECT_GT(mean_mm, 0.0) << "field " << f << ": bf16 gave float32's offsets exactly (autocast not active?)";
+    EXPECT_LT((f32->confidences[f] - b16->confidences[f]).cwiseAbs().mean(), 0.02) << "field " << f;
   }
 }
 

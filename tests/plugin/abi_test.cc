@@ -30,7 +30,8 @@ TEST(AbiMismatchTest, AbiVersionDifferenceIsReportedAlone) {
   PosevotePluginAbi library = HostAbi();
   library.abi_version = 999;
   library.sizeof_string += 8;  // not compared: the record layout may differ across versions
-  EXPECT_EQ(AbiMismatch(library, HostAbi()), "abi_version 999 (library) vs 1 (framework)");
+  EXPECT_EQ(AbiMismatch(library, HostAbi()),
+            "abi_version 999 (library) vs " + std::to_string(POSEVOTE_PLUGIN_ABI_VERSION) + " (framework)");
 }
 
 TEST(AbiMismatchTest, ListsEverySizeThatDiffers) {

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "posevote/pipeline/interfaces.h"
+#include "posevote/plugin/abi.h"
 #include "posevote/util/strings.h"
 
 namespace posevote::plugin {
@@ -242,7 +243,8 @@ INSTANTIATE_TEST_SUITE_P(
                     "posevote_plugin_register (define both with POSEVOTE_PLUGIN_LIBRARY)"},
         // The register function would succeed: the record is refused before it is called.
         FailureCase{"AbiVersionMismatch", POSEVOTE_FIXTURE_FUTURE, StatusCode::kAbiMismatch,
-                    "ABI mismatch: abi_version 999 (library) vs 1 (framework); rebuild it against this posevote"},
+                    "ABI mismatch: abi_version 999 (library) vs " + std::to_string(POSEVOTE_PLUGIN_ABI_VERSION) +
+                        " (framework); rebuild it against this posevote"},
         // The library registers voter/partial before failing: the staging registry keeps it out.
         FailureCase{"RegisterReportsFailure", POSEVOTE_FIXTURE_FAILING, StatusCode::kInternal,
                     "register function failed: calibration table 'alpha.bin' is missing"},

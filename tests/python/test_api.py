@@ -196,6 +196,17 @@ def test_metrics_against_their_definitions():
         return (x[:, :2] / x[:, 2:]) * [500.0, 500.0] + [80, 60]
     mspd = np.linalg.norm(proj(pts @ R_e.T + t_e) - proj(pts @ R_g.T + t_g), axis=1).max()
     assert posevote.mspd(pts, R_e, t_e, R_g, t_g, K) == pytest.approx(mspd, rel=1e-9)
+    # proj: the mean (not the max) of the same 2D distances, through a non-square K with an
+    # off-centre principal point (the numpy pinhole: u = fx·X/Z + cx, v = fy·Y/Z + cy).
+    K2 = np.array([[572.4, 0, 325.3], [0, 573.6, 242.0], [0, 0, 1]])
+    xe, xg = pts.astype(np.float64) @ R_e.T + t_e, pts.astype(np.float64) @ R_g.T + t_g
+    pe = (K2 @ xe.T).T
+    pg = (K2 @ xg.T).T
+    proj2d = np.linalg.norm(pe[:, :2] / pe[:, 2:] - pg[:, :2] / pg[:, 2:], axis=1).mean()
+    assert posevote.proj(pts, R_e, t_e, R_g, t_g, K2) == pytest.approx(proj2d, rel=1e-9)
+    assert proj2d > 1.0 and posevote.proj(pts, R_g, t_g, R_g, t_g, K2) == 0.0
+    with pytest.raises(ValueError, match="K"):
+        posevote.proj(pts, R_e, t_e, R_g, t_g, np.zeros((3, 3)))
     assert posevote.rotation_error_deg(R_e, R_g) == pytest.approx(math.degrees(0.05), rel=1e-9)
     assert posevote.translation_error(t_e, t_g) == pytest.approx(np.linalg.norm([0.002, -0.001, 0.004]))
     # The AUC's closed form: 100·(max·m − Σ_{k<m} d_k)/(max·n).

@@ -1,18 +1,26 @@
 // pipeline/synthetic_dataset.h: the written dataset passes BopDataset's validation, its gt info
 // agrees with its masks, objects occlude each other, and the same seed gives byte-identical
-// files whatever the renderer's thread count.
+// files whatever the renderer's thread count. The output folder: a non-empty one is refused
+// unless --overwrite or --resume, a second writer is refused by the lock, a run resumed from
+// its record ends byte-identical to an uninterrupted one, and readers refuse an incomplete one.
 #include "posevote/pipeline/synthetic_dataset.h"
 
 #include <gtest/gtest.h>
 #include <stdlib.h>
 
+#include <unistd.h>
+
 #include <fstream>
 #include <iterator>
+#include <map>
+#include <optional>
 #include <opencv2/core.hpp>
 
 #include "posevote/io/bop.h"
+#include "posevote/io/dataset_record.h"
 #include "posevote/io/keypoints.h"
 #include "posevote/util/check.h"
+#include "posevote/util/files.h"
 
 namespace posevote::pipeline {
 namespace {
@@ -131,6 +139,165 @@ TEST(SynthDatasetTest, RejectsBadOptions) {
   EXPECT_EQ(GenerateSyntheticDataset(fs::temp_directory_path() / "posevote_synth_unused", options).status().code(),
             util::StatusCode::kNotFound);
   fs::remove_all(fs::temp_directory_path() / "posevote_synth_unused");
+}
+
+bool Contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+// Every regular file under `root`, relative, with its bytes.
+std::map<std::string, std::string> Files(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) files[fs::relative(entry.path(), root).string()] = Bytes(entry.path());
+  }
+  return files;
+}
+
+TEST(SynthDatasetTest, NonEmptyFolderIsRefusedUnlessOverwrite) {
+  const fs::path root = TempFolder();
+  std::ofstream(root / "notes.txt") << "mine\n";
+  SyntheticDatasetOptions options = SmallOptions();
+  options.num_scenes = 1;
+  options.frames_per_scene = 1;
+  const util::Status refused = GenerateSyntheticDataset(root, options).status();
+  EXPECT_EQ(refused.code(), util::StatusCode::kAlreadyExists) << refused.ToString();
+  EXPECT_TRUE(Contains(refused.message(), root.string() + ": the output folder is not empty (1 entries: notes.txt)"))
+      << refused.message();
+  EXPECT_TRUE(Contains(refused.message(), "--overwrite") && Contains(refused.message(), "--resume")) << refused.message();
+  EXPECT_FALSE(fs::exists(root / "camera.json"));
+  EXPECT_FALSE(fs::exists(root / io::kDatasetRecordFile));
+
+  // --overwrite: a 2-scene dataset replaced by a 1-scene one; what synth does not write stays.
+  options.output = SyntheticOutputMode::kOverwrite;
+  options.num_scenes = 2;
+  ASSERT_TRUE(GenerateSyntheticDataset(root, options).ok());
+  ASSERT_TRUE(fs::exists(root / "test" / "000001"));
+  options.num_scenes = 1;
+  options.seed = 9;
+  ASSERT_TRUE(GenerateSyntheticDataset(root, options).ok());
+  EXPECT_FALSE(fs::exists(root / "test" / "000001")) << "a scene of the overwritten dataset is left";
+  EXPECT_EQ(Bytes(root / "notes.txt"), "mine\n");
+  util::Result<std::optional<io::DatasetRecord>> record = io::ReadDatasetRecord(root);
+  ASSERT_TRUE(record.ok()) << record.status().ToString();
+  ASSERT_TRUE(record->has_value());
+  EXPECT_TRUE((*record)->complete);
+  EXPECT_EQ((*record)->scenes_done, 1);
+  EXPECT_EQ((*record)->arguments.at("seed"), "9");
+  EXPECT_EQ((*record)->generator, "posevote synth");
+  EXPECT_TRUE(io::BopDataset::Open(root).ok());
+  fs::remove_all(root);
+}
+
+TEST(SynthDatasetTest, ResumeFinishesAnInterruptedRunByteForByte) {
+  const fs::path whole = TempFolder(), cut = TempFolder();
+  SyntheticDatasetOptions options = SmallOptions();  // 2 scenes × 3 frames
+  ASSERT_TRUE(GenerateSyntheticDataset(whole, options).ok());
+  const std::map<std::string, std::string> expected = Files(whole);
+
+  // The state a run stopped in scene 1 leaves: scene 0 finished, two images of scene 1, no
+  // scene files, no targets, the record after scene 0.
+  fs::copy(whole, cut, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+  for (const char* file : {"test/000001/scene_camera.json", "test/000001/scene_gt.json", "test/000001/scene_gt_info.json",
+                           "test/000001/rgb/000002.png", "test/000001/depth/000002.png", "test_targets_bop19.json"}) {
+    ASSERT_TRUE(fs::remove(cut / file)) << file;
+  }
+  io::DatasetRecord record = io::ReadDatasetRecord(whole).value().value();
+  record.complete = false;
+  record.scenes_done = 1;
+  ASSERT_TRUE(io::WriteDatasetRecord(cut, record).ok());
+
+  // Readers refuse it, naming the record and what is missing.
+  const util::Status open = io::BopDataset::Open(cut).status();
+  EXPECT_EQ(open.code(), util::StatusCode::kFailedPrecondition) << open.ToString();
+  EXPECT_TRUE(Contains(open.message(), (cut / "posevote_dataset.json").string() +
+                                           ": the dataset is incomplete: posevote synth wrote 1 of 2 scenes"))
+      << open.message();
+  EXPECT_TRUE(Contains(open.message(), "--resume")) << open.message();
+  // Not without --resume or --overwrite; not with other arguments.
+  EXPECT_EQ(GenerateSyntheticDataset(cut, options).status().code(), util::StatusCode::kAlreadyExists);
+  SyntheticDatasetOptions other = options;
+  other.output = SyntheticOutputMode::kResume;
+  other.seed = 6;
+  const util::Status mismatch = GenerateSyntheticDataset(cut, other).status();
+  EXPECT_EQ(mismatch.code(), util::StatusCode::kInvalidArgument) << mismatch.ToString();
+  EXPECT_TRUE(Contains(mismatch.message(), "posevote_dataset.json: --resume with other arguments: seed was '5', now '6'"))
+      << mismatch.message();
+
+  options.output = SyntheticOutputMode::kResume;
+  options.num_threads = 2;  // not an argument of the dataset
+  util::Result<SyntheticDatasetSummary> resumed = GenerateSyntheticDataset(cut, options);
+  ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+  EXPECT_EQ(resumed->scenes_kept, 1);
+  EXPECT_EQ(resumed->num_frames, 3);
+  EXPECT_EQ(Files(cut), expected) << "the resumed dataset differs from the uninterrupted one";
+  // Resuming a complete dataset writes no scene.
+  resumed = GenerateSyntheticDataset(cut, options);
+  ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+  EXPECT_EQ(resumed->scenes_kept, 2);
+  EXPECT_EQ(resumed->num_frames, 0);
+  EXPECT_EQ(Files(cut), expected);
+  // A non-empty folder without a record has nothing to resume.
+  ASSERT_TRUE(fs::remove(cut / io::kDatasetRecordFile));
+  EXPECT_EQ(GenerateSyntheticDataset(cut, options).status().code(), util::StatusCode::kAlreadyExists);
+  for (const fs::path& p : {whole, cut}) fs::remove_all(p);
+}
+
+TEST(SynthDatasetTest, ASecondWriterIsRefusedByTheLock) {
+  const fs::path root = TempFolder();
+  util::Result<util::FileLock> held = util::FileLock::Acquire(root / ".posevote_synth.lock");
+  ASSERT_TRUE(held.ok()) << held.status().ToString();
+  SyntheticDatasetOptions options = SmallOptions();
+  for (const SyntheticOutputMode mode : {SyntheticOutputMode::kNew, SyntheticOutputMode::kOverwrite}) {
+    options.output = mode;
+    const util::Status refused = GenerateSyntheticDataset(root, options).status();
+    EXPECT_EQ(refused.code(), util::StatusCode::kFailedPrecondition) << refused.ToString();
+    EXPECT_TRUE(Contains(refused.message(), root.string() + ": another writer is writing this dataset (")) << refused.message();
+    EXPECT_TRUE(Contains(refused.message(), "locked by another process (pid " + std::to_string(::getpid()) + ")"))
+        << refused.message();
+  }
+  EXPECT_FALSE(fs::exists(root / "camera.json"));
+  held = util::Status(util::StatusCode::kInternal, "released");  // the lock goes with the object
+  options.output = SyntheticOutputMode::kNew;
+  options.num_scenes = 1;
+  options.frames_per_scene = 1;
+  EXPECT_TRUE(GenerateSyntheticDataset(root, options).ok()) << "the lock file alone counts as empty";
+  fs::remove_all(root);
+}
+
+// io/dataset_record.h: a record that is not one is an error naming the file and the field.
+TEST(SynthDatasetTest, BadRecordsAreNamed) {
+  const fs::path root = TempFolder();
+  const std::string file = (root / io::kDatasetRecordFile).string();
+  const std::string good =
+      R"({"format": "posevote_dataset", "version": 1, "generator": "posevote synth", "posevote_version": "0", )"
+      R"("arguments": {"seed": "1"}, "scenes_total": 2, "scenes_done": 2, "complete": true})";
+  std::ofstream(file) << good;
+  ASSERT_TRUE(io::ReadDatasetRecord(root).ok());
+  struct Case {
+    std::string from, to, expected;
+  };
+  const std::vector<Case> cases = {
+      {"\"complete\": true", "\"complete\": \"yes\"", "key complete: expected true or false, got a string"},
+      {"\"version\": 1", "\"version\": 2", "key version: version 2 is not known to this posevote (reads 1)"},
+      {"\"posevote_dataset\"", "\"bop\"", "key format: expected \"posevote_dataset\", got \"bop\""},
+      {"\"seed\": \"1\"", "\"seed\": 1", "key arguments.seed: expected a string, got"},
+      {"\"scenes_done\": 2", "\"scenes_done\": 3", "key scenes_done: expected 0 to scenes_total (2), got 3"},
+      {", \"complete\": true", "", "complete"},
+      {"}", "", "invalid JSON"},
+  };
+  for (const Case& c : cases) {
+    std::string text = good;
+    const std::size_t at = text.rfind(c.from);
+    ASSERT_NE(at, std::string::npos) << c.from;
+    text.replace(at, c.from.size(), c.to);
+    std::ofstream(file, std::ios::trunc) << text;
+    const util::Status status = io::ReadDatasetRecord(root).status();
+    EXPECT_EQ(status.code(), util::StatusCode::kParseError) << c.to << ": " << status.ToString();
+    EXPECT_TRUE(Contains(status.message(), file)) << status.message();
+    EXPECT_TRUE(Contains(status.message(), c.expected)) << status.message();
+    // BopDataset::Open reports the same error.
+    EXPECT_EQ(io::BopDataset::Open(root).status().message(), status.message());
+  }
+  fs::remove_all(root);
 }
 
 }  // namespace

@@ -17,6 +17,7 @@
 #include "posevote/nn/trainer.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
+#include "small_world.h"
 
 namespace posevote::nn {
 namespace {
@@ -95,28 +96,7 @@ TEST(LossTest, TotalIsWeightedSumOverBatchAndFieldsAndGradientsFlow) {
 
 // ---- a tiny synthetic world ------------------------------------------------------------------
 
-pipeline::SyntheticSceneOptions SmallScene() {
-  pipeline::SyntheticSceneOptions s;
-  s.width = 128, s.height = 96;
-  s.fx = s.fy = 1066.778 / 5, s.cx = 64, s.cy = 48;
-  return s;
-}
-
-pipeline::PreprocessOptions SmallPreprocess() {
-  pipeline::PreprocessOptions p;
-  p.num_points = 256;
-  p.num_threads = 1;
-  p.pyramid.num_levels = 2;
-  p.pyramid.num_neighbours = 8;
-  return p;
-}
-
-TrainingSet SmallSet(int frames) {
-  pipeline::ObjectSet objects = pipeline::MakeSyntheticObjects(2).value();
-  std::vector<pipeline::Frame> list;
-  for (int i = 0; i < frames; ++i) list.push_back(pipeline::RenderSyntheticFrame(objects, SmallScene(), 100 + i).value());
-  return TrainingSet::FromFrames(std::move(list), std::move(objects));
-}
+// SmallScene, SmallPreprocess, SmallSet: small_world.h.
 
 TEST(TargetsTest, OffsetsAreGroundTruthGeometry) {
   const TrainingSet set = SmallSet(1);
@@ -153,6 +133,49 @@ TEST(TargetsTest, OffsetsAreGroundTruthGeometry) {
     ++checked;
   }
   EXPECT_GT(checked, 20);
+}
+
+// Poses that differ by a symmetry of the object look the same, so with canonical_symmetries they
+// get the same targets (those of the equivalent pose with the largest rotation trace); without,
+// their keypoint targets differ.
+TEST(TargetsTest, CanonicalSymmetriesGiveEquivalentPosesTheSameTargets) {
+  const TrainingSet set = SmallSet(1);
+  const pipeline::Frame frame = set.LoadFrame(0).value();
+  const pipeline::Observation obs = pipeline::PreprocessFrame(frame, SmallPreprocess()).value();
+  pipeline::ObjectSet objects = set.objects();
+  // The 4-fold turns about z (a group, as an object's symmetries are).
+  const auto about_z = [](double angle) {
+    geometry::Rigid3d r;
+    r.rotation = Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    return r;
+  };
+  for (auto& [id, model] : objects) model.symmetries = {geometry::Rigid3d(), about_z(0.5 * M_PI), about_z(M_PI), about_z(1.5 * M_PI)};
+  const geometry::Rigid3d quarter_z = about_z(0.5 * M_PI);
+  // The same frame with every pose turned by one of the (declared) symmetries.
+  pipeline::Frame turned = frame;
+  for (auto& gt : turned.ground_truth) gt.cam_from_obj = gt.cam_from_obj * quarter_z;
+  const PointTargets a = ComputePointTargets(frame, obs, objects, 8, true).value();
+  const PointTargets b = ComputePointTargets(turned, obs, objects, 8, true).value();
+  const PointTargets raw_a = ComputePointTargets(frame, obs, objects, 8, false).value();
+  const PointTargets raw_b = ComputePointTargets(turned, obs, objects, 8, false).value();
+  ASSERT_GT(a.num_foreground(), 20);
+  double raw_difference = 0;
+  for (int f = 0; f < 9; ++f) {
+    EXPECT_LT((a.offsets[f] - b.offsets[f]).cwiseAbs().maxCoeff(), 1e-5f) << "field " << f;
+    raw_difference = std::max(raw_difference, static_cast<double>((raw_a.offsets[f] - raw_b.offsets[f]).cwiseAbs().maxCoeff()));
+  }
+  EXPECT_GT(raw_difference, 1e-3);
+  // The chosen pose: among pose∘S, the one with the largest trace, computed here independently.
+  for (const auto& gt : frame.ground_truth) {
+    const geometry::Rigid3d chosen = CanonicalSymmetricPose(gt.cam_from_obj, objects.at(gt.obj_id).symmetries);
+    double best = -1e9;
+    for (const auto& s : objects.at(gt.obj_id).symmetries) best = std::max(best, (gt.cam_from_obj.rotation * s.rotation).trace());
+    EXPECT_NEAR(chosen.rotation.trace(), best, 1e-12);
+    EXPECT_LT((chosen.translation - gt.cam_from_obj.translation).norm(), 1e-12);  // symmetries through the origin
+  }
+  // No symmetries: the pose itself.
+  const geometry::Rigid3d p = frame.ground_truth.front().cam_from_obj;
+  EXPECT_EQ(CanonicalSymmetricPose(p, {}).rotation, p.rotation);
 }
 
 TEST(TargetsTest, MissingLabelMapIsAnError) {
@@ -198,50 +221,12 @@ TEST(ScheduleTest, CyclicLrIsTriangular) {
 
 // ---- training ------------------------------------------------------------------------------
 
-// A small but real network: per-point 1×1 convolutions over the 9-channel cloud (xyz, rgb/255,
-// normals) to the head outputs.
-struct PointMlpImpl : torch::nn::Module {
-  PointMlpImpl(int classes, int fields) : fields(fields) {
-    c1 = register_module("c1", torch::nn::Conv1d(torch::nn::Conv1dOptions(9, 32, 1)));
-    bn = register_module("bn", torch::nn::BatchNorm1d(32));
-    c2 = register_module("c2", torch::nn::Conv1d(torch::nn::Conv1dOptions(32, classes + fields * 4, 1)));
-    this->classes = classes;
-  }
-  VectorFieldHead::Output forward(const NetworkInput& in) {
-    at::Tensor x = in.cloud.clone();
-    x.narrow(1, 3, 3).div_(255.0);
-    x = torch::relu(bn->forward(c1->forward(x)));
-    x = c2->forward(x);
-    const int64_t b = x.size(0), n = x.size(2);
-    VectorFieldHead::Output out;
-    out.seg_logits = x.narrow(1, 0, classes);
-    out.offsets = x.narrow(1, classes, fields * 3).reshape({b, fields, 3, n}).permute({0, 1, 3, 2}) * 0.1;
-    out.confidences = torch::sigmoid(x.narrow(1, classes + fields * 3, fields));
-    return out;
-  }
-  int classes, fields;
-  torch::nn::Conv1d c1{nullptr}, c2{nullptr};
-  torch::nn::BatchNorm1d bn{nullptr};
-};
-TORCH_MODULE(PointMlp);
+// PointMlp (a small per-point network with BatchNorm): small_world.h.
 
 TrainableModel MakeModel(std::uint64_t seed) {
   torch::manual_seed(seed);
   PointMlp net(3, 9);
-  TrainableModel m;
-  m.module = net.ptr();
-  m.forward = [net](const NetworkInput& in) mutable { return net->forward(in); };
-  m.save = [net](const std::string& path) {
-    torch::save(net, path);
-    return util::Status::Ok();
-  };
-  m.load = [net](const std::string& path) mutable {
-    torch::load(net, path);
-    return util::Status::Ok();
-  };
-  m.num_keypoints = 8;
-  m.num_classes = 3;
-  return m;
+  return Trainable(net, [net](const NetworkInput& in) mutable { return net->forward(in); }, 3);
 }
 
 pipeline::TrainOptions FastOptions(int epochs) {

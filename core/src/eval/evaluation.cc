@@ -142,7 +142,17 @@ util::Status ScoreImage(const io::BopDataset& dataset, std::span<const io::BopRe
         t.proj[e][g] = ProjError(points, pose, truth, camera);
         if (voted != nullptr && fields != options.model_fields.end() && voted->rows() == fields->second.rows() &&
             voted->rows() > 0) {
-          t.keypoint[e][g] = (*voted - truth.Apply(fields->second)).rowwise().norm().mean();
+          // A symmetric object's keypoints are defined only up to its symmetries (the first of
+          // SymmetryTransformations is the identity): the error is the smallest over the ground
+          // truth composed with each of them, as MSSD takes its minimum.
+          static const std::vector<geometry::Rigid3d> kIdentityOnly = {geometry::Rigid3d()};
+          const std::vector<geometry::Rigid3d>& symmetries =
+              object.symmetric && !object.symmetries.empty() ? object.symmetries : kIdentityOnly;
+          double best = kInf;
+          for (const geometry::Rigid3d& sym : symmetries) {
+            best = std::min(best, (*voted - (truth * sym).Apply(fields->second)).rowwise().norm().mean());
+          }
+          t.keypoint[e][g] = best;
         }
         if (options.vsd && SphereProjectionsOverlap(pose.translation, truth.translation, 0.5 * object.diameter_m)) {
           if (est_depth.empty()) {

@@ -344,6 +344,19 @@ Points3d FaceNormals(const TriangleMesh& mesh) {
   return normals;
 }
 
+Points3f VertexNormals(const TriangleMesh& mesh) {
+  Points3d sum = Points3d::Zero(mesh.vertices.rows(), 3);
+  for (Eigen::Index f = 0; f < mesh.faces.rows(); ++f) {
+    const Eigen::Vector3d n = FaceCross(mesh, f);
+    for (int i = 0; i < 3; ++i) sum.row(mesh.faces(f, i)) += n.transpose();
+  }
+  for (Eigen::Index v = 0; v < sum.rows(); ++v) {
+    const double norm = sum.row(v).norm();
+    if (norm > 0) sum.row(v) /= norm;
+  }
+  return sum.cast<float>();
+}
+
 TriangleMesh TransformMesh(const TriangleMesh& mesh, const Rigid3d& target_from_mesh) {
   TriangleMesh out;
   out.vertices = target_from_mesh.Apply(mesh.vertices.cast<double>()).cast<float>();

@@ -22,6 +22,7 @@
 #include "image_header.h"
 #include "json_file.h"
 #include "ply_internal.h"
+#include "posevote/io/dataset_record.h"
 #include "posevote/util/check.h"
 #include "posevote/util/strings.h"
 #include "text_file.h"
@@ -206,6 +207,13 @@ void ParseModelInfo(const json& entry, const KeyPath& key, const JsonChecker& ch
       }
       symmetry.offset_m *= kMetresPerMillimetre;
       info.symmetries_continuous.push_back(symmetry);
+    }
+  }
+  if (const json* source = check.Member(entry, key, "posevote_source", false)) {
+    if (source->is_string()) {
+      info.posevote_source = source->get<std::string>();
+    } else {
+      check.Fail(key.Member("posevote_source"), "expected a string, got " + internal::DescribeJson(*source));
     }
   }
 }
@@ -628,6 +636,8 @@ util::Result<BopDataset> BopDataset::Open(const fs::path& root, const BopDataset
     auto impl = std::make_unique<Impl>();
     impl->root = root;
     impl->options = options;
+    // A dataset a posevote writer did not finish (its posevote_dataset.json says so) is refused.
+    PV_RETURN_IF_ERROR(CheckDatasetComplete(root));
     std::vector<FileProblem> problems;
     OpenInto(*impl, problems);
     if (!problems.empty()) return problems.front().ToStatus();
@@ -975,6 +985,22 @@ util::Result<std::vector<BopImageInfo>> ParseBopScene(const BopSceneText& text, 
   images.reserve(scene.images.size());
   for (const ImageSlot& slot : scene.images) images.push_back(slot.info);
   return images;
+}
+
+util::Result<std::vector<BopImageInfo>> ReadBopScene(const fs::path& folder, int scene_id, const BopCamera& camera,
+                                                     const std::map<int, BopModelInfo>& models) {
+  BopSceneText text;
+  text.folder = folder;
+  Checked<std::string> scene_camera = internal::ReadFileBytes(folder / "scene_camera.json");
+  if (!scene_camera.ok()) return scene_camera.status();
+  text.scene_camera = std::move(*scene_camera);
+  for (auto [name, slot] : {std::pair{"scene_gt.json", &text.scene_gt}, std::pair{"scene_gt_info.json", &text.scene_gt_info}}) {
+    if (!Exists(folder / name)) continue;
+    Checked<std::string> bytes = internal::ReadFileBytes(folder / name);
+    if (!bytes.ok()) return bytes.status();
+    *slot = std::move(*bytes);
+  }
+  return ParseBopScene(text, scene_id, camera, models);
 }
 
 // --- Validation ------------------------------------------------------------------------------

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -60,15 +61,17 @@ util::Status MakeDirs(const fs::path& path) {
   return util::Status::Ok();
 }
 
+// Encoded in memory, then written atomically (a temporary renamed into place).
 util::Status WritePng(const fs::path& path, const cv::Mat& image) {
-  bool written = false;
+  std::vector<std::uint8_t> png;
   try {
-    written = cv::imwrite(path.string(), image, {cv::IMWRITE_PNG_COMPRESSION, 3});
+    if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, 3})) {
+      return util::IoError(path.string() + ": cannot encode PNG");
+    }
   } catch (const cv::Exception& e) {
-    return util::IoError(path.string() + ": cannot write PNG: " + e.what());
+    return util::IoError(path.string() + ": cannot encode PNG: " + e.what());
   }
-  if (!written) return util::IoError(path.string() + ": cannot write PNG");
-  return util::Status::Ok();
+  return internal::WriteFileBytes(path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 util::Status WriteMask(const fs::path& path, const cv::Mat& mask) {
@@ -158,6 +161,7 @@ util::Status WriteBopModelsInfo(const fs::path& path, const std::map<int, BopMod
                 });
               });
     }
+    if (!info.posevote_source.empty()) text += ", \"posevote_source\": " + nlohmann::json(info.posevote_source).dump();
     members.emplace_back(std::to_string(obj_id), text + "}");
   }
   return internal::WriteFileBytes(path, ObjectPerLine(members));

@@ -69,6 +69,20 @@ Checked<std::string> ReadFileBytes(const std::filesystem::path& path) {
   return bytes;
 }
 
+util::Result<std::vector<std::uint8_t>> ReadFileBytesUpTo(const std::filesystem::path& path, std::uint64_t max_bytes,
+                                                          std::string_view limit) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > max_bytes) {
+    return util::InvalidArgument(path.string() + ": " + std::to_string(size) + " bytes, over " + std::string(limit));
+  }
+  auto bytes = ReadFileBytes(path);
+  if (!bytes.ok()) return bytes.status();
+  std::vector<std::uint8_t> data(bytes->begin(), bytes->end());
+  std::string().swap(*bytes);
+  return data;
+}
+
 util::Status WriteFileBytes(const std::filesystem::path& path, std::string_view bytes) {
   return util::WriteFileAtomically(path, bytes);
 }

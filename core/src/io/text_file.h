@@ -65,6 +65,12 @@ inline FileProblem FileError(util::StatusCode code, const std::string& file, int
 // kIoError (it cannot be opened or read).
 Checked<std::string> ReadFileBytes(const std::filesystem::path& path);
 
+// The whole file as bytes, refused before it is read when it is larger than `max_bytes`
+// (kInvalidArgument "PATH: N bytes, over LIMIT", `limit` naming the limit); otherwise the errors
+// of ReadFileBytes.
+util::Result<std::vector<std::uint8_t>> ReadFileBytesUpTo(const std::filesystem::path& path, std::uint64_t max_bytes,
+                                                          std::string_view limit);
+
 // Writes `bytes` to `path` atomically (util::WriteFileAtomically: a temporary in the same folder,
 // flushed, renamed over `path`). Errors: kIoError naming the file and the OS reason.
 util::Status WriteFileBytes(const std::filesystem::path& path, std::string_view bytes);

@@ -4,6 +4,8 @@
 #include <omp.h>
 
 #include <ATen/ATen.h>
+#include <ATen/autocast_mode.h>
+#include <cpuid.h>
 #include <ATen/Parallel.h>
 #include <torch/version.h>
 
@@ -80,6 +82,28 @@ double MeasureMatmulGflops(int n, int repeats) {
   std::nth_element(seconds.begin(), seconds.begin() + seconds.size() / 2, seconds.end());
   const double median = seconds[seconds.size() / 2];
   return 2.0 * n * n * static_cast<double>(n) / median / 1e9;
+}
+
+bool CpuSupportsBf16() {
+  unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+  if (__get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx) == 0) return false;
+  return (eax & (1u << 5)) != 0;
+}
+
+ScopedBf16Autocast::ScopedBf16Autocast(bool enabled) : enabled_(enabled) {
+  if (!enabled_) return;
+  was_enabled_ = at::autocast::is_cpu_enabled();
+  previous_dtype_ = static_cast<int>(at::autocast::get_autocast_cpu_dtype());
+  at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  at::autocast::set_cpu_enabled(true);
+  at::autocast::increment_nesting();
+}
+
+ScopedBf16Autocast::~ScopedBf16Autocast() {
+  if (!enabled_) return;
+  if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
+  at::autocast::set_cpu_enabled(was_enabled_);
+  at::autocast::set_autocast_cpu_dtype(static_cast<at::ScalarType>(previous_dtype_));
 }
 
 }  // namespace posevote::nn

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <random>
 #include <string>
@@ -15,8 +16,20 @@ int PointTargets::num_foreground() const {
   return static_cast<int>(std::count_if(labels.begin(), labels.end(), [](int l) { return l > 0; }));
 }
 
+geometry::Rigid3d CanonicalSymmetricPose(const geometry::Rigid3d& pose, const std::vector<geometry::Rigid3d>& symmetries) {
+  geometry::Rigid3d best = pose;
+  double best_trace = -std::numeric_limits<double>::infinity();
+  for (const geometry::Rigid3d& s : symmetries) {
+    const geometry::Rigid3d candidate = pose * s;
+    const double trace = candidate.rotation.trace();
+    if (trace > best_trace + 1e-12) best = candidate, best_trace = trace;
+  }
+  return best;
+}
+
 util::Result<PointTargets> ComputePointTargets(const pipeline::Frame& frame, const pipeline::Observation& observation,
-                                               const pipeline::ObjectSet& objects, int num_keypoints) {
+                                               const pipeline::ObjectSet& objects, int num_keypoints,
+                                               bool canonical_symmetries) {
   const int n = static_cast<int>(observation.points.rows());
   if (static_cast<int>(observation.gt_labels.size()) != n) {
     return util::FailedPrecondition("frame " + frame.frame_id +
@@ -45,7 +58,9 @@ util::Result<PointTargets> ComputePointTargets(const pipeline::Frame& frame, con
                                    std::to_string(model.keypoints.rows()) + " keypoints; the head expects " +
                                    std::to_string(num_keypoints));
     }
-    instances[gt.obj_id].push_back({gt.cam_from_obj.Apply(model.FieldPoints(true))});
+    const geometry::Rigid3d pose =
+        canonical_symmetries ? CanonicalSymmetricPose(gt.cam_from_obj, model.symmetries) : gt.cam_from_obj;
+    instances[gt.obj_id].push_back({pose.Apply(model.FieldPoints(true))});
   }
   for (int i = 0; i < n; ++i) {
     const int label = t.labels[i];

@@ -18,10 +18,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "posevote/nn/distributed.h"
 #include "posevote/nn/input.h"
 #include "posevote/nn/loss.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
+#include "posevote/util/files.h"
 #include "posevote/util/timer.h"
 
 namespace posevote::nn {
@@ -34,7 +36,7 @@ namespace fs = std::filesystem;
 
 util::Result<Sample> PrepareSample(const TrainingSet& data, std::size_t index, const pipeline::PreprocessOptions& preprocess,
                                    const pipeline::AugmentOptions& augment, bool augment_on, int num_keypoints,
-                                   std::uint64_t seed) {
+                                   std::uint64_t seed, bool canonical_symmetries) {
   auto frame = data.LoadFrame(index);
   if (!frame.ok()) return frame.status();
   Sample s;
@@ -48,7 +50,7 @@ util::Result<Sample> PrepareSample(const TrainingSet& data, std::size_t index, c
   auto obs = pipeline::PreprocessFrame(s.frame, pre);
   if (!obs.ok()) return util::Status(obs.status().code(), "frame " + s.frame.frame_id + ": " + obs.status().message());
   s.observation = std::move(obs).value();
-  auto targets = ComputePointTargets(s.frame, s.observation, data.objects(), num_keypoints);
+  auto targets = ComputePointTargets(s.frame, s.observation, data.objects(), num_keypoints, canonical_symmetries);
   if (!targets.ok()) return targets.status();
   s.targets = std::move(targets).value();
   return s;
@@ -191,25 +193,34 @@ std::string EpochName(int epoch) {
   return buf;
 }
 
-util::Status WriteTextAtomic(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream os(tmp, std::ios::trunc);
-    os << text;
-    if (!os) return util::IoError(tmp.string() + ": cannot write");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) return util::IoError(path.string() + ": cannot replace: " + ec.message());
-  return util::Status::Ok();
-}
+// Flushed and renamed into place, its temporary removed on SIGINT/SIGTERM (util/files.h).
+util::Status WriteTextAtomic(const fs::path& path, const std::string& text) { return util::WriteFileAtomically(path, text); }
 
 nlohmann::json EpochJson(const EpochRecord& e) {
-  return {{"epoch", e.epoch}, {"total", e.total}, {"seg", e.seg}, {"kp", e.kp}, {"ctr", e.ctr},
-          {"val_add_s_auc", e.val_add_s_auc}, {"seconds", e.seconds}};
+  return {{"epoch", e.epoch}, {"step", e.step}, {"total", e.total}, {"seg", e.seg}, {"kp", e.kp}, {"ctr", e.ctr},
+          {"val_add_s_auc", e.val_add_s_auc}, {"val_add_or_adds_01d", e.val_add_or_adds_01d},
+          {"val_keypoint_error_mm", e.val_keypoint_error_mm}, {"seconds", e.seconds}};
+}
+
+constexpr const char* kMetricsHeader = "epoch,step,add_s_auc,add_or_adds_01d_pct,keypoint_error_mm";
+
+std::string MetricsRow(const EpochRecord& e) {
+  std::ostringstream os;
+  os << e.epoch << "," << e.step << "," << e.val_add_s_auc << "," << e.val_add_or_adds_01d << ","
+     << e.val_keypoint_error_mm << "\n";
+  return os.str();
 }
 
 constexpr const char* kStepsHeader = "epoch,step,lr,total,seg,kp,ctr,grad_norm,seconds";
+
+util::Result<std::string> ReadBytes(const fs::path& path, util::StatusCode missing) {
+  std::ifstream is(path, std::ios::binary);
+  if (!is) return util::Status(missing, path.string() + ": cannot open");
+  std::ostringstream os;
+  os << is.rdbuf();
+  if (is.bad()) return util::IoError(path.string() + ": cannot read");
+  return os.str();
+}
 
 }  // namespace
 
@@ -262,10 +273,15 @@ struct Trainer::Impl {
   fs::path out_dir;
   std::unique_ptr<torch::optim::Adam> optimizer;
   std::vector<at::Tensor> parameters;
+  ProcessGroup* group = nullptr;  // data-parallel when set (nn/distributed.h)
 
+  int world_size() const { return group == nullptr ? 1 : group->world_size(); }
+  int rank() const { return group == nullptr ? 0 : group->rank(); }
+  // Per rank: its shard of the (padded) epoch in batches of batch_size.
   std::size_t BatchesPerEpoch() const {
     const std::size_t b = static_cast<std::size_t>(options.batch_size);
-    return (data->size() + b - 1) / b;
+    const std::size_t w = static_cast<std::size_t>(world_size());
+    return ((data->size() + w - 1) / w + b - 1) / b;
   }
   std::vector<std::size_t> EpochOrder(int epoch) const {
     std::vector<std::size_t> order(data->size());
@@ -281,7 +297,8 @@ Trainer::~Trainer() = default;
 
 util::Result<std::unique_ptr<Trainer>> Trainer::Create(TrainableModel model, const pipeline::TrainOptions& options,
                                                        const pipeline::PreprocessOptions& preprocess,
-                                                       const TrainingSet& data, fs::path out_dir) {
+                                                       const TrainingSet& data, fs::path out_dir,
+                                                       ProcessGroup* group) {
   if (data.size() == 0) return util::InvalidArgument("the training set has no frames");
   if (!model.module || !model.forward || !model.save || !model.load) {
     return util::InvalidArgument("the model needs a module, a forward pass, save and load");
@@ -293,6 +310,7 @@ util::Result<std::unique_ptr<Trainer>> Trainer::Create(TrainableModel model, con
   impl->preprocess = preprocess;
   impl->data = &data;
   impl->out_dir = std::move(out_dir);
+  impl->group = group;
   for (const auto& p : impl->model.module->parameters()) {
     if (p.requires_grad()) impl->parameters.push_back(p);
   }
@@ -308,8 +326,16 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
   const fs::path state_path = m.out_dir / "trainer_state.json";
   const fs::path steps_path = m.out_dir / "steps.csv";
   const fs::path epochs_path = m.out_dir / "epochs.csv";
+  const fs::path metrics_path = m.out_dir / "metrics.csv";
+  // Data-parallel (m.group): only rank 0 touches out_dir; the others get rank 0's files from it.
+  const bool root = m.rank() == 0;
+  const auto root_file = [&](const fs::path& path, util::StatusCode missing) -> util::Result<std::string> {
+    util::Result<std::string> bytes = root ? ReadBytes(path, missing) : std::string();
+    if (m.group == nullptr) return bytes;
+    return m.group->ShareFromRoot(bytes, "resume: reading rank 0's " + path.filename().string());
+  };
   std::error_code ec;
-  fs::create_directories(ckpt_dir, ec);
+  if (root) fs::create_directories(ckpt_dir, ec);
   if (ec) return util::IoError(ckpt_dir.string() + ": cannot create: " + ec.message());
 
   const std::int64_t per_epoch = static_cast<std::int64_t>(m.BatchesPerEpoch());
@@ -320,11 +346,14 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
   int start_epoch = 1;
   std::int64_t step = 0;
   if (resume) {
-    std::ifstream is(state_path);
-    if (!is) return util::NotFound(state_path.string() + ": no trainer state to resume from");
+    auto state_text = root_file(state_path, util::StatusCode::kNotFound);
+    if (!state_text.ok()) {
+      if (state_text.status().code() != util::StatusCode::kNotFound) return state_text.status();
+      return util::NotFound(state_path.string() + ": no trainer state to resume from");
+    }
     nlohmann::json state;
     try {
-      is >> state;
+      state = nlohmann::json::parse(state_text.value());
       start_epoch = state.at("epoch").get<int>() + 1;
       step = state.at("step").get<std::int64_t>();
       for (const auto& e : state.at("history")) {
@@ -335,6 +364,10 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
         r.kp = e.at("kp").get<double>();
         r.ctr = e.at("ctr").get<double>();
         r.val_add_s_auc = e.at("val_add_s_auc").get<double>();
+        // Runs written before metrics.csv existed lack these: -1 (not measured).
+        r.step = e.value("step", static_cast<std::int64_t>(0));
+        r.val_add_or_adds_01d = e.value("val_add_or_adds_01d", -1.0);
+        r.val_keypoint_error_mm = e.value("val_keypoint_error_mm", -1.0);
         r.seconds = e.at("seconds").get<double>();
         summary.epochs.push_back(r);
       }
@@ -345,19 +378,27 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
       return util::InvalidArgument(state_path.string() + ": seed: the run used " + std::to_string(state.value("seed", -1)) +
                                    ", the config says " + std::to_string(opt.seed));
     }
+    // Another world size: the epochs carry over, the steps are counted in the new layout's.
+    if (state.value("world_size", 1) != m.world_size()) step = static_cast<std::int64_t>(start_epoch - 1) * per_epoch;
     if (step != static_cast<std::int64_t>(start_epoch - 1) * per_epoch) {
       return util::InvalidArgument(state_path.string() + ": step " + std::to_string(step) + " does not match epoch " +
                                    std::to_string(start_epoch - 1) + " with " + std::to_string(per_epoch) +
                                    " steps per epoch (batch size or dataset changed)");
     }
     const fs::path weights = ckpt_dir / (EpochName(start_epoch - 1) + ".pt");
-    PV_RETURN_IF_ERROR(m.model.load(weights.string()));
+    if (root) PV_RETURN_IF_ERROR(m.model.load(weights.string()));  // the others: broadcast below
+    const fs::path optim_path = ckpt_dir / (EpochName(start_epoch - 1) + ".optim.pt");
+    auto optim_bytes = root_file(optim_path, util::StatusCode::kIoError);
+    if (!optim_bytes.ok()) return optim_bytes.status();
     try {
-      torch::load(*m.optimizer, (ckpt_dir / (EpochName(start_epoch - 1) + ".optim.pt")).string());
+      std::istringstream optim_stream(optim_bytes.value());
+      torch::load(*m.optimizer, optim_stream);
     } catch (const std::exception& e) {
-      return util::IoError((ckpt_dir / (EpochName(start_epoch - 1) + ".optim.pt")).string() + ": " + e.what());
+      return util::IoError(optim_path.string() + ": " + e.what());
     }
     summary.last_weights = weights.string();
+  }
+  if (resume && root) {
     // Drop the step rows of an interrupted epoch (they are trained again).
     std::ifstream steps_in(steps_path);
     std::string line, kept;
@@ -372,7 +413,7 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     }
     steps_in.close();
     PV_RETURN_IF_ERROR(WriteTextAtomic(steps_path, kept));
-  } else {
+  } else if (root) {
     if (fs::exists(state_path)) {
       return util::Status(util::StatusCode::kAlreadyExists,
                           state_path.string() + ": a previous run is there; pass --resume or choose another --out");
@@ -380,23 +421,40 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     PV_RETURN_IF_ERROR(WriteTextAtomic(steps_path, std::string(kStepsHeader) + "\n"));
     PV_RETURN_IF_ERROR(WriteTextAtomic(epochs_path, "epoch,total,seg,kp,ctr,val_add_s_auc,seconds\n"));
   }
+  // metrics.csv is rewritten from the history (so a resumed run keeps exactly its validated epochs).
+  const auto write_metrics = [&]() {
+    std::string text = std::string(kMetricsHeader) + "\n";
+    for (const EpochRecord& e : summary.epochs) {
+      if (e.val_add_s_auc >= 0) text += MetricsRow(e);
+    }
+    return root ? WriteTextAtomic(metrics_path, text) : util::Status::Ok();
+  };
+  PV_RETURN_IF_ERROR(write_metrics());
   summary.first_epoch = start_epoch;
+  if (m.group != nullptr) {
+    PV_RETURN_IF_ERROR(m.group->BroadcastModule(*m.model.module, "start: broadcasting rank 0's parameters and buffers"));
+  }
 
-  std::ofstream steps_csv(steps_path, std::ios::app);
+  std::ofstream steps_csv;
+  if (root) steps_csv.open(steps_path, std::ios::app);
   const util::Stopwatch run_clock;
   for (int epoch = start_epoch; epoch <= opt.epochs; ++epoch) {
     const util::Stopwatch epoch_clock;
     const std::vector<std::size_t> order = m.EpochOrder(epoch);
+    // This rank's positions in the (padded) order; a sample's seeds are functions of its position.
+    const std::vector<std::size_t> positions = ShardPositions(order.size(), m.world_size(), m.rank());
     const std::size_t bsz = static_cast<std::size_t>(opt.batch_size);
     const int k = m.model.num_keypoints;
     const int num_classes = m.model.num_classes;
     EpochLoader loader(static_cast<std::size_t>(per_epoch), opt.loader_threads, opt.prefetch,
                        [&, epoch](std::size_t b) -> util::Result<Batch> {
                          std::vector<Sample> samples;
-                         for (std::size_t j = b * bsz; j < std::min(order.size(), (b + 1) * bsz); ++j) {
+                         for (std::size_t i = b * bsz; i < std::min(positions.size(), (b + 1) * bsz); ++i) {
+                           const std::size_t j = positions[i];
                            const std::uint64_t seed = Mix(static_cast<std::uint64_t>(opt.seed),
                                                           static_cast<std::uint64_t>(epoch), j + 1);
-                           auto s = PrepareSample(*m.data, order[j], m.preprocess, opt.augment, true, k, seed);
+                           auto s = PrepareSample(*m.data, order[j % order.size()], m.preprocess, opt.augment, true,
+                                                  k, seed, opt.canonical_symmetric_targets);
                            if (!s.ok()) return s.status();
                            samples.push_back(std::move(s).value());
                          }
@@ -406,23 +464,49 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     EpochRecord record;
     record.epoch = epoch;
     for (std::int64_t b = 0; b < per_epoch; ++b) {
+      util::Stopwatch phase;  // the step's phases, for EpochRecord::profile (posevote train --profile)
+      const auto lap = [&phase](double& into) {
+        into += phase.ElapsedSeconds();
+        phase.Restart();
+      };
       auto batch = loader.Next();
       if (!batch.ok()) return batch.status();
+      lap(record.profile.data_wait_s);
       const double lr = CyclicLearningRate(step, step_size_up, opt.base_lr, opt.max_lr);
       for (auto& group : m.optimizer->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
-      torch::manual_seed(Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(step), 0x57E9));
+      torch::manual_seed(Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(step),
+                             0x57E9 + static_cast<std::uint64_t>(m.rank())));
       const VectorFieldHead::Output out = m.model.forward(batch.value().input);
       const LossTerms terms = ComputeLoss(out, batch.value().targets, opt.loss);
-      const double total = terms.total.item<double>();
+      double total = terms.total.item<double>();
+      double seg = terms.seg.item<double>(), kp = terms.kp.item<double>(), ctr = terms.ctr.item<double>();
+      lap(record.profile.forward_s);
+      const std::string where = "epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1);
+      at::Tensor backward_loss = terms.total;
+      if (m.group != nullptr) {
+        // The global batch's losses (seg: mean of the ranks' means; kp, ctr: sums over the batch),
+        // on every rank, so that a non-finite loss stops all of them.
+        at::Tensor sums = torch::tensor({seg, kp, ctr}, torch::kFloat64);
+        PV_RETURN_IF_ERROR(m.group->AllReduceSum(sums, where + ": all-reduce of the losses"));
+        seg = sums[0].item<double>() / m.world_size(), kp = sums[1].item<double>(), ctr = sums[2].item<double>();
+        total = opt.loss.seg_weight * seg + opt.loss.kp_weight * kp + opt.loss.ctr_weight * ctr;
+        // Gradients are averaged over the ranks: the batch-summed terms count N times here.
+        backward_loss = terms.total + (m.world_size() - 1) * (opt.loss.kp_weight * terms.kp + opt.loss.ctr_weight * terms.ctr);
+      }
       if (!std::isfinite(total)) {
         return util::Internal("epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1) +
                               ": the loss is not finite (" + std::to_string(total) + "); lower train.max_lr");
       }
       m.optimizer->zero_grad();
-      terms.total.backward();
+      backward_loss.backward();
+      if (m.group != nullptr) {
+        PV_RETURN_IF_ERROR(m.group->AllReduceMeanGradients(m.parameters, where + ": all-reduce of the gradients"));
+      }
+      lap(record.profile.backward_s);
       const double max_norm = opt.clip_grad_norm > 0 ? opt.clip_grad_norm : std::numeric_limits<double>::infinity();
       const double grad_norm = torch::nn::utils::clip_grad_norm_(m.parameters, max_norm);
       m.optimizer->step();
+      lap(record.profile.optimizer_s);
       ++step;
 
       StepRecord r;
@@ -431,9 +515,9 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
       r.total_steps = total_steps;
       r.lr = lr;
       r.total = total;
-      r.seg = terms.seg.item<double>();
-      r.kp = terms.kp.item<double>();
-      r.ctr = terms.ctr.item<double>();
+      r.seg = seg;
+      r.kp = kp;
+      r.ctr = ctr;
       r.grad_norm = grad_norm;
       r.seconds = run_clock.ElapsedSeconds();
       steps_csv << r.epoch << "," << r.step << "," << r.lr << "," << r.total << "," << r.seg << "," << r.kp << ","
@@ -442,11 +526,22 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
       record.seg += r.seg;
       record.kp += r.kp;
       record.ctr += r.ctr;
-      if (callbacks.on_step) callbacks.on_step(r);
+      if (callbacks.on_step && root) callbacks.on_step(r);
+      lap(record.profile.logging_s);
+      ++record.profile.steps;
     }
     steps_csv.flush();
     const double n = static_cast<double>(per_epoch);
     record.total /= n, record.seg /= n, record.kp /= n, record.ctr /= n;
+    if (!root) {  // the others wait for rank 0's checkpoint and validation, then go on or stop
+      auto go = m.group->ShareFromRoot(std::string(), "end of epoch " + std::to_string(epoch) +
+                                                          " (waiting for rank 0's checkpoint and validation)");
+      if (!go.ok()) return go.status();
+      record.step = step;
+      summary.epochs.push_back(record);
+      if (go.value() == "stop") break;
+      continue;
+    }
 
     if (opt.bn_recalibration_batches > 0) {
       const std::uint64_t seed = Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(epoch), 0xB4);
@@ -456,35 +551,48 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
     // Checkpoint, then validation on the saved weights.
     const fs::path weights = ckpt_dir / (EpochName(epoch) + ".pt");
     PV_RETURN_IF_ERROR(m.model.save(weights.string()));
+    const fs::path optimizer_path = ckpt_dir / (EpochName(epoch) + ".optim.pt");
+    std::ostringstream optimizer_bytes;
     try {
-      torch::save(*m.optimizer, (ckpt_dir / (EpochName(epoch) + ".optim.pt")).string());
+      torch::save(*m.optimizer, optimizer_bytes);
     } catch (const std::exception& e) {
-      return util::IoError((ckpt_dir / (EpochName(epoch) + ".optim.pt")).string() + ": " + e.what());
+      return util::IoError(optimizer_path.string() + ": " + e.what());
     }
-    fs::copy_file(weights, m.out_dir / "last.pt", fs::copy_options::overwrite_existing, ec);
-    if (ec) return util::IoError((m.out_dir / "last.pt").string() + ": " + ec.message());
+    PV_RETURN_IF_ERROR(util::WriteFileAtomically(optimizer_path, optimizer_bytes.str()));
+    PV_RETURN_IF_ERROR(m.model.save((m.out_dir / "last.pt").string()));  // atomic too, unlike a copy
     summary.last_weights = weights.string();
     if (callbacks.validate) {
-      auto auc = callbacks.validate(weights.string(), epoch);
-      if (!auc.ok()) return util::Status(auc.status().code(), "validation after epoch " + std::to_string(epoch) + ": " +
-                                                                  auc.status().message());
-      record.val_add_s_auc = auc.value();
+      auto figures = callbacks.validate(weights.string(), epoch);
+      if (!figures.ok()) {
+        return util::Status(figures.status().code(),
+                            "validation after epoch " + std::to_string(epoch) + ": " + figures.status().message());
+      }
+      record.val_add_s_auc = figures.value().add_s_auc;
+      record.val_add_or_adds_01d = figures.value().add_or_adds_01d;
+      record.val_keypoint_error_mm = figures.value().keypoint_error_mm;
       m.model.module->train();
     }
+    record.step = step;
     record.seconds = epoch_clock.ElapsedSeconds();
     summary.epochs.push_back(record);
+    PV_RETURN_IF_ERROR(write_metrics());
     {
       std::ofstream os(epochs_path, std::ios::app);
       os << record.epoch << "," << record.total << "," << record.seg << "," << record.kp << "," << record.ctr << ","
          << record.val_add_s_auc << "," << record.seconds << "\n";
     }
     nlohmann::json state = {{"epoch", epoch}, {"step", step}, {"seed", opt.seed}, {"total_steps", total_steps},
-                            {"weights", weights.string()}};
+                            {"world_size", m.world_size()}, {"weights", weights.string()}};
     state["history"] = nlohmann::json::array();
     for (const EpochRecord& e : summary.epochs) state["history"].push_back(EpochJson(e));
     PV_RETURN_IF_ERROR(WriteTextAtomic(state_path, state.dump(2) + "\n"));
     if (callbacks.on_epoch) callbacks.on_epoch(record);
-    if (callbacks.stop_requested && callbacks.stop_requested()) break;
+    const bool stop = callbacks.stop_requested && callbacks.stop_requested();
+    if (m.group != nullptr) {
+      PV_RETURN_IF_ERROR(m.group->ShareFromRoot(std::string(stop ? "stop" : "go"),
+                                                "end of epoch " + std::to_string(epoch)).status());
+    }
+    if (stop) break;
   }
   return summary;
 }

@@ -15,6 +15,7 @@
 #include "posevote/nn/network.h"
 #include "posevote/plugin/loader.h"
 #include "posevote/util/diagnostics.h"
+#include "posevote/util/files.h"
 #include "posevote/util/strings.h"
 
 namespace posevote::nn {
@@ -110,18 +111,9 @@ util::Status Network::Save(const std::string& path) const {
   } catch (const std::exception& e) {
     return util::Internal("checkpoint '" + path + "': serialising failed: " + e.what());
   }
-  // Write next to the target, then rename, so that a crash never leaves half a checkpoint.
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return util::IoError("checkpoint '" + path + "': cannot open '" + tmp + "' for writing");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) return util::IoError("checkpoint '" + path + "': write error");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) return util::IoError("checkpoint '" + path + "': cannot rename '" + tmp + "': " + ec.message());
+  // A temporary beside the target, fsync'ed, then renamed: never half a checkpoint (util/files.h).
+  const util::Status written = util::WriteFileAtomically(path, std::string_view(bytes.data(), bytes.size()));
+  if (!written.ok()) return util::IoError("checkpoint '" + path + "': " + written.message());
   return util::Status();
 }
 

@@ -1,6 +1,7 @@
 #include <algorithm>
 #include <system_error>
 
+#include "posevote/eval/bop_errors.h"
 #include "posevote/geometry/keypoints.h"
 
 #include "posevote/pipeline/dataset.h"
@@ -14,6 +15,8 @@ Frame ToFrame(const io::BopFrame& bop_frame) {
   frame.depth = bop_frame.depth;
   frame.camera = info.camera;
   frame.frame_id = io::BopId(info.scene_id) + "/" + io::BopId(info.im_id);
+  frame.scene_id = info.scene_id;
+  frame.im_id = info.im_id;
   for (const io::BopGroundTruth& gt : info.ground_truth) frame.ground_truth.push_back({gt.obj_id, gt.cam_from_obj});
   if (!bop_frame.masks_visib.empty() && bop_frame.masks_visib.size() == info.ground_truth.size()) {
     frame.label_map = cv::Mat::zeros(bop_frame.masks_visib[0].size(), CV_32SC1);
@@ -40,6 +43,7 @@ util::Result<ObjectModel> ToObjectModel(const io::MeshData& mesh, const io::BopM
   model.faces = mesh.faces;
   model.diameter = info.diameter_m;
   model.symmetric = info.symmetric();
+  if (info.symmetric()) model.symmetries = eval::SymmetryTransformations(info);
   model.center = keypoints != nullptr ? keypoints->center : info.BoxCenter();
   if (keypoints != nullptr) model.keypoints = keypoints->keypoints;
   model.radius = (mesh.vertices.cast<double>().rowwise() - model.center.transpose()).rowwise().norm().maxCoeff();
@@ -134,7 +138,9 @@ util::Result<Frame> SplitSource::LoadFrame(std::size_t index) const {
   options.masks_visib = true;  // the label map (predictor/oracle and the trainer read it)
   auto frame = dataset_->LoadFrame(images_[index].first, images_[index].second, options);
   if (!frame.ok()) return frame.status();
-  return ToFrame(frame.value());
+  Frame out = ToFrame(frame.value());
+  out.scene_dir = dataset_->ScenePath(images_[index].first);
+  return out;
 }
 
 std::pair<int, int> SplitSource::image(std::size_t index) const {

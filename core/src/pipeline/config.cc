@@ -74,6 +74,8 @@ config::OptionsSchema<TrainOptions> MakeTrainSchema() {
   s.Add("bn_recalibration_batches", &TrainOptions::bn_recalibration_batches)
       .Range(0, 100000)
       .Help("after each epoch, recompute BatchNorm statistics over this many un-augmented training batches (0 = off)");
+  s.Add("canonical_symmetric_targets", &TrainOptions::canonical_symmetric_targets)
+      .Help("offset targets of a symmetric object from its canonical equivalent pose (false = the raw pose, as the reference)");
   s.AddNested("loss", &TrainOptions::loss, MakeLossSchema()).Help("loss weights (DFTr of_l1_loss + focal)");
   s.AddNested("augment", &TrainOptions::augment, MakeAugmentSchema()).Help("training augmentation");
   return s;

@@ -67,6 +67,12 @@ void StageTimes::Add(const std::vector<std::pair<std::string, double>>& stages_m
   }
 }
 
+std::vector<std::pair<std::string, std::vector<double>>> StageTimes::Samples() const {
+  std::vector<std::pair<std::string, std::vector<double>>> samples;
+  for (const std::string& stage : order_) samples.emplace_back(stage, ms_.at(stage));
+  return samples;
+}
+
 std::vector<StageTimes::Stat> StageTimes::Stats() const {
   std::vector<Stat> stats;
   for (const std::string& stage : order_) {
@@ -136,7 +142,8 @@ util::Result<ExperimentReport> RunExperiment(const Pipeline& pipeline, std::span
       outcome.poses[0] = result.value().poses;
       if (!compare.empty()) {
         // The same mask-filtered fields, voted again: one forward pass for every voter.
-        const std::vector<VoteInput> votes = SplitByObject(result.value().prediction, observation.value().points);
+        const FieldPrediction& fields = result.value().prediction;
+        const std::vector<VoteInput> votes = SplitByObject(fields, fields.PointsOr(observation.value().points));
         for (std::size_t v = 0; v < compare.size(); ++v) {
           for (const VoteInput& object_votes : votes) {
             auto model = objects.find(object_votes.obj_id);

@@ -257,10 +257,12 @@ util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Obs
   result.timings.Add("predict", watch.ElapsedMs());
   if (!prediction.ok()) return prediction.status();
   result.prediction = std::move(prediction).value();
-  if (result.prediction.num_points() != observation.points.rows()) {
+  // The fields' own points (predictor/replay) or the observation's.
+  const Points3f& points = result.prediction.PointsOr(observation.points);
+  if (result.prediction.num_points() != points.rows()) {
     return util::Internal("predictor '" + predictor_->key() + "' returned " +
                           std::to_string(result.prediction.num_points()) + " labels for " +
-                          std::to_string(observation.points.rows()) + " points");
+                          std::to_string(points.rows()) + " points");
   }
 
   if (options_.mask_filter.enabled && result.prediction.has_center) {
@@ -269,7 +271,7 @@ util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Obs
     watch.Restart();
     std::map<int, double> radius_m;
     for (const auto& [obj_id, model] : objects) radius_m[obj_id] = model.radius;
-    auto filtered = FilterMaskByCenters(result.prediction, observation.points, radius_m,
+    auto filtered = FilterMaskByCenters(result.prediction, points, radius_m,
                                         options_.mask_filter.radius_factor, *voter_);
     if (!filtered.ok()) return filtered.status();
     result.prediction.labels = std::move(filtered.value().labels);
@@ -277,7 +279,7 @@ util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Obs
   }
 
   double vote_ms = 0, solve_ms = 0, refine_ms = 0;
-  for (const VoteInput& votes : SplitByObject(result.prediction, observation.points)) {
+  for (const VoteInput& votes : SplitByObject(result.prediction, points)) {
     auto model = objects.find(votes.obj_id);
     if (model == objects.end()) continue;  // a label of an object we have no model for
     PoseEstimate est = EstimatePose(votes, model->second, result.prediction.has_center);

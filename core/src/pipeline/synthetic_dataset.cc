@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
+#include <charconv>
 #include <cmath>
 #include <map>
 #include <opencv2/core.hpp>
@@ -10,11 +11,14 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
-#include "posevote/geometry/keypoints.h"
 #include "posevote/geometry/mesh.h"
 #include "posevote/io/bop_writer.h"
-#include "posevote/io/keypoints.h"
+#include "posevote/io/dataset_objects.h"
+#include "posevote/io/dataset_record.h"
+#include "posevote/io/model_check.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/util/files.h"
+#include "posevote/util/strings.h"
 
 namespace posevote::pipeline {
 namespace fs = std::filesystem;
@@ -87,23 +91,6 @@ cv::Mat ProceduralTexture(Rng& rng, int size, int kind) {
   return texture;
 }
 
-// Area-weighted vertex normals.
-Points3f VertexNormals(const geometry::TriangleMesh& mesh) {
-  Points3d sum = Points3d::Zero(mesh.vertices.rows(), 3);
-  for (Eigen::Index f = 0; f < mesh.faces.rows(); ++f) {
-    const Eigen::Vector3d a = mesh.vertices.row(mesh.faces(f, 0)).cast<double>();
-    const Eigen::Vector3d b = mesh.vertices.row(mesh.faces(f, 1)).cast<double>();
-    const Eigen::Vector3d c = mesh.vertices.row(mesh.faces(f, 2)).cast<double>();
-    const Eigen::Vector3d n = (b - a).cross(c - a);
-    for (int i = 0; i < 3; ++i) sum.row(mesh.faces(f, i)) += n.transpose();
-  }
-  for (Eigen::Index v = 0; v < sum.rows(); ++v) {
-    const double norm = sum.row(v).norm();
-    if (norm > 0) sum.row(v) /= norm;
-  }
-  return sum.cast<float>();
-}
-
 template <typename ColorOf>
 SyntheticModel MakeModel(int id, std::string name, const geometry::TriangleMesh& mesh, const ColorOf& color_of) {
   SyntheticModel model;
@@ -112,7 +99,7 @@ SyntheticModel MakeModel(int id, std::string name, const geometry::TriangleMesh&
   model.mesh.vertices = mesh.vertices;
   model.mesh.faces = mesh.faces;
   model.mesh.num_source_faces = static_cast<int>(mesh.faces.rows());
-  model.mesh.normals = VertexNormals(mesh);
+  model.mesh.normals = geometry::VertexNormals(mesh);
   model.mesh.colors.resize(mesh.vertices.rows(), 3);
   for (Eigen::Index v = 0; v < mesh.vertices.rows(); ++v) {
     const Eigen::Vector3d c = color_of(Eigen::Vector3d(mesh.vertices.row(v).cast<double>().transpose()));
@@ -161,11 +148,11 @@ struct Scene {
   double ambient = 0.4;
 };
 
-Scene ComposeScene(const std::vector<SyntheticModel>& models, const SyntheticDatasetOptions& options, int scene_id) {
+Scene ComposeScene(const std::vector<SyntheticModel>& models, const SyntheticDatasetOptions& options, int lo, int hi,
+                   int scene_id) {
   Rng rng = MakeRng(options.seed, scene_id, -1, 1);
   Scene scene;
   const int n = static_cast<int>(models.size());
-  const int lo = std::clamp(options.min_objects, 1, n), hi = std::clamp(options.max_objects, lo, n);
   const int count = std::uniform_int_distribution<int>(lo, hi)(rng);
   std::vector<int> order(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = i;
@@ -313,8 +300,10 @@ util::Status ValidateOptions(const SyntheticDatasetOptions& o) {
   if (o.num_scenes < 1) return util::InvalidArgument("synth: --scenes must be at least 1");
   if (o.frames_per_scene < 1) return util::InvalidArgument("synth: --frames must be at least 1");
   if (o.width < 16 || o.height < 16) return util::InvalidArgument("synth: --width and --height must be at least 16");
-  if (o.min_objects < 1 || o.max_objects < o.min_objects) {
-    return util::InvalidArgument("synth: objects per scene must satisfy 1 ≤ min ≤ max");
+  // Defaults are resolved against the number of objects (ChooseObjects); values given must agree.
+  if (o.min_objects < 1 || o.max_objects < 1 ||
+      (o.min_objects_given && o.max_objects_given && o.max_objects < o.min_objects)) {
+    return util::InvalidArgument("synth: objects per scene must satisfy 1 ≤ --min-objects ≤ --max-objects");
   }
   if (!(o.min_distance_m > 0.1) || o.max_distance_m < o.min_distance_m) {
     return util::InvalidArgument("synth: camera distances must satisfy 0.1 < min ≤ max");
@@ -325,36 +314,257 @@ util::Status ValidateOptions(const SyntheticDatasetOptions& o) {
   return util::Status::Ok();
 }
 
+// The --models files (ids: SyntheticDatasetOptions::builtin), each through the model check.
 util::Status LoadExtraModels(const SyntheticDatasetOptions& options, std::vector<SyntheticModel>& models) {
   if (options.models_dir.empty()) return util::Status::Ok();
   std::error_code ec;
   if (!fs::is_directory(options.models_dir, ec)) {
     return util::NotFound(options.models_dir.string() + ": --models folder not found");
   }
-  std::vector<fs::path> files;
+  std::vector<fs::path> files, others;
   for (const auto& entry : fs::directory_iterator(options.models_dir)) {
-    if (entry.path().extension() == ".ply") files.push_back(entry.path());
+    (entry.path().extension() == ".ply" ? files : others).push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
-  for (const fs::path& file : files) {
-    io::PlyReadOptions read;
-    read.scale = options.models_scale;
-    util::Result<io::MeshData> mesh = io::ReadPly(file, read);
-    if (!mesh.ok()) return mesh.status();
-    SyntheticModel model;
-    model.obj_id = static_cast<int>(models.size()) + 1;
-    model.name = file.stem().string();
-    model.mesh = std::move(mesh).value();
-    if (model.mesh.texcoords.rows() > 0 && !model.mesh.texture_file.empty()) {
-      const cv::Mat bgr = cv::imread((file.parent_path() / model.mesh.texture_file).string(), cv::IMREAD_COLOR);
-      if (bgr.empty()) {
-        return util::NotFound(file.string() + ": texture '" + model.mesh.texture_file + "' not found or unreadable");
-      }
-      cv::cvtColor(bgr, model.texture, cv::COLOR_BGR2RGB);
+  std::sort(others.begin(), others.end());
+  if (files.empty()) {
+    return util::NotFound(options.models_dir.string() + ": the --models folder has no *.ply file" +
+                          (others.empty() ? std::string(" (it is empty)")
+                                          : " (" + std::to_string(others.size()) + " other file(s), e.g. " +
+                                                others.front().filename().string() + ")"));
+  }
+  // Ids: obj_NNNNNN.ply keeps N; the other files take the smallest free ids from 7 up.
+  std::map<int, std::string> taken;
+  for (const SyntheticModel& model : models) taken[model.obj_id] = "the built-in '" + model.name + "'";
+  std::vector<int> ids(files.size(), -1);
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    const int id = io::ObjIdFromModelFileName(files[f]);
+    if (id < 0) continue;
+    if (id == 0 || taken.count(id) > 0) {
+      return util::InvalidArgument(files[f].string() + ": object id " + std::to_string(id) + " (from the file name) " +
+                                   (id == 0 ? std::string("is not a BOP object id (they start at 1)")
+                                            : "is also " + taken[id] + (id <= 6 ? " (--no-builtin leaves the built-ins out)" : "")) +
+                                   "; rename the file");
     }
+    taken[id] = files[f].string();
+    ids[f] = id;
+  }
+  int next = 7;
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    if (ids[f] >= 0) continue;
+    while (taken.count(next) > 0) ++next;
+    ids[f] = next;
+    taken[next] = files[f].string();
+  }
+  std::vector<std::string> textures;
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    const fs::path& file = files[f];
+    io::ModelCheckOptions check;
+    check.scale = options.models_scale;
+    check.scale_given = options.models_scale_given;
+    check.center = options.models_center;
+    util::Result<io::CheckedModel> checked = io::ReadCheckedModel(file, check);
+    if (!checked.ok()) return checked.status();
+    PV_RETURN_IF_ERROR(checked->report.status());
+    if (options.warning) {
+      for (const std::string& warning : checked->report.warnings) options.warning(file.string() + ": " + warning);
+    }
+    SyntheticModel model;
+    model.obj_id = ids[f];
+    model.name = file.stem().string();
+    model.source = fs::absolute(file, ec).lexically_normal().string();
+    model.scale = checked->report.scale;
+    model.centred = checked->report.centred;
+    model.mesh = std::move(checked->mesh);
+    util::Result<cv::Mat> texture = io::ReadModelTexture(file, model.mesh);
+    if (!texture.ok()) return texture.status();
+    model.texture = std::move(texture).value();
+    if (!model.mesh.texture_file.empty()) textures.push_back(model.mesh.texture_file);
     models.push_back(std::move(model));
   }
+  if (options.warning) {
+    for (const fs::path& other : others) {
+      // A BOP models folder's own files (what `dataset add-object` writes beside the meshes) are expected.
+      const std::string name = other.filename().string();
+      if (name == "models_info.json" || util::EndsWith(name, "_keypoints.json")) continue;
+      if (std::find(textures.begin(), textures.end(), name) == textures.end()) {
+        options.warning(other.string() + ": not a .ply file and no model's texture: skipped");
+      }
+    }
+  }
+  std::sort(models.begin(), models.end(),
+            [](const SyntheticModel& a, const SyntheticModel& b) { return a.obj_id < b.obj_id; });
   return util::Status::Ok();
+}
+
+// How many objects a scene has: [lo, hi].
+struct ObjectsPerScene {
+  int lo = 0, hi = 0;
+};
+
+// The objects the scenes are drawn from (`objects`, else all), and how many per scene
+// (SyntheticDatasetOptions::min_objects).
+util::Result<ObjectsPerScene> ChooseObjects(const SyntheticDatasetOptions& options, std::vector<SyntheticModel>& models) {
+  if (!options.objects.empty()) {
+    std::vector<SyntheticModel> chosen;
+    for (const int id : options.objects) {
+      const auto found = std::find_if(models.begin(), models.end(), [id](const SyntheticModel& m) { return m.obj_id == id; });
+      if (found == models.end()) {
+        std::string known;
+        for (const SyntheticModel& m : models) known += (known.empty() ? "" : ", ") + std::to_string(m.obj_id) + " " + m.name;
+        return util::InvalidArgument("synth: --objects " + std::to_string(id) + ": no such object (there are " +
+                                     (known.empty() ? std::string("none") : known) + ")");
+      }
+      for (const SyntheticModel& m : chosen) {
+        if (m.obj_id == id) return util::InvalidArgument("synth: --objects lists " + std::to_string(id) + " twice");
+      }
+      chosen.push_back(*found);
+    }
+    std::sort(chosen.begin(), chosen.end(),
+              [](const SyntheticModel& a, const SyntheticModel& b) { return a.obj_id < b.obj_id; });
+    models = std::move(chosen);
+  }
+  const int n = static_cast<int>(models.size());
+  if (n == 0) return util::InvalidArgument("synth: no objects (--no-builtin without --models)");
+  ObjectsPerScene count;
+  if (options.max_objects_given) {
+    count.hi = std::min(options.max_objects, n);
+    if (options.max_objects > n && options.warning) {
+      options.warning("synth: --max-objects " + std::to_string(options.max_objects) + " is more than the " +
+                      std::to_string(n) + " object(s) there are: at most " + std::to_string(n) + " per scene");
+    }
+  } else if (!options.objects.empty()) {
+    count.hi = n;
+  } else {
+    count.hi = std::min(options.min_objects_given ? std::max(options.max_objects, options.min_objects) : options.max_objects, n);
+  }
+  if (options.min_objects_given) {
+    if (options.min_objects > n) {
+      return util::InvalidArgument("synth: --min-objects " + std::to_string(options.min_objects) + " is more than the " +
+                                   std::to_string(n) + " object(s) there are to choose from");
+    }
+    count.lo = options.min_objects;  // ≤ hi: ValidateOptions compared it with a max given, hi is at least it otherwise
+  } else {
+    count.lo = !options.objects.empty() && !options.max_objects_given ? count.hi : std::min(options.min_objects, count.hi);
+  }
+  return count;
+}
+
+constexpr const char* kLockFile = io::kDatasetLockFile;
+constexpr const char* kGenerator = "posevote synth";
+
+// The options the files depend on, as the dataset record keeps them (exact decimal text).
+std::map<std::string, std::string> RecordArguments(const SyntheticDatasetOptions& o) {
+  const auto number = [](double value) {  // the shortest text that reads back as `value`
+    char text[64];
+    const std::to_chars_result end = std::to_chars(text, text + sizeof(text), value);
+    return std::string(text, end.ptr);
+  };
+  std::error_code ec;
+  const fs::path models = o.models_dir.empty() ? fs::path() : fs::absolute(o.models_dir, ec).lexically_normal();
+  std::map<std::string, std::string> arguments = {{"scenes", std::to_string(o.num_scenes)},
+          {"frames", std::to_string(o.frames_per_scene)},
+          {"seed", std::to_string(o.seed)},
+          {"width", std::to_string(o.width)},
+          {"height", std::to_string(o.height)},
+          {"models", models.string()},
+          {"models_scale", number(o.models_scale)},
+          {"min_objects", std::to_string(o.min_objects)},
+          {"max_objects", std::to_string(o.max_objects)},
+          {"min_distance_m", number(o.min_distance_m)},
+          {"max_distance_m", number(o.max_distance_m)},
+          {"min_elevation_deg", number(o.min_elevation_deg)},
+          {"max_elevation_deg", number(o.max_elevation_deg)},
+          {"noise_a_m", number(o.noise_a_m)},
+          {"noise_b_per_m", number(o.noise_b_per_m)},
+          {"disparity_focal_baseline", number(o.disparity_focal_baseline)},
+          {"min_range_m", number(o.min_range_m)},
+          {"max_range_m", number(o.max_range_m)},
+          {"dropout_fraction", number(o.dropout_fraction)},
+          {"hole_blobs", std::to_string(o.hole_blobs)},
+          {"edge_hole_probability", number(o.edge_hole_probability)},
+          {"depth_scale", number(o.depth_scale)},
+          {"rgb_noise_sigma", number(o.rgb_noise_sigma)}};
+  // Arguments added later are recorded only when not at their default, so that a record written
+  // before they existed still resumes.
+  if (o.models_center) arguments["models_center"] = "true";
+  if (!o.builtin) arguments["builtin"] = "false";
+  if (!o.objects.empty()) {
+    std::string ids;
+    for (const int id : o.objects) ids += (ids.empty() ? "" : ",") + std::to_string(id);
+    arguments["objects"] = ids;
+  }
+  return arguments;
+}
+
+// The first argument whose value differs ("seed was '11', now '12'"), or "".
+std::string FirstDifference(const std::map<std::string, std::string>& was, const std::map<std::string, std::string>& now) {
+  std::map<std::string, std::string> names = was;
+  names.insert(now.begin(), now.end());
+  for (const auto& [name, unused] : names) {
+    const auto a = was.find(name), b = now.find(name);
+    const std::string before = a == was.end() ? "(none)" : "'" + a->second + "'";
+    const std::string after = b == now.end() ? "(none)" : "'" + b->second + "'";
+    if (before != after) return name + " was " + before + ", now " + after;
+  }
+  return "";
+}
+
+// Makes the locked folder ready for `record`'s run (SyntheticOutputMode) and returns the first
+// scene to write: 0, or the scenes an earlier run finished (kResume).
+util::Result<int> PrepareOutput(const fs::path& root, SyntheticOutputMode mode, const io::DatasetRecord& record) {
+  std::vector<std::string> entries;
+  std::error_code ec;
+  for (const fs::directory_entry& entry : fs::directory_iterator(root, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name != kLockFile) entries.push_back(name);
+  }
+  if (ec) return util::IoError(root.string() + ": cannot list the output folder: " + ec.message());
+  if (entries.empty()) return 0;
+  std::sort(entries.begin(), entries.end());
+  const fs::path record_path = root / io::kDatasetRecordFile;
+  switch (mode) {
+    case SyntheticOutputMode::kNew: {
+      std::vector<std::string> shown(entries.begin(), entries.begin() + std::min<std::size_t>(entries.size(), 4));
+      std::string list;
+      for (const std::string& name : shown) list += (list.empty() ? "" : ", ") + name;
+      if (shown.size() < entries.size()) list += ", ...";
+      return util::Status(util::StatusCode::kAlreadyExists,
+                          root.string() + ": the output folder is not empty (" + std::to_string(entries.size()) +
+                              " entries: " + list + "); pass --overwrite to replace the dataset synth writes there, "
+                              "or --resume to finish an interrupted synth run with the same arguments");
+    }
+    case SyntheticOutputMode::kOverwrite: {
+      // The record first: from here on the folder says that it is incomplete.
+      PV_RETURN_IF_ERROR(io::WriteDatasetRecord(root, record));
+      for (const char* name :
+           {"camera.json", "test_targets_bop19.json", "models", "models_eval", io::kDatasetObjectsFile, "test"}) {
+        fs::remove_all(root / name, ec);
+        if (ec) return util::IoError((root / name).string() + ": cannot remove (--overwrite): " + ec.message());
+      }
+      return 0;
+    }
+    case SyntheticOutputMode::kResume: {
+      util::Result<std::optional<io::DatasetRecord>> earlier = io::ReadDatasetRecord(root);
+      if (!earlier.ok()) return earlier.status();
+      if (!earlier->has_value()) {
+        return util::Status(util::StatusCode::kAlreadyExists,
+                            root.string() + ": --resume: the folder is not empty but has no " +
+                                io::kDatasetRecordFile + ", so there is no synth run to resume "
+                                "(--overwrite replaces what synth writes there)");
+      }
+      const io::DatasetRecord& was = **earlier;
+      std::string difference = was.generator == record.generator
+                                   ? FirstDifference(was.arguments, record.arguments)
+                                   : "generator was '" + was.generator + "', now '" + record.generator + "'";
+      if (!difference.empty()) {
+        return util::InvalidArgument(record_path.string() + ": --resume with other arguments: " + difference +
+                                     " (resume continues the same run; --overwrite starts a new one)");
+      }
+      return was.complete ? was.scenes_total : was.scenes_done;
+    }
+  }
+  return util::Internal("PrepareOutput: unknown mode");
 }
 
 }  // namespace
@@ -414,8 +624,30 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(const fs::path& r
                                                                const std::function<void(const SyntheticProgress&)>& progress) {
   PV_RETURN_IF_ERROR(ValidateOptions(options));
   const auto start = std::chrono::steady_clock::now();
-  std::vector<SyntheticModel> models = BuiltInSyntheticModels();
+  std::vector<SyntheticModel> models = options.builtin ? BuiltInSyntheticModels() : std::vector<SyntheticModel>();
   PV_RETURN_IF_ERROR(LoadExtraModels(options, models));
+  util::Result<ObjectsPerScene> per_scene = ChooseObjects(options, models);
+  if (!per_scene.ok()) return per_scene.status();
+
+  // The folder: locked for the whole run, prepared for the mode, marked incomplete.
+  std::error_code ec;
+  fs::create_directories(root, ec);
+  if (ec) return util::IoError(root.string() + ": cannot create folder: " + ec.message());
+  util::Result<util::FileLock> lock = util::FileLock::Acquire(root / kLockFile);
+  if (!lock.ok()) {
+    if (lock.status().code() != util::StatusCode::kFailedPrecondition) return lock.status();
+    return util::FailedPrecondition(root.string() + ": another writer is writing this dataset (" +
+                                    lock.status().message() + "); wait for it to finish, or choose another --out");
+  }
+  io::DatasetRecord record;
+  record.generator = kGenerator;
+  record.posevote_version = POSEVOTE_VERSION;
+  record.arguments = RecordArguments(options);
+  record.scenes_total = options.num_scenes;
+  util::Result<int> first_scene = PrepareOutput(root, options.output, record);
+  if (!first_scene.ok()) return first_scene.status();
+  record.scenes_done = *first_scene;
+  PV_RETURN_IF_ERROR(io::WriteDatasetRecord(root, record));
 
   // Dataset-level files.
   io::BopCamera camera;
@@ -423,35 +655,36 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(const fs::path& r
   k = {1066.778 * options.width / 640.0, 1067.487 * options.height / 480.0, 312.9869 * options.width / 640.0,
        241.3109 * options.height / 480.0, options.width, options.height};
   camera.depth_scale = options.depth_scale;
-  std::error_code ec;
   fs::create_directories(root / "models", ec);
   if (ec) return util::IoError((root / "models").string() + ": cannot create folder: " + ec.message());
   PV_RETURN_IF_ERROR(io::WriteBopCamera(root / "camera.json", camera));
   std::map<int, io::BopModelInfo> infos;
+  std::vector<io::DatasetObject> objects;
   for (const SyntheticModel& model : models) {
-    PV_RETURN_IF_ERROR(io::WriteBopModel(root / "models", model.obj_id, model.mesh, model.texture));
+    PV_RETURN_IF_ERROR(io::WriteDatasetObjectFiles(root, model.obj_id, model.mesh, model.texture, 8, true));
     io::BopModelInfo info = io::ComputeBopModelInfo(model.obj_id, model.mesh.vertices);
     info.symmetries_discrete = model.symmetries_discrete;
     info.symmetries_continuous = model.symmetries_continuous;
+    info.posevote_source = model.source == "built-in" ? "built-in " + model.name : model.source;
     infos[model.obj_id] = info;
-    io::KeypointSet keypoints;
-    keypoints.obj_id = model.obj_id;
-    keypoints.center = geometry::BoundingBoxCenter(model.mesh.vertices);
-    util::Result<Points3d> selected = geometry::SelectKeypoints(model.mesh.vertices, 8);
-    if (!selected.ok()) return selected.status();
-    keypoints.keypoints = *selected;
-    keypoints.method = "fps";
-    keypoints.first = "center";
-    PV_RETURN_IF_ERROR(
-        io::WriteKeypointsJson(root / "models" / ("obj_" + io::BopId(model.obj_id) + "_keypoints.json"), keypoints));
+    objects.push_back({model.obj_id, model.name, model.source, model.scale, model.centred});
   }
-  PV_RETURN_IF_ERROR(io::WriteBopModelsInfo(root / "models" / "models_info.json", infos));
+  PV_RETURN_IF_ERROR(io::WriteDatasetObjectInfos(root, infos, true));
+  PV_RETURN_IF_ERROR(io::WriteDatasetObjects(root, objects));
 
   SyntheticDatasetSummary summary;
   summary.num_objects = static_cast<int>(models.size());
   std::vector<io::BopImageInfo> all_images;
-  for (int scene_id = 0; scene_id < options.num_scenes; ++scene_id) {
-    const Scene scene = ComposeScene(models, options, scene_id);
+  // Scenes an earlier run finished (kResume): their annotations, read back, go into the targets.
+  for (int scene_id = 0; scene_id < *first_scene; ++scene_id) {
+    util::Result<std::vector<io::BopImageInfo>> kept =
+        io::ReadBopScene(root / "test" / io::BopId(scene_id), scene_id, camera, infos);
+    if (!kept.ok()) return kept.status();
+    all_images.insert(all_images.end(), kept->begin(), kept->end());
+  }
+  summary.scenes_kept = *first_scene;
+  for (int scene_id = *first_scene; scene_id < options.num_scenes; ++scene_id) {
+    const Scene scene = ComposeScene(models, options, per_scene->lo, per_scene->hi, scene_id);
     util::Result<io::BopSceneWriter> writer = io::BopSceneWriter::Create(root, "test", scene_id);
     if (!writer.ok()) return writer.status();
     for (int im_id = 0; im_id < options.frames_per_scene; ++im_id) {
@@ -539,10 +772,14 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(const fs::path& r
       ++summary.num_frames;
     }
     PV_RETURN_IF_ERROR(writer->Finish());
+    record.scenes_done = scene_id + 1;
+    PV_RETURN_IF_ERROR(io::WriteDatasetRecord(root, record));
     summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (progress) progress({scene_id + 1, options.num_scenes, summary.num_frames, summary.seconds});
   }
   PV_RETURN_IF_ERROR(io::WriteBopTargets(root / "test_targets_bop19.json", io::ComputeBopTargets(all_images)));
+  record.complete = true;  // last: the dataset is complete once this is in place
+  PV_RETURN_IF_ERROR(io::WriteDatasetRecord(root, record));
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }

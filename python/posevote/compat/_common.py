@@ -11,8 +11,8 @@ def is_tensor(x):
     return torch is not None and isinstance(x, torch.Tensor)
 
 
-def as_numpy(x, name, dtype=None):
-    """A numpy view of a tensor (CPU, no copy when it can) or array."""
+def as_numpy(x, name, dtype=None, floating=True):
+    """A numpy view of a tensor (CPU, no copy when it can) or array; floating: it must be float."""
     if is_tensor(x):
         x = x.detach()
         if x.device.type != "cpu":
@@ -21,7 +21,7 @@ def as_numpy(x, name, dtype=None):
     a = np.asarray(x)
     if dtype is not None and a.dtype != dtype:
         a = a.astype(dtype)
-    if a.dtype.kind != "f":
+    if floating and a.dtype.kind != "f":
         raise TypeError(f"{name}: expected a float tensor or array, got dtype {a.dtype}")
     return a
 

@@ -104,6 +104,10 @@ double SurfaceArea(const TriangleMesh& mesh);
 // Unit outward normal of each face (F × 3); zero for a degenerate face. O(F).
 Points3d FaceNormals(const TriangleMesh& mesh);
 
+// Area-weighted vertex normals (V × 3): the unit sum of the (unnormalised) cross products of the
+// faces using each vertex; zero for a vertex no face (of non-zero area) uses. O(V + F).
+Points3f VertexNormals(const TriangleMesh& mesh);
+
 // --- Editing --------------------------------------------------------------------------------
 
 // The mesh with every vertex mapped by `target_from_mesh` (faces unchanged).

@@ -77,6 +77,10 @@ struct BopModelInfo {
   Eigen::Vector3d size_m = Eigen::Vector3d::Zero();    // size_x, size_y, size_z
   std::vector<geometry::Rigid3d> symmetries_discrete;  // obj_from_obj, translation in metres
   std::vector<BopContinuousSymmetry> symmetries_continuous;
+  // posevote's own key "posevote_source" (other readers ignore it): where the model came from,
+  // "built-in NAME" or the PLY file's absolute path (posevote_objects.json, io/dataset_objects.h);
+  // "" when the entry has none.
+  std::string posevote_source;
 
   bool symmetric() const { return !symmetries_discrete.empty() || !symmetries_continuous.empty(); }
   // The centre of the bounding box (BOP models are centred there, so about zero).
@@ -154,7 +158,9 @@ class BopDataset {
  public:
   // Reads the camera file and models_info.json and lists the split's scene folders (6-digit
   // names). Errors: kNotFound (root, split, camera file or models_info.json missing; the message
-  // lists the splits or camera files that do exist), and any error of those two files.
+  // lists the splits or camera files that do exist), and any error of those two files;
+  // kFailedPrecondition when ROOT/posevote_dataset.json (io/dataset_record.h) says that the
+  // posevote writer of the dataset did not finish it.
   static util::Result<BopDataset> Open(const std::filesystem::path& root, const BopDatasetOptions& options = {});
 
   // Movable, not copyable; a moved-from dataset may only be destroyed or assigned to.
@@ -238,6 +244,12 @@ struct BopSceneText {
 // im_id. `camera` gives the image size, `models` the object ids scene_gt.json may name.
 util::Result<std::vector<BopImageInfo>> ParseBopScene(const BopSceneText& text, int scene_id, const BopCamera& camera,
                                                       const std::map<int, BopModelInfo>& models);
+
+// ParseBopScene of the files of a scene folder (scene_gt.json and scene_gt_info.json when
+// present), outside a BopDataset, e.g. the scenes `synth --resume` finished earlier. Errors:
+// those of reading the files (kNotFound for a missing scene_camera.json) and of ParseBopScene.
+util::Result<std::vector<BopImageInfo>> ReadBopScene(const std::filesystem::path& folder, int scene_id,
+                                                     const BopCamera& camera, const std::map<int, BopModelInfo>& models);
 
 // A BOP depth image (CV_16UC1) in metres: value × depth_scale_mm / 1000 as float, 0 stays 0
 // (what LoadFrame returns). PV_CHECKs the type.

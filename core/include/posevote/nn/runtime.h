@@ -40,4 +40,26 @@ TorchRuntimeInfo QueryTorchRuntime();
 // GFLOP/s of an n×n float32 torch::matmul (median of `repeats` timed runs after a warm-up).
 double MeasureMatmulGflops(int n = 512, int repeats = 20);
 
+// Whether the CPU has AVX-512 BF16 (cpuid leaf 7 subleaf 1, EAX bit 5: VCVTNE2PS2BF16,
+// VDPBF16PS), which oneDNN's native bfloat16 convolutions and matrix products need.
+bool CpuSupportsBf16();
+
+// While alive, torch's CPU autocast runs on the calling thread in bfloat16 when `enabled`:
+// convolutions, linear layers and matrix products (attention included) in bfloat16, the rest
+// (BatchNorm, softmax, reductions, index gathers) as autocast's CPU policy says. Autocast state is
+// thread-local; the previous state is restored, and the cast-weight cache cleared when the
+// outermost guard ends. Inference only (predictor/learned precision: bf16).
+class ScopedBf16Autocast {
+ public:
+  explicit ScopedBf16Autocast(bool enabled);
+  ~ScopedBf16Autocast();
+  ScopedBf16Autocast(const ScopedBf16Autocast&) = delete;
+  ScopedBf16Autocast& operator=(const ScopedBf16Autocast&) = delete;
+
+ private:
+  bool enabled_;
+  bool was_enabled_ = false;
+  int previous_dtype_ = 0;  // at::ScalarType, kept as int so this header needs no torch
+};
+
 }  // namespace posevote::nn

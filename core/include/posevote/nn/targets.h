@@ -38,8 +38,19 @@ struct PointTargets {
 // have exactly `num_keypoints` keypoints. Errors (kInvalidArgument / kFailedPrecondition): the
 // observation has no gt_labels (the frame had no label map), a label without a ground-truth pose
 // in the frame, an object missing from `objects`, or a keypoint count mismatch (naming the object).
+//
+// With `canonical_symmetries`, the pose of an object with symmetries (ObjectModel::symmetries) is
+// first replaced by the equivalent pose pose∘S whose rotation is nearest the camera's axes (the
+// largest trace of R·R_S; the first on a tie, the identity first): the symmetric poses look the
+// same, so the targets become a function of what the network sees, where the raw pose makes
+// them ambiguous (the L1 optimum of ambiguous keypoints is their median, near the axis).
 util::Result<PointTargets> ComputePointTargets(const pipeline::Frame& frame, const pipeline::Observation& observation,
-                                               const pipeline::ObjectSet& objects, int num_keypoints);
+                                               const pipeline::ObjectSet& objects, int num_keypoints,
+                                               bool canonical_symmetries = false);
+
+// The pose among pose∘S (S in `symmetries`) whose rotation has the largest trace (the first on a
+// tie); `pose` itself when `symmetries` is empty.
+geometry::Rigid3d CanonicalSymmetricPose(const geometry::Rigid3d& pose, const std::vector<geometry::Rigid3d>& symmetries);
 
 // Augments `frame` in place (rgb and depth; label map and poses unchanged) as described above.
 void AugmentFrame(pipeline::Frame& frame, const pipeline::AugmentOptions& options, std::uint64_t seed);

@@ -25,6 +25,8 @@
 //   trainer_state.json               {"epoch", "step", "seed", "total_steps", "history": [...]}
 //   steps.csv                        one row per step: epoch, step, lr, total, seg, kp, ctr, grad_norm, seconds
 //   epochs.csv                       one row per epoch: mean losses, validation AUC, seconds
+//   metrics.csv                      one row per validated epoch: epoch, step, ADD-S AUC,
+//                                    ADD(-S) < 0.1 d (%), mean keypoint error (mm)
 //
 // Thread-safety: a Trainer is used by one thread; it owns its loader threads.
 #pragma once
@@ -51,6 +53,8 @@ class Module;
 
 namespace posevote::nn {
 
+class ProcessGroup;  // nn/distributed.h
+
 // The frames the trainer reads: a split of a BOP dataset (pipeline/dataset.h), torch-free.
 using TrainingSet = pipeline::SplitSource;
 
@@ -76,18 +80,39 @@ struct StepRecord {
   double seconds = 0;       // wall time since the start of this run (not counting resumed time)
 };
 
+// What validation measures on the held-out frames (every figure from eval::EvaluateBopResults).
+struct ValidationFigures {
+  double add_s_auc = -1;          // ADD-S AUC "All", percent
+  double add_or_adds_01d = -1;    // ADD(-S) < 0.1 d, percent of the instances
+  double keypoint_error_mm = -1;  // mean keypoint error of the estimates assigned on ADD-S (mm)
+};
+
+// Where an epoch's training steps spent their wall time (seconds, summed over the steps).
+struct StepProfile {
+  std::int64_t steps = 0;
+  double data_wait_s = 0;   // waiting for the loader's next batch (load, augment, preprocess, targets)
+  double forward_s = 0;     // forward pass and loss (and, distributed, nothing else)
+  double backward_s = 0;    // backward pass (and, distributed, the gradient all-reduce)
+  double optimizer_s = 0;   // gradient clipping and the Adam step
+  double logging_s = 0;     // steps.csv and the progress callback
+};
+
 struct EpochRecord {
   int epoch = 0;
+  std::int64_t step = 0;                       // the last step of the epoch
   double total = 0, seg = 0, kp = 0, ctr = 0;  // means over the epoch's steps
   double val_add_s_auc = -1;                   // -1 when there was no validation
+  double val_add_or_adds_01d = -1;             // -1 when there was no validation
+  double val_keypoint_error_mm = -1;           // -1 when there was no validation (or no keypoint scored)
   double seconds = 0;                          // epoch wall time (training + validation)
+  StepProfile profile;                         // this run's steps of the epoch (not kept across --resume)
 };
 
 struct TrainerCallbacks {
   std::function<void(const StepRecord&)> on_step;      // after every step (progress bar)
   std::function<void(const EpochRecord&)> on_epoch;    // after validation
-  // Validation: the weights just saved → ADD-S AUC (0–100). Empty = no validation.
-  std::function<util::Result<double>(const std::string& weights_path, int epoch)> validate;
+  // Validation: the weights just saved → the held-out figures. Empty = no validation.
+  std::function<util::Result<ValidationFigures>(const std::string& weights_path, int epoch)> validate;
   // Checked after each epoch's checkpoint: true ends the run there (resumable), e.g. on Ctrl-C.
   std::function<bool()> stop_requested;
 };
@@ -107,7 +132,7 @@ struct Sample {
 };
 util::Result<Sample> PrepareSample(const TrainingSet& data, std::size_t index, const pipeline::PreprocessOptions& preprocess,
                                    const pipeline::AugmentOptions& augment, bool augment_on, int num_keypoints,
-                                   std::uint64_t seed);
+                                   std::uint64_t seed, bool canonical_symmetries = false);
 
 // The learning rate of a triangular CyclicLR at `step` (0-based): base + (max − base)·max(0, 1 − |s/up − 2c − 1|)
 // with c = floor(1 + s/(2·up)) − 1 (PyTorch's CyclicLR, mode "triangular").
@@ -130,9 +155,23 @@ class Trainer {
  public:
   // `data` must outlive the trainer. Errors: kInvalidArgument for an empty training set or a
   // model without module/forward/save/load.
+  //
+  // With a `group` (nn/distributed.h; it must outlive the trainer), data-parallel training (DDP
+  // semantics, docs/scale-out.md): rank 0's parameters and buffers (after --resume: the
+  // checkpoint's) are broadcast at the start; each epoch's shuffled order is the same on every
+  // rank and rank r takes positions r, r + N, ... of it padded to a multiple of N (ShardPositions),
+  // batch_size per rank, each sample seeded by its position (not the rank); the gradients are
+  // averaged over the ranks in buckets before clipping and Adam. The loss's kp/ctr terms are sums
+  // over the batch (the seg term a mean), so each rank scales them by N before backward: the
+  // averaged gradient is then that of the N·batch_size global batch. Logged losses are the global
+  // batch's. Only rank 0 writes under out_dir, calls on_step/on_epoch/validate and decides
+  // stop_requested; torch's RNG (dropout) is seeded per (step, rank). BatchNorm sees per-rank
+  // batches (no sync BN). Resuming works with another world size (the epoch's step count and
+  // learning-rate schedule are then those of the new one).
   static util::Result<std::unique_ptr<Trainer>> Create(TrainableModel model, const pipeline::TrainOptions& options,
                                                        const pipeline::PreprocessOptions& preprocess,
-                                                       const TrainingSet& data, std::filesystem::path out_dir);
+                                                       const TrainingSet& data, std::filesystem::path out_dir,
+                                                       ProcessGroup* group = nullptr);
   ~Trainer();
 
   // Trains up to options.epochs (total, counting resumed epochs). With `resume`, continues from

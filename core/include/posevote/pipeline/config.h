@@ -65,6 +65,9 @@ struct TrainOptions {
   // average over this many un-augmented training batches (precise BN); 0 = keep training's
   // exponential running averages, as the reference does.
   int bn_recalibration_batches = 0;
+  // Targets of an object with symmetries from its canonical equivalent pose
+  // (nn::ComputePointTargets); false = the raw ground-truth pose, as the reference does.
+  bool canonical_symmetric_targets = false;
   LossOptions loss;
   AugmentOptions augment;
 };

@@ -19,10 +19,10 @@
 namespace posevote::pipeline {
 
 // A Frame from a loaded BOP frame: rgb, depth and camera as they are (shared cv::Mat buffers,
-// not copies); frame_id "SCENE/IMAGE" with 6-digit ids ("000048/000001"); ground_truth in
-// scene_gt.json order. label_map (CV_32SC1 object id per pixel, 0 = background) is built from
-// the visible masks when the frame has them (a pixel in two masks takes the later instance's
-// id), and left empty otherwise.
+// not copies); frame_id "SCENE/IMAGE" with 6-digit ids ("000048/000001") and scene_id, im_id;
+// ground_truth in scene_gt.json order. label_map (CV_32SC1 object id per pixel, 0 = background)
+// is built from the visible masks when the frame has them (a pixel in two masks takes the later
+// instance's id), and left empty otherwise.
 Frame ToFrame(const io::BopFrame& bop_frame);
 
 // An ObjectModel from a model mesh (metres), its models_info.json entry and, optionally, its
@@ -67,7 +67,8 @@ class SplitSource {
 
   std::size_t size() const { return frames_ ? end_ - begin_ : images_.size(); }
   const ObjectSet& objects() const { return objects_; }
-  // Frame `index` with rgb, depth, ground truth and the label map from the visible masks.
+  // Frame `index` with rgb, depth, ground truth, the label map from the visible masks and, from a
+  // dataset, its scene folder (Frame::scene_dir).
   util::Result<Frame> LoadFrame(std::size_t index) const;
   // (scene_id, im_id) of frame `index` (in-memory frames: (0, index)).
   std::pair<int, int> image(std::size_t index) const;

@@ -42,6 +42,9 @@ class StageTimes {
     int frames = 0;
   };
   std::vector<Stat> Stats() const;
+  // Every time recorded per stage (ms, in Add order), the stages in order: Add({{stage, ms}}) of
+  // each in turn rebuilds the same StageTimes (runs joined from shards, apps/experiment.h).
+  std::vector<std::pair<std::string, std::vector<double>>> Samples() const;
 
  private:
   std::vector<std::string> order_;

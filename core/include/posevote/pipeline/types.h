@@ -10,6 +10,7 @@
 // These are plain value types: copyable, no shared state, safe to use from one thread each.
 #pragma once
 
+#include <filesystem>
 #include <map>
 #include <string>
 #include <vector>
@@ -39,6 +40,11 @@ struct Frame {
   // predictor and by evaluation, never by a learned predictor).
   std::vector<ObjectGroundTruth> ground_truth;
   cv::Mat label_map;                   // CV_32SC1 object id per pixel (0 = background), may be empty
+  // Where a dataset frame comes from (SplitSource::LoadFrame sets them for a BOP split; empty and
+  // -1 for other frames): the scene folder ROOT/SPLIT/SCENE and the BOP ids. predictor/replay
+  // finds its files by them.
+  std::filesystem::path scene_dir;
+  int scene_id = -1, im_id = -1;
 };
 
 // Index structures over the sampled points, for the point backbone: per level the kNN, pooling
@@ -69,6 +75,12 @@ struct FieldPrediction {
   std::vector<float> label_scores; // N: probability of the chosen label (may be empty)
   std::vector<Points3f> offsets;   // num_fields() of N × 3, offset = point − keypoint (m)
   std::vector<Eigen::VectorXf> confidences;  // num_fields() of N, in (0, 1]; empty = all 1
+  // N × 3 camera-frame points the fields belong to, when they are not Observation::points
+  // (predictor/replay: the points the network saw); the pipeline then votes with these. Empty:
+  // the observation's.
+  Points3f points;
+  bool has_points() const { return points.rows() > 0; }
+  const Points3f& PointsOr(const Points3f& observed) const { return has_points() ? points : observed; }
   int num_fields() const { return num_keypoints + (has_center ? 1 : 0); }
   int num_points() const { return static_cast<int>(labels.size()); }
 };
@@ -128,6 +140,10 @@ struct ObjectModel {
   double diameter = 0;             // largest vertex-to-vertex distance (m)
   double radius = 0;               // largest distance from the center to a vertex (m)
   bool symmetric = false;          // evaluated with ADD-S
+  // Object-frame transformations that leave the model unchanged, the identity first
+  // (models_info.json's discrete ones, the continuous ones discretised as
+  // eval::SymmetryTransformations does); empty when none are known.
+  std::vector<geometry::Rigid3d> symmetries;
   // The fields a pipeline fits to: the keypoints, then the center (F × 3).
   Points3d FieldPoints(bool with_center) const;
 };
