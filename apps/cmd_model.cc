@@ -87,7 +87,8 @@ void AddModelCommands(CLI::App& app, int* exit_code) {
   add->add_flag("--replace", add_args->add.replace, "replace an object the dataset already has");
   add->add_option("--symmetry", add_args->add.symmetries,
                   "continuous:AXIS or discrete:AXISDEG (AXIS x, y, z or a,b,c), repeatable; e.g. continuous:z, "
-                  "discrete:x180");
+                  "discrete:x180")
+      ->allow_extra_args(false);  // one spec per --symmetry: DATASET and MODEL stay positional
   add->add_option("--keypoints", add_args->add.num_keypoints, "FPS keypoints")
       ->capture_default_str()
       ->check(CLI::Range(1, 100000));

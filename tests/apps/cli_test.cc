@@ -548,8 +548,10 @@ TEST(Cli, RunOnOneFrameMatchesTheDatasetPath) {
     EXPECT_TRUE(a["timings_ms"].contains(stage)) << stage;
   }
   const cv::Mat overlay = cv::imread((out / "overlay.png").string());
-  EXPECT_EQ(overlay.cols, 160);
-  EXPECT_EQ(overlay.rows, 120);
+  // The 160×120 frame upscaled 4× to 640×480 (apps/overlay.h), with the header band above it and
+  // the label panel beside it.
+  EXPECT_GT(overlay.cols, 640);
+  EXPECT_GT(overlay.rows, 480);
   std::filesystem::remove(frame_json);
   std::filesystem::remove(split_json);
   std::filesystem::remove_all(out);

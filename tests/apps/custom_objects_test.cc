@@ -158,8 +158,8 @@ TEST(CustomObjects, FromPlyFilesToAScoredDataset) {
   EXPECT_EQ(Json(dir / "one" / "test" / "000000" / "scene_gt.json")["0"].size(), 1u);
 
   // A third object: the next id, symmetries, a taken id refused, --replace.
-  r = Posevote("dataset add-object " + data.string() + " " + (dir / "box_m.ply").string() +
-               " --scale 1 --symmetry discrete:x180 --symmetry discrete:y180");
+  r = Posevote("dataset add-object --symmetry discrete:x180 " + data.string() + " --symmetry discrete:y180 " +
+               (dir / "box_m.ply").string() + " --scale 1");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Contains(r.output, "added object 13")) << r.output;
   EXPECT_TRUE(Contains(r.output, "3 discrete and 0 continuous symmetries")) << r.output;
@@ -213,6 +213,20 @@ TEST(CustomObjects, FromPlyFilesToAScoredDataset) {
     EXPECT_EQ(row["trials"].get<int>(), 4) << row.dump();  // object 7 in each of the 4 frames
     EXPECT_LT(row["kp_err_mean_mm"].get<double>(), 20.0) << row.dump();
   }
+  // The dataset's models/ folder as a --models folder: the files keep their ids, and the names and
+  // files they came from (its posevote_objects.json) go into the new dataset's list.
+  const fs::path again = dir / "again";
+  r = Posevote("synth --out " + again.string() + " --models " + (data / "models").string() +
+               "/ --no-builtin --objects 13 --scenes 1 --frames 1 --width 64 --height 48");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(Contains(r.output, "skipped")) << r.output;  // models_info.json, the keypoint files
+  const nlohmann::json again_objects = Json(again / "posevote_objects.json")["objects"];
+  ASSERT_EQ(again_objects.size(), 1u);
+  EXPECT_EQ(again_objects[0]["obj_id"], 13);
+  EXPECT_EQ(again_objects[0]["name"], "box_m");
+  EXPECT_EQ(again_objects[0]["source"], fs::absolute(dir / "box_m.ply").lexically_normal().string());
+  EXPECT_EQ(again_objects[0]["scale"], 1.0);
+
   r = Posevote("vote-bench --config " + Config("oracle.yaml") + " --dataset " + data.string() + " --objects 4 --out " +
                bench.string());
   EXPECT_EQ(r.exit_code, 2) << r.output;

@@ -255,18 +255,32 @@ TEST(Faults, EvalStopsCleanlyOnSignals) {
   // During the run (at its first output) and while scoring and writing (after the run's summary
   // line): the outputs present afterwards are whole, no temporary is left.
   const std::vector<SignalPoint> points = {{SIGINT, "eval: ran "}, {SIGTERM, "eval: ran "}};
+  // Scoring and writing take only tens of ms after the summary line, so eval may finish before the
+  // signal lands: such a run must have whole outputs too, and it is tried again (up to 8 times)
+  // until one run is stopped by the signal.
   for (const SignalPoint& point : points) {
     SCOPED_TRACE(SignalMessage(point.signal) + " after '" + point.after + "'");
-    const fs::path out = TempFolder("eval_signal");
-    Child child({"eval", "--dataset", Reference().string(), "--config",
-                 std::string(POSEVOTE_SOURCE_DIR) + "/configs/oracle.yaml", "--overlays", "8", "--out", out.string()});
-    ASSERT_TRUE(child.ReadUntil(point.after)) << child.output();
-    child.Signal(point.signal);
-    EXPECT_EQ(child.Wait(), 128 + point.signal) << child.output();
-    EXPECT_FALSE(child.killed_by_signal) << child.output();
-    EXPECT_TRUE(Contains(child.output(), SignalMessage(point.signal))) << child.output();
-    ExpectNoTruncatedFile(out);
-    fs::remove_all(out);
+    bool stopped = false;
+    for (int attempt = 0; attempt < 8 && !stopped; ++attempt) {
+      const fs::path out = TempFolder("eval_signal");
+      Child child({"eval", "--dataset", Reference().string(), "--config",
+                   std::string(POSEVOTE_SOURCE_DIR) + "/configs/oracle.yaml", "--overlays", "8", "--out", out.string()});
+      ASSERT_TRUE(child.ReadUntil(point.after)) << child.output();
+      child.Signal(point.signal);
+      const int code = child.Wait();
+      EXPECT_FALSE(child.killed_by_signal) << child.output();
+      if (code == 0) {  // finished first
+        ExpectNoTruncatedFile(out);
+        fs::remove_all(out);
+        continue;
+      }
+      stopped = true;
+      EXPECT_EQ(code, 128 + point.signal) << child.output();
+      EXPECT_TRUE(Contains(child.output(), SignalMessage(point.signal))) << child.output();
+      ExpectNoTruncatedFile(out);
+      fs::remove_all(out);
+    }
+    EXPECT_TRUE(stopped) << "eval finished before the signal in every attempt";
   }
 }
 

@@ -97,8 +97,8 @@ ModelReport CheckModel(MeshData& mesh, const ModelCheckOptions& options, const s
       const Eigen::Vector3d n = mesh.normals.row(v).cast<double>().transpose();
       const double length = n.norm();
       if (!std::isfinite(length) || length < 1e-6) {
-        mesh.normals.row(v) = computed.row(v);
-        ++report.normals_recomputed;
+        mesh.normals.row(v) = computed.row(v);  // may stay zero: counted below, not as recomputed
+        report.normals_recomputed += computed.row(v).isZero(0) ? 0 : 1;
       } else if (std::abs(length - 1) > 1e-3) {
         mesh.normals.row(v) = (n / length).cast<float>().transpose();
         ++report.normals_renormalised;

@@ -333,32 +333,10 @@ util::Status LoadExtraModels(const SyntheticDatasetOptions& options, std::vector
                                           : " (" + std::to_string(others.size()) + " other file(s), e.g. " +
                                                 others.front().filename().string() + ")"));
   }
-  // Ids: obj_NNNNNN.ply keeps N; the other files take the smallest free ids from 7 up.
-  std::map<int, std::string> taken;
-  for (const SyntheticModel& model : models) taken[model.obj_id] = "the built-in '" + model.name + "'";
-  std::vector<int> ids(files.size(), -1);
-  for (std::size_t f = 0; f < files.size(); ++f) {
-    const int id = io::ObjIdFromModelFileName(files[f]);
-    if (id < 0) continue;
-    if (id == 0 || taken.count(id) > 0) {
-      return util::InvalidArgument(files[f].string() + ": object id " + std::to_string(id) + " (from the file name) " +
-                                   (id == 0 ? std::string("is not a BOP object id (they start at 1)")
-                                            : "is also " + taken[id] + (id <= 6 ? " (--no-builtin leaves the built-ins out)" : "")) +
-                                   "; rename the file");
-    }
-    taken[id] = files[f].string();
-    ids[f] = id;
-  }
-  int next = 7;
-  for (std::size_t f = 0; f < files.size(); ++f) {
-    if (ids[f] >= 0) continue;
-    while (taken.count(next) > 0) ++next;
-    ids[f] = next;
-    taken[next] = files[f].string();
-  }
+  // Every file read and checked first (a bad file is the data's error), then the ids.
   std::vector<std::string> textures;
-  for (std::size_t f = 0; f < files.size(); ++f) {
-    const fs::path& file = files[f];
+  std::vector<SyntheticModel> loaded;
+  for (const fs::path& file : files) {
     io::ModelCheckOptions check;
     check.scale = options.models_scale;
     check.scale_given = options.models_scale_given;
@@ -370,7 +348,6 @@ util::Status LoadExtraModels(const SyntheticDatasetOptions& options, std::vector
       for (const std::string& warning : checked->report.warnings) options.warning(file.string() + ": " + warning);
     }
     SyntheticModel model;
-    model.obj_id = ids[f];
     model.name = file.stem().string();
     model.source = fs::absolute(file, ec).lexically_normal().string();
     model.scale = checked->report.scale;
@@ -380,8 +357,50 @@ util::Status LoadExtraModels(const SyntheticDatasetOptions& options, std::vector
     if (!texture.ok()) return texture.status();
     model.texture = std::move(texture).value();
     if (!model.mesh.texture_file.empty()) textures.push_back(model.mesh.texture_file);
-    models.push_back(std::move(model));
+    loaded.push_back(std::move(model));
   }
+  // Ids: obj_NNNNNN.ply keeps N; the other files take the smallest free ids from 7 up.
+  std::map<int, std::string> taken;
+  for (const SyntheticModel& model : models) taken[model.obj_id] = "the built-in '" + model.name + "'";
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    const int id = io::ObjIdFromModelFileName(files[f]);
+    if (id < 0) continue;
+    if (id == 0 || taken.count(id) > 0) {
+      return util::InvalidArgument(files[f].string() + ": object id " + std::to_string(id) + " (from the file name) " +
+                                   (id == 0 ? std::string("is not a BOP object id (they start at 1)")
+                                            : "is also " + taken[id] + (id <= 6 ? " (--no-builtin leaves the built-ins out)" : "")) +
+                                   "; rename the file");
+    }
+    taken[id] = files[f].string();
+    loaded[f].obj_id = id;
+  }
+  int next = 7;
+  for (std::size_t f = 0; f < files.size(); ++f) {
+    if (loaded[f].obj_id > 0) continue;
+    while (taken.count(next) > 0) ++next;
+    loaded[f].obj_id = next;
+    taken[next] = files[f].string();
+  }
+  // A dataset's models/ folder (`dataset add-object` wrote it): its posevote_objects.json names
+  // the files the obj_NNNNNN.ply came from.
+  fs::path models_dir = options.models_dir.lexically_normal();
+  if (models_dir.filename().empty()) models_dir = models_dir.parent_path();  // "DIR/models/"
+  const fs::path dataset_root = models_dir.parent_path();
+  if (models_dir.filename() == "models" && fs::exists(dataset_root / io::kDatasetObjectsFile, ec)) {
+    util::Result<std::vector<io::DatasetObject>> known = io::ReadDatasetObjects(dataset_root);
+    if (!known.ok()) return known.status();
+    for (std::size_t f = 0; f < files.size(); ++f) {
+      if (io::ObjIdFromModelFileName(files[f]) < 0) continue;
+      for (const io::DatasetObject& o : *known) {
+        if (o.obj_id != loaded[f].obj_id) continue;
+        loaded[f].name = o.name;
+        loaded[f].source = o.source;
+        loaded[f].scale = o.scale;
+        loaded[f].centred = o.centred || loaded[f].centred;
+      }
+    }
+  }
+  for (SyntheticModel& model : loaded) models.push_back(std::move(model));
   if (options.warning) {
     for (const fs::path& other : others) {
       // A BOP models folder's own files (what `dataset add-object` writes beside the meshes) are expected.
