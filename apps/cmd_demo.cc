@@ -205,9 +205,11 @@ int RunDemo(const DemoArgs& args) {
   }
   std::string table = FormatTable({"frame", "object", "voter", "ADD(-S) < 0.1 d", "ADD(-S) mm", "ADD-S mm", "kp err mm"}, rows);
   if (isatty(STDOUT_FILENO) == 1) {  // green HIT, red MISS (after the columns are aligned)
-    for (const auto& [word, code] : {std::pair<std::string, std::string>{" HIT ", "\033[1;32m"}, {" MISS", "\033[1;31m"}}) {
-      for (std::size_t at = table.find(word); at != std::string::npos; at = table.find(word, at + word.size() + 12)) {
-        table.replace(at + 1, word.size() - 1, code + word.substr(1) + "\033[0m");
+    const std::string reset = "\033[0m";
+    for (const auto& [word, code] : {std::pair<std::string, std::string>{"HIT ", "\033[1;32m"}, {"MISS", "\033[1;31m"}}) {
+      const std::string marked = code + word + reset;
+      for (std::size_t at = table.find(" " + word); at != std::string::npos; at = table.find(" " + word, at + 1 + marked.size())) {
+        table.replace(at + 1, word.size(), marked);
       }
     }
   }

@@ -8,6 +8,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "posevote/eval/bop_errors.h"
+
 namespace posevote::apps {
 
 namespace {
@@ -161,15 +163,9 @@ cv::Mat DrawOverlay(const pipeline::Frame& frame, const std::vector<pipeline::Po
     Points3d truth;
     if (gt != nullptr) {
       const Points3d fields = model->second.FieldPoints(voted.rows() > model->second.keypoints.rows());
-      truth = gt->cam_from_obj.Apply(fields);
-      if (model->second.symmetric && voted.rows() == fields.rows()) {
-        double best = (voted - truth).rowwise().norm().mean();
-        for (const geometry::Rigid3d& sym : model->second.symmetries) {
-          Points3d candidate = (gt->cam_from_obj * sym).Apply(fields);
-          const double error = (voted - candidate).rowwise().norm().mean();
-          if (error < best) best = error, truth = std::move(candidate);
-        }
-      }
+      truth = model->second.symmetric && voted.rows() == fields.rows()
+                  ? eval::NearestSymmetricFields(voted, gt->cam_from_obj, fields, model->second.symmetries).fields
+                  : gt->cam_from_obj.Apply(fields);
     }
     for (int f = 0; f < voted.rows(); ++f) {
       cv::Point2d p, q;

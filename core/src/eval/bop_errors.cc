@@ -92,6 +92,23 @@ std::vector<geometry::Rigid3d> SymmetryTransformations(const io::BopModelInfo& i
   return out;
 }
 
+NearestFields NearestSymmetricFields(const Points3d& voted, const geometry::Rigid3d& truth, const Points3d& fields,
+                                     std::span<const geometry::Rigid3d> symmetries) {
+  const auto at = [&](const geometry::Rigid3d& pose) {
+    NearestFields n;
+    n.fields = pose.Apply(fields);
+    n.mean_error = (voted - n.fields).rowwise().norm().mean();
+    return n;
+  };
+  if (symmetries.empty()) return at(truth);
+  NearestFields best = at(truth * symmetries.front());
+  for (const geometry::Rigid3d& sym : symmetries.subspan(1)) {
+    NearestFields candidate = at(truth * sym);
+    if (candidate.mean_error < best.mean_error) best = std::move(candidate);
+  }
+  return best;
+}
+
 double MssdError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth,
                  std::span<const geometry::Rigid3d> symmetries) {
   CheckInputs(model_points, symmetries);

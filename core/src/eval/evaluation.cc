@@ -142,17 +142,13 @@ util::Status ScoreImage(const io::BopDataset& dataset, std::span<const io::BopRe
         t.proj[e][g] = ProjError(points, pose, truth, camera);
         if (voted != nullptr && fields != options.model_fields.end() && voted->rows() == fields->second.rows() &&
             voted->rows() > 0) {
-          // A symmetric object's keypoints are defined only up to its symmetries (the first of
-          // SymmetryTransformations is the identity): the error is the smallest over the ground
-          // truth composed with each of them, as MSSD takes its minimum.
-          static const std::vector<geometry::Rigid3d> kIdentityOnly = {geometry::Rigid3d()};
-          const std::vector<geometry::Rigid3d>& symmetries =
-              object.symmetric && !object.symmetries.empty() ? object.symmetries : kIdentityOnly;
-          double best = kInf;
-          for (const geometry::Rigid3d& sym : symmetries) {
-            best = std::min(best, (*voted - (truth * sym).Apply(fields->second)).rowwise().norm().mean());
-          }
-          t.keypoint[e][g] = best;
+          // A symmetric object's keypoints are defined only up to its symmetries: the error is the
+          // smallest over the ground truth composed with each of them, as MSSD takes its minimum.
+          t.keypoint[e][g] =
+              NearestSymmetricFields(*voted, truth, fields->second,
+                                     object.symmetric ? std::span<const geometry::Rigid3d>(object.symmetries)
+                                                      : std::span<const geometry::Rigid3d>())
+                  .mean_error;
         }
         if (options.vsd && SphereProjectionsOverlap(pose.translation, truth.translation, 0.5 * object.diameter_m)) {
           if (est_depth.empty()) {

@@ -37,6 +37,17 @@ namespace posevote::eval {
 // (bop_toolkit's rotation_matrix does the same). O(|S|).
 std::vector<geometry::Rigid3d> SymmetryTransformations(const io::BopModelInfo& info, double max_sym_disc_step = 0.01);
 
+// Of the poses truth∘S (S in `symmetries`; the identity alone when it is empty), the one whose
+// posed `fields` (F × 3, object frame) are nearest `voted` (F × 3, camera frame) in mean distance:
+// those posed fields and that mean distance. The keypoint error of a symmetric object (its
+// keypoints are defined only up to its symmetries), and the true keypoints an overlay draws. O(|S|·F).
+struct NearestFields {
+  Points3d fields;
+  double mean_error = 0;
+};
+NearestFields NearestSymmetricFields(const Points3d& voted, const geometry::Rigid3d& truth, const Points3d& fields,
+                                     std::span<const geometry::Rigid3d> symmetries);
+
 // --- MSSD and MSPD -------------------------------------------------------------------------
 
 // MSSD [BOP'19]: min over (R_s, t_s) ∈ symmetries of max_i ‖(R_e p_i + t_e) − (R_g (R_s p_i + t_s)
