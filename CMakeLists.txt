@@ -15,6 +15,7 @@ option(POSEVOTE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(POSEVOTE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(POSEVOTE_UNITY_BUILD "Compile each target's sources in unity batches of 8 (faster full builds)" ON)
 option(POSEVOTE_TSAN "Build with ThreadSanitizer" OFF)
+option(POSEVOTE_TEST_O1 "Compile the test sources (not the code under test) at -O1 in Release trees: faster CI builds" ON)
 option(POSEVOTE_FUZZ "Build the libFuzzer targets under fuzz/ (clang; ASan + UBSan everywhere)" OFF)
 option(POSEVOTE_WITH_TORCH "Build the LibTorch parts (nn library, learned plugins, doctor's torch report)" ON)
 # The Python package (python/, docs/python.md): on by default when Debian's python3-dev and

@@ -31,3 +31,9 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 configure_file(demo_config.h.in ${CMAKE_CURRENT_BINARY_DIR}/demo_config.h @ONLY)
 target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 install(TARGETS posevote RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# The plugin manifest writer (plugin/manifest.h), run on each plugin library right after it is
+# linked and again on the installed copy (cmake/PosevotePlugin.cmake).
+add_executable(posevote_plugin_manifest plugin_manifest.cc)
+posevote_warnings(posevote_plugin_manifest)
+target_link_libraries(posevote_plugin_manifest PRIVATE posevote_core)

@@ -15,6 +15,7 @@ namespace {
 struct ConfigArgs {
   std::string file;
   std::vector<std::string> overrides;
+  bool compose = false;
 };
 
 void AddConfigArgs(CLI::App* cmd, ConfigArgs& args) {
@@ -24,10 +25,12 @@ void AddConfigArgs(CLI::App* cmd, ConfigArgs& args) {
       ->allow_extra_args(false);
 }
 
-// Validates the config and composes the pipeline (which checks stage compatibility).
+// Validates the config against the plugins' manifests (no plugin library is opened); with
+// `compose`, also composes the pipeline, which opens the libraries of its stages (after checking
+// them against their manifests) and checks that each stage feeds the next.
 std::optional<pipeline::LoadedConfig> LoadAndCompose(const ConfigArgs& args) {
   auto loaded = LoadConfigOrReport(args.file, args.overrides);
-  if (!loaded) return std::nullopt;
+  if (!loaded || !args.compose) return loaded;
   util::Diagnostics diagnostics;
   auto composed = pipeline::Pipeline::Compose(loaded->options, Plugins().registry, diagnostics);
   PrintDiagnostics(diagnostics, std::cerr);
@@ -41,6 +44,9 @@ void AddConfigCommands(CLI::App& app, int* exit_code) {
   auto check_args = std::make_shared<ConfigArgs>();
   CLI::App* check = app.add_subcommand("check-config", "validate a pipeline config without running it");
   AddConfigArgs(check, *check_args);
+  check->add_flag("--compose", check_args->compose,
+                  "also compose the pipeline: opens the stages' plugin libraries (this runs their code) and "
+                  "checks that each stage provides what the next needs");
   check->callback([check_args, exit_code] {
     auto loaded = LoadAndCompose(*check_args);
     if (!loaded) {
@@ -49,7 +55,8 @@ void AddConfigCommands(CLI::App& app, int* exit_code) {
     }
     std::cout << check_args->file << ": ok (predictor " << loaded->options.predictor.type << ", voter "
               << loaded->options.voter.type << ", solver " << loaded->options.solver.type
-              << (loaded->options.refiner.type.empty() ? "" : ", refiner " + loaded->options.refiner.type) << ")\n";
+              << (loaded->options.refiner.type.empty() ? "" : ", refiner " + loaded->options.refiner.type) << ")"
+              << (check_args->compose ? "" : "; stages not composed (--compose checks that they fit)") << "\n";
     *exit_code = kExitOk;
   });
 

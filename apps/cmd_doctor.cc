@@ -5,6 +5,8 @@
 
 #include <iomanip>
 #include <iostream>
+#include <cstdlib>
+#include <string>
 #include <thread>
 
 #include "cli_util.h"
@@ -14,6 +16,14 @@
 #endif
 
 namespace posevote::apps {
+
+namespace {
+// OMP_WAIT_POLICY as libgomp read it when it loaded (it reads it only then).
+[[maybe_unused]] std::string WaitPolicy() {
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  return policy == nullptr ? std::string("unset (libgomp: spin a while, then sleep)") : std::string(policy);
+}
+}  // namespace
 
 void AddDoctorCommand(CLI::App& app, int* exit_code) {
   struct DoctorArgs {
@@ -49,7 +59,8 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
     out["threads"] = {{"torch_intraop", info.torch_intraop_threads},
                       {"torch_interop", info.torch_interop_threads},
                       {"openmp_max", info.omp_max_threads},
-                      {"blas", info.blas_threads}};
+                      {"blas", info.blas_threads},
+                      {"omp_wait_policy", WaitPolicy()}};
     out["cuda"] = info.cuda_available;
     out["matmul"] = {{"n", args->matmul_n}, {"gflops", nn::MeasureMatmulGflops(args->matmul_n)}};
 #else
@@ -68,7 +79,9 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
       if (!info.blas_config.empty()) std::cout << "  config   " << info.blas_config << "\n";
       std::cout << "\nthreads\n  torch intra-op  " << info.torch_intraop_threads << "\n  torch inter-op  "
                 << info.torch_interop_threads << "\n  OpenMP max      " << info.omp_max_threads << "\n  OpenBLAS        "
-                << info.blas_threads << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
+                << info.blas_threads << "\n  OpenMP wait     " << WaitPolicy()
+                << "\n  (POSEVOTE_THREADS sets OpenBLAS's, POSEVOTE_TORCH_THREADS torch's; docs/benchmarks.md, \"Thread policy\")"
+                << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
       std::cout << "\nmatmul " << args->matmul_n << "x" << args->matmul_n << " float32  " << std::fixed
                 << std::setprecision(1) << out["matmul"]["gflops"].get<double>() << " GFLOP/s\n";
 #endif

@@ -20,6 +20,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -32,11 +33,13 @@
 #include "overlay.h"
 #include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
+#include "posevote/io/bop_presets.h"
 #include "posevote/io/results.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/experiment.h"
 #include "posevote/util/files.h"
 #include "posevote/util/progress.h"
+#include "posevote/util/strings.h"
 
 namespace posevote::apps {
 
@@ -108,6 +111,7 @@ nlohmann::json ReportJson(const SplitEvalArgs& args, const std::string& results_
                          {"keypoint_error_m", Number(s.keypoint_error_m)}});
   }
   return {{"dataset", args.dataset},
+          {"preset", args.preset.empty() ? std::string("none") : args.preset},
           {"split", args.split},
           {"results", results_file},
           {"models_dir", models_dir},
@@ -266,6 +270,28 @@ int WriteReports(const SplitEvalArgs& args, const std::string& results_file, con
   return kExitOk;
 }
 
+// What a preset expects of the test images, against the split's first image: a warning per
+// difference (another dataset in a folder of a preset's name, or another sensor's split).
+void CheckPresetImages(const SplitEvalArgs& args, const io::BopDataset& dataset) {
+  if (args.expected_width <= 0 || dataset.scene_ids().empty()) return;
+  const int scene = dataset.scene_ids().front();
+  auto ids = dataset.ImageIds(scene);
+  if (!ids.ok() || ids.value().empty()) return;
+  auto info = dataset.ImageInfo(scene, ids.value().front());
+  if (!info.ok()) return;  // reported where the frame is read
+  const geometry::CameraIntrinsics& camera = info.value().camera;
+  if (camera.width != args.expected_width || camera.height != args.expected_height) {
+    std::cerr << "warning: preset " << args.preset << ": its test images are " << args.expected_width << "×"
+              << args.expected_height << ", " << args.dataset << "/" << args.split << "'s are " << camera.width << "×"
+              << camera.height << "\n";
+  }
+  if (std::abs(info.value().depth_scale - args.expected_depth_scale_mm) > 1e-9 * args.expected_depth_scale_mm) {
+    std::cerr << "warning: preset " << args.preset << ": its depth images are in units of " << args.expected_depth_scale_mm
+              << " mm, scene " << scene << "'s scene_camera.json says depth_scale " << info.value().depth_scale
+              << " (the file's value is used)\n";
+  }
+}
+
 std::string ScoringModelsDir(const SplitEvalArgs& args) {
   if (!args.models_dir.empty()) return args.models_dir;
   return std::filesystem::exists(std::filesystem::path(args.dataset) / "models_eval" / "models_info.json") ? "models_eval"
@@ -275,6 +301,7 @@ std::string ScoringModelsDir(const SplitEvalArgs& args) {
 util::Result<io::BopDataset> OpenScoringDataset(const SplitEvalArgs& args, const std::string& models_dir) {
   io::BopDatasetOptions options;
   options.split = args.split;
+  options.camera_file = args.camera_file;
   options.models_dir = models_dir;
   return io::BopDataset::Open(args.dataset, options);
 }
@@ -283,6 +310,8 @@ util::Result<io::BopDataset> OpenScoringDataset(const SplitEvalArgs& args, const
 util::Result<pipeline::SplitSource> OpenRunSource(const SplitEvalArgs& args) {
   pipeline::SplitSource::Options source_options;
   source_options.split = args.split;
+  source_options.camera_file = args.camera_file;
+  source_options.models_dir = args.run_models_dir;
   source_options.num_keypoints = args.keypoints;
   source_options.max_frames = args.max_frames;
   return pipeline::SplitSource::Open(args.dataset, source_options);
@@ -412,6 +441,16 @@ int ReportSplitRun(const SplitEvalArgs& args, const pipeline::ExperimentReport& 
               << ": " << RefusalSummary(report) << "\n";
     return kExitFailure;
   }
+  if (const pipeline::VoterResults& first = report.voters[0]; first.results.empty() && first.failed_objects > 0) {
+    // Frames ran, but no object got a pose: as much a failure as refusing every frame.
+    std::string reasons;
+    for (std::size_t i = 0; i < first.failures.size() && i < 3; ++i) {
+      reasons += (i == 0 ? "" : "; ") + std::to_string(first.failures[i].second) + " × " + first.failures[i].first;
+    }
+    std::cerr << "error: " << args.config << ": every one of the " << first.failed_objects << " object estimate(s) of "
+              << args.dataset << "/" << args.split << " failed: " << reasons << "\n";
+    return kExitFailure;
+  }
   return kExitOk;
 }
 
@@ -530,6 +569,7 @@ int RunSplitEval(const SplitEvalArgs& args) {
     std::cerr << "error: " << dataset.status().message() << "\n";
     return kExitFailure;
   }
+  CheckPresetImages(args, dataset.value());
   auto source = OpenRunSource(args);
   if (!source.ok()) {
     std::cerr << "error: " << source.status().message() << "\n";
@@ -580,6 +620,18 @@ int RunSplitEval(const SplitEvalArgs& args) {
     std::cerr << "eval: shard " << shard << "/" << num_shards << ": frames [" << first_frame << ", " << end_frame
               << ") of " << source.value().size() << "\n";
   }
+  if (const std::string warning = pipeline::UnknownObjectsWarning(composed->pipeline->options(), part.objects());
+      root && !warning.empty()) {
+    std::cerr << "warning: " << warning << "\n";
+  }
+  if (const io::BopDataset* split = part.dataset(); root && split != nullptr && part.size() > 0) {
+    const auto [scene, im] = part.image(0);
+    if (auto info = split->ImageInfo(scene, im); info.ok()) {
+      const std::string warning = pipeline::ImageSizeWarning(composed->pipeline->options(), info.value().camera.width,
+                                                             info.value().camera.height);
+      if (!warning.empty()) std::cerr << "warning: " << warning << "\n";
+    }
+  }
   KeptFrames overlays(args.overlays);
   std::vector<pipeline::ExperimentSink*> sinks = {&overlays};
   pipeline::ExperimentOptions run_options;
@@ -623,6 +675,68 @@ int RunSplitEval(const SplitEvalArgs& args) {
   return ReportSplitRun(args, run.value(), part, dataset.value(), models_dir, overlays, shard_info);
 }
 
+bool ApplyDatasetPreset(SplitEvalArgs& args) {
+  const io::BopDatasetPreset* preset = nullptr;
+  std::string how = "--preset";
+  if (args.preset.empty()) {
+    preset = io::DetectBopDatasetPreset(args.dataset);
+    how = "from the folder name; --preset none turns it off";
+  } else if (args.preset != "none") {
+    preset = io::FindBopDatasetPreset(args.preset);
+    if (preset == nullptr) {
+      std::string names;
+      for (const io::BopDatasetPreset& p : io::BopDatasetPresets()) names += (names.empty() ? "" : ", ") + p.name;
+      std::cerr << "error: --preset " << args.preset << ": no such preset (there are " << names << ", and none)\n";
+      return false;
+    }
+  }
+  if (preset == nullptr) return true;
+  args.preset = preset->name;
+  std::vector<std::string> set;
+  if (!args.split_given) {
+    args.split = preset->split;
+    set.push_back("split " + args.split);
+  }
+  if (args.camera_file.empty() && !preset->camera_file.empty() &&
+      std::filesystem::exists(std::filesystem::path(args.dataset) / preset->camera_file)) {
+    args.camera_file = preset->camera_file;
+    set.push_back("camera " + args.camera_file);
+  }
+  if (!args.targets_given) {
+    args.targets = preset->targets_file;
+    set.push_back("targets " + args.targets);
+  }
+  if (!args.symmetric_given) {
+    args.symmetric = preset->symmetric_obj_ids;
+    std::string ids;
+    for (const int id : args.symmetric) ids += (ids.empty() ? "" : ",") + std::to_string(id);
+    set.push_back("ADD-S objects " + ids);
+  }
+  if (!args.models_dir_given) {
+    if (std::filesystem::exists(std::filesystem::path(args.dataset) / preset->scoring_models_dir / "models_info.json")) {
+      args.models_dir = preset->scoring_models_dir;
+      set.push_back("scored on " + args.models_dir);
+    } else {
+      std::cerr << "warning: preset " << preset->name << ": " << args.dataset << " has no " << preset->scoring_models_dir
+                << "/ (BOP's evaluation models, which the papers score on): scoring on models/\n";
+    }
+  }
+  if (std::filesystem::exists(std::filesystem::path(args.dataset) / preset->models_dir / "models_info.json")) {
+    args.run_models_dir = preset->models_dir;
+    if (args.run_models_dir != "models") set.push_back("pipeline models " + args.run_models_dir);
+  }
+  args.expected_width = preset->width;
+  args.expected_height = preset->height;
+  args.expected_depth_scale_mm = preset->depth_scale_mm;
+  std::ostringstream depth;
+  depth << preset->depth_scale_mm;
+  set.push_back(std::to_string(preset->width) + "×" + std::to_string(preset->height) + " images, depth in " +
+                depth.str() + " mm units (checked)");
+  std::cerr << "eval: preset " << preset->name << " (" << preset->description << "; " << how << "): "
+            << util::Join(set, ", ") << "\n";
+  return true;
+}
+
 namespace {
 
 int RunEval(const EvalArgs& args) {
@@ -654,6 +768,7 @@ int RunEval(const EvalArgs& args) {
     std::cerr << "error: " << dataset.status().message() << "\n";
     return kExitFailure;
   }
+  CheckPresetImages(args, dataset.value());
   auto results = io::ReadBopResults(args.results);
   if (!results.ok()) {
     std::cerr << "error: " << results.status().message() << "\n";
@@ -671,6 +786,23 @@ int RunEval(const EvalArgs& args) {
   sc.report = std::move(evaluated).value();
   PrintReport(args, models_dir, sc.report, "");
   return WriteReports(args, args.results, models_dir, {sc}, nullptr);
+}
+
+constexpr const char* kPresetHelp =
+    "dataset preset: ycbv, lm, lmo, tless, mp6d (split, camera, targets, ADD-S objects, models_eval, image size "
+    "and depth scale as the papers use them; docs/datasets.md) or none; default: the preset named like the "
+    "--dataset folder. --split, --targets, --symmetric and --models-dir override it";
+
+void AddPresetOption(CLI::App* cmd, SplitEvalArgs* args) {
+  cmd->add_option("--preset", args->preset, kPresetHelp);
+}
+
+// Which of the values a preset sets the command line gave.
+void NotePresetOverrides(const CLI::App& cmd, SplitEvalArgs& args) {
+  args.split_given = cmd.count("--split") > 0;
+  args.targets_given = cmd.count("--targets") > 0;
+  args.symmetric_given = cmd.count("--symmetric") > 0;
+  args.models_dir_given = cmd.count("--models-dir") > 0;
 }
 
 }  // namespace
@@ -718,7 +850,11 @@ void AddEvalCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--threads", args->threads, "worker threads (0: all cores)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1024));
-  cmd->callback([args, exit_code] { *exit_code = RunEval(*args); });
+  AddPresetOption(cmd, args.get());
+  cmd->callback([args, cmd, exit_code] {
+    NotePresetOverrides(*cmd, *args);
+    *exit_code = ApplyDatasetPreset(*args) ? RunEval(*args) : kExitUsage;
+  });
 }
 
 }  // namespace posevote::apps

@@ -50,6 +50,8 @@ struct RunArgs {
   std::string rgb, depth, camera, objects;
   double depth_scale = 0;  // 0: the camera file's, else 1
   std::string dataset, split = "test";
+  bool split_given = false;  // --split was on the command line (it overrides a preset)
+  std::string preset;        // --preset (SplitEvalArgs::preset)
   int max_frames = 0;  // 0: all
   std::string compare_voter;
   bool fail_fast = false;
@@ -108,11 +110,15 @@ util::Result<pipeline::Frame> ReadFrame(const RunArgs& args) {
   frame.camera = camera.value().intrinsics;
   frame.frame_id = fs::path(args.rgb).stem().string();
   const double depth_scale = args.depth_scale > 0 ? args.depth_scale : camera.value().depth_scale.value_or(1.0);
-  cv::Mat bgr = cv::imread(args.rgb, cv::IMREAD_COLOR);
-  if (bgr.empty()) return util::ParseError(args.rgb + ": --rgb: cannot read the image (expected PNG or JPEG)");
-  cv::cvtColor(bgr, frame.rgb, cv::COLOR_BGR2RGB);
-  cv::Mat raw = cv::imread(args.depth, cv::IMREAD_ANYDEPTH);
-  if (raw.empty()) return util::ParseError(args.depth + ": --depth: cannot read the image");
+  // Headers checked against the camera before anything is decoded.
+  util::Result<cv::Mat> bgr = io::ReadCameraImage(args.rgb, cv::IMREAD_COLOR, frame.camera.width, frame.camera.height,
+                                                  args.camera);
+  if (!bgr.ok()) return util::Status(bgr.status().code(), "--rgb: " + bgr.status().message());
+  cv::cvtColor(*bgr, frame.rgb, cv::COLOR_BGR2RGB);
+  util::Result<cv::Mat> depth = io::ReadCameraImage(args.depth, cv::IMREAD_ANYDEPTH, frame.camera.width,
+                                                    frame.camera.height, args.camera);
+  if (!depth.ok()) return util::Status(depth.status().code(), "--depth: " + depth.status().message());
+  const cv::Mat& raw = *depth;
   if (raw.type() != CV_16UC1) {
     return util::InvalidArgument(args.depth + ": --depth: expected a 16-bit single-channel image (BOP depth), got " +
                                  std::to_string(raw.channels()) + " channel(s) of " +
@@ -145,6 +151,9 @@ int RunFrame(const RunArgs& args) {
   if (!objects.ok()) {
     std::cerr << "error: --objects: " << objects.status().message() << "\n";
     return kExitFailure;
+  }
+  if (const std::string warning = pipeline::UnknownObjectsWarning(pipeline->options(), objects.value()); !warning.empty()) {
+    std::cerr << "warning: " << warning << "\n";
   }
   util::Stopwatch watch;
   auto result = pipeline->Run(frame.value(), objects.value());
@@ -196,6 +205,8 @@ int RunDataset(const RunArgs& args) {
   SplitEvalArgs split;
   split.dataset = args.dataset;
   split.split = args.split;
+  split.split_given = args.split_given;
+  split.preset = args.preset;
   split.config = args.config;
   split.overrides = args.overrides;
   if (!args.compare_voter.empty()) split.compare_voters = {args.compare_voter};
@@ -210,6 +221,7 @@ int RunDataset(const RunArgs& args) {
     split.out = "posevote-run";
   }
   split.json = args.json_path;
+  if (!ApplyDatasetPreset(split)) return kExitUsage;
   return RunSplitEval(split);
 }
 
@@ -257,7 +269,13 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
                                       "(default posevote-run)");
   cmd->add_option("--json", args->json_path, "write the result as JSON to this file (one frame: default stdout)");
   cmd->add_option("--set", args->overrides, "override a config value (repeatable)")->take_all();
-  cmd->callback([args, exit_code] { *exit_code = RunCommand(*args); });
+  cmd->add_option("--preset", args->preset,
+                  "with --dataset: dataset preset ycbv, lm, lmo, tless, mp6d or none (default: the folder's name; "
+                  "docs/datasets.md); --split overrides its split");
+  cmd->callback([args, cmd, exit_code] {
+    args->split_given = cmd->count("--split") > 0;
+    *exit_code = RunCommand(*args);
+  });
 }
 
 }  // namespace posevote::apps

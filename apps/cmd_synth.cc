@@ -150,6 +150,10 @@ void AddSynthCommand(CLI::App& app, int* exit_code) {
            args->options.max_objects_given = true;
          },
          "objects per scene, at most (default 6; with --objects: all of them)");
+  cmd->add_option("--instances", o.instances,
+                  "copies of each object in a scene (placed apart, each its own scene_gt entry and masks)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
   cmd->add_option("--threads", o.num_threads, "renderer threads (output does not depend on it)")->capture_default_str();
   CLI::Option* overwrite =
       cmd->add_flag("--overwrite", args->overwrite,

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <iostream>
 #include <algorithm>
+#include <map>
 #include <numeric>
 #include <optional>
 #include <random>
@@ -184,15 +185,20 @@ int RunVoteBench(const VoteBenchArgs& args) {
           std::cerr << "error: predicting frame " << frame_seed << ": " << prediction.status().ToString() << "\n";
           return kExitFailure;
         }
-        const auto inputs = pipeline::SplitByObject(prediction.value(), observation.value().points);
+        // The pipeline's vote inputs: one per object, or per instance with instances.max > 1.
+        const std::vector<pipeline::ObjectVotes> inputs = reference.SplitVotes(
+            prediction.value(), prediction.value().PointsOr(observation.value().points), objects.value());
         for (std::size_t p = 0; p < point_counts.size(); ++p) {
-          for (const pipeline::VoteInput& full : inputs) {
+          std::map<int, std::uint64_t> instance;  // per object: the instances seen so far
+          for (const pipeline::ObjectVotes& input : inputs) {
+            const pipeline::VoteInput& full = input.votes;
             auto model = objects.value().find(full.obj_id);
             if (model == objects.value().end()) continue;
             if (!scored_ids.empty() && std::find(scored_ids.begin(), scored_ids.end(), full.obj_id) == scored_ids.end()) {
               continue;
             }
-            const pipeline::VoteInput votes = Subsample(full, point_counts[p], frame_seed * 1000 + full.obj_id);
+            const std::uint64_t subsample_seed = frame_seed * 1000 + full.obj_id + 7919 * instance[full.obj_id]++;
+            const pipeline::VoteInput votes = Subsample(full, point_counts[p], subsample_seed);
             for (std::size_t v = 0; v < pipelines.size(); ++v) {
               const auto estimate = pipelines[v]->EstimatePose(votes, model->second, prediction.value().has_center);
               cells[cell_index(v, n, o, p)].scores.push_back(

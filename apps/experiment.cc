@@ -144,12 +144,21 @@ ObjectScore ScoreEstimate(const pipeline::PoseEstimate& estimate, const pipeline
     return s;
   }
   const pipeline::ObjectModel& m = model->second;
+  // Several instances of the object in the frame: the one the estimate is nearest to (by ADD(-S)).
+  double add_or_adds = eval::AddOrAddSError(m.vertices, estimate.cam_from_obj, truth->cam_from_obj, m.symmetric);
+  for (const pipeline::ObjectGroundTruth& other : frame.ground_truth) {
+    if (other.obj_id != estimate.obj_id || &other == truth) continue;
+    const double error = eval::AddOrAddSError(m.vertices, estimate.cam_from_obj, other.cam_from_obj, m.symmetric);
+    if (error < add_or_adds) {
+      add_or_adds = error;
+      truth = &other;
+    }
+  }
   const Points3d true_fields = truth->cam_from_obj.Apply(m.FieldPoints(has_center));
   if (true_fields.rows() == estimate.keypoints.positions.rows()) {
     s.keypoint_error_mm = 1e3 * (estimate.keypoints.positions - true_fields).rowwise().norm().mean();
   }
   s.add_s_mm = 1e3 * eval::AddSError(m.vertices, estimate.cam_from_obj, truth->cam_from_obj);
-  const double add_or_adds = eval::AddOrAddSError(m.vertices, estimate.cam_from_obj, truth->cam_from_obj, m.symmetric);
   s.add_or_adds_mm = 1e3 * add_or_adds;
   s.correct = eval::IsCorrectByDiameter(add_or_adds, m.diameter);
   s.ok = true;

@@ -90,6 +90,17 @@ struct SplitEvalArgs {
   std::string models_dir;                   // scoring models: empty = models_eval when present, else models
   std::string targets = "test_targets_bop19.json";
   std::vector<int> symmetric;
+  // Dataset presets (io/bop_presets.h, `--preset`): "" = the preset named like the dataset
+  // folder (none when no preset has that name), "none" = no preset. ApplyDatasetPreset fills
+  // split, camera_file, targets, symmetric, models_dir and run_models_dir with the preset's values
+  // where the command line gave none (the *_given flags), and the expected test image size and
+  // depth scale, which are checked against the split's first image.
+  std::string preset;
+  bool split_given = false, targets_given = false, symmetric_given = false, models_dir_given = false;
+  std::string camera_file;                  // under the root; "" = the reader's choice
+  std::string run_models_dir = "models";    // the meshes and keypoints the pipeline reads
+  int expected_width = 0, expected_height = 0;  // from a preset (0: not checked)
+  double expected_depth_scale_mm = 0;           // likewise
   bool no_vsd = false;
   int threads = 0;
   // Sharding (docs/scale-out.md): "I/N" runs shard I of N (SceneShard) and writes its CSVs plus
@@ -101,6 +112,9 @@ struct SplitEvalArgs {
   nn::DistributedFlags dist;
 };
 int RunSplitEval(const SplitEvalArgs& args);
+// Applies args.preset (see SplitEvalArgs) and prints what it set; false (after printing the
+// error: an unknown name, with the known ones) when the preset does not exist.
+bool ApplyDatasetPreset(SplitEvalArgs& args);
 
 // ---- sharded runs -----------------------------------------------------------------------------
 
@@ -134,7 +148,8 @@ struct ObjectScore {
   double vote_ms = 0;         // voter wall time for this object
 };
 
-// Scores `estimate` against the ground truth of its object in `frame`. A missing ground truth
+// Scores `estimate` against the ground truth of its object in `frame` (with several instances of
+// it, the one with the smallest ADD(-S) error to the estimate). A missing ground truth
 // or a failed estimate gives ok = false (errors are then set to +inf so they count as misses).
 ObjectScore ScoreEstimate(const pipeline::PoseEstimate& estimate, const pipeline::Frame& frame,
                           const pipeline::ObjectSet& objects, bool has_center);

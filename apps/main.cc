@@ -2,6 +2,7 @@
 #include <cstdlib>
 #include <exception>
 #include <iostream>
+#include <new>
 
 #include <CLI/CLI.hpp>
 
@@ -46,6 +47,13 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     const int rc = app.exit(e);
     return rc == 0 ? 0 : posevote::apps::kExitUsage;
+  } catch (const std::bad_alloc&) {
+    // Readers name the file they were reading when memory ran out (kResourceExhausted); this is
+    // everything else: the stage is the command.
+    std::string command = "posevote";
+    for (const CLI::App* sub : app.get_subcommands()) command += " " + sub->get_name();
+    std::cerr << "error: " << command << ": out of memory (std::bad_alloc); give it more memory or a smaller input\n";
+    return posevote::apps::kExitFailure;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";
     return posevote::apps::kExitFailure;

@@ -1,5 +1,5 @@
 # Google Benchmark programs, one per module or plugin family: benchmarks/<module>_benchmark.cc.
-# Run: build/bin/<module>_benchmark (the README's benchmark section has the exact commands).
+# Run: build/bin/<module>_benchmark (docs/benchmarks.md has the exact commands).
 function(posevote_add_benchmark)
   cmake_parse_arguments(B "" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${B_NAME} ${B_SOURCES})

@@ -1,4 +1,4 @@
-// Benchmarks of the fusion/dftr block (wrapper included) at the paper's stage sizes (anchors §1.3):
+// Benchmarks of the fusion/dftr block (wrapper included) at the paper's stage sizes (docs/references.md §1.3):
 //   ds3: RGB 1024@60×80 + points 512@50, D = 2048 (4 850 tokens)
 //   up0: RGB 256@120×160 + points 256@200, D = 512 (19 400 tokens)
 // Batch 1, eval mode, NoGradGuard, random features, torch on all hardware threads

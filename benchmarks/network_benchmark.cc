@@ -119,7 +119,7 @@ BENCHMARK_CAPTURE(BM_Forward, tiny, std::string("dftr-tiny.yaml"), false)->Unit(
 BENCHMARK_CAPTURE(BM_Forward, tiny_bf16, std::string("dftr-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, full, std::string("dftr.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);
 BENCHMARK_CAPTURE(BM_Forward, full_bf16, std::string("dftr.yaml"), true)->Unit(benchmark::kMillisecond)->Iterations(2);
-// [FFB6D] and [PVN3D] (issue 6): the same forward for the README's three-network table.
+// [FFB6D] and [PVN3D] (issue 6): the same forward for the three-network table of docs/benchmarks.md.
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny, std::string("ffb6d-tiny.yaml"), false)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny_bf16, std::string("ffb6d-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_full, std::string("ffb6d.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);

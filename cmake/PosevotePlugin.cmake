@@ -19,6 +19,22 @@ function(posevote_plugin_module_options target)
   endif()
 endfunction()
 
+# posevote_plugin_manifest(target)
+#
+# Writes libposevote_<name>.manifest.yaml beside the MODULE library `target` each time it is
+# linked: posevote_plugin_manifest (apps/plugin_manifest.cc) opens the library just built (the
+# build's own file) and writes its registration (keys, descriptions, param schemas), its ABI
+# record and its SHA-256. The loader's search path reads manifests only and opens a library
+# when a plugin of it is first created, after checking the hash (docs/plugins.md, "Manifests").
+function(posevote_plugin_manifest target)
+  add_dependencies(${target} posevote_plugin_manifest)
+  add_custom_command(TARGET ${target} POST_BUILD
+    COMMAND posevote_plugin_manifest $<TARGET_FILE:${target}>
+            $<TARGET_FILE_DIR:${target}>/$<TARGET_FILE_PREFIX:${target}>$<TARGET_FILE_BASE_NAME:${target}>.manifest.yaml
+    COMMENT "Writing the manifest of $<TARGET_FILE_NAME:${target}>"
+    VERBATIM)
+endfunction()
+
 # posevote_add_plugin_library(NAME family ENTRY entry.cc SOURCES ... [LIBS ...])
 #
 # Builds plugins/<family> twice from the same sources:
@@ -41,6 +57,19 @@ function(posevote_add_plugin_library)
   posevote_plugin_module_options(${target})
   target_link_libraries(${target} PRIVATE ${impl})
   set_target_properties(${target} PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${POSEVOTE_BUILD_PLUGIN_DIR})
+  posevote_plugin_manifest(${target})
   install(TARGETS ${target} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/posevote/plugins)
+  # The manifest beside the installed library, its hash updated to the installed file (install
+  # rewrites the RPATH, --strip strips it); nothing is opened.
+  set(manifest libposevote_${P_NAME}.manifest.yaml)
+  install(FILES ${POSEVOTE_BUILD_PLUGIN_DIR}/${manifest} DESTINATION ${CMAKE_INSTALL_LIBDIR}/posevote/plugins)
+  install(CODE "
+    set(plugin_dir \"\$ENV{DESTDIR}\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_LIBDIR}/posevote/plugins\")
+    execute_process(COMMAND \"$<TARGET_FILE:posevote_plugin_manifest>\" --rehash
+                            \"\${plugin_dir}/${manifest}\" \"\${plugin_dir}/libposevote_${P_NAME}.so\"
+                    RESULT_VARIABLE rehashed)
+    if(NOT rehashed EQUAL 0)
+      message(FATAL_ERROR \"posevote_plugin_manifest --rehash failed for \${plugin_dir}/${manifest}\")
+    endif()")
   set_property(GLOBAL APPEND PROPERTY POSEVOTE_PLUGIN_TARGETS ${target})
 endfunction()

@@ -1,4 +1,4 @@
-# DFTr [DFTr, ICCV 2023] at the paper / released-code sizes (anchors §1): ResNet34-PSPNet and
+# DFTr [DFTr, ICCV 2023] at the paper / released-code sizes (docs/references.md §1): ResNet34-PSPNet and
 # RandLA-Net branches, DFTr blocks (2 heads, 1 layer) at ds3 (dim 2048) and up0 (dim 512),
 # DenseFusion final fusion (1664 channels per point), heads for 8 keypoints + the center.
 # 480×640 images and 12 800 points are fixed by the blocks' positional embeddings.

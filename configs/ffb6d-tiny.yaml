@@ -6,7 +6,7 @@
 #   - channel widths × 0.25 in both backbones (the fusion convs follow the stage channels);
 #   - head hidden widths 128/128/128 → 32/32/32 (the concat gives 16 + 16 = 32 channels);
 #   - num_classes 22 → 7 (background + the 6 built-in objects of `posevote synth`, ids 1–6).
-# Parameters, forward time and peak memory: README "Networks" table (network_benchmark).
+# Parameters, forward time and peak memory: docs/benchmarks.md, "Network forward" (network_benchmark).
 #   posevote check-config configs/ffb6d-tiny.yaml
 posevote: 1
 preprocess:

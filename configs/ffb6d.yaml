@@ -1,14 +1,14 @@
-# FFB6D [FFB6D, CVPR 2021] at the paper sizes (anchors §3.7): the ResNet34-PSPNet and RandLA-Net
+# FFB6D [FFB6D, CVPR 2021] at the paper sizes (docs/references.md §3.7): the ResNet34-PSPNet and RandLA-Net
 # branches of configs/dftr.yaml with FFB6D's bidirectional fusion module (fusion/ffb6d) after every
 # one of the 4 encoder and 3 decoder stages (ds0…ds3, up0…up2), the plain 64 + 64 = 128-channel
 # concatenation as the final fusion, and FFB6D's heads (128 → 128 → 128 → 128 → out, no
 # confidence heads). The fusion indices (16 nearest pixels per point, nearest point per pixel, in
 # 3-D, at the encoder strides 4/8/8/8 and decoder strides 4/2/2) come from the preprocess pyramid
 # (fusion_indices: true). Voting as the reference evaluates: blurring MeanShift, h = 0.04 m
-# (anchors §3.1; FFB6D's pvn3d_eval_utils_kpls.py). Switch to WVWV with
+# (docs/references.md §3.1; FFB6D's pvn3d_eval_utils_kpls.py). Switch to WVWV with
 #   posevote check-config configs/ffb6d.yaml --set voter.type=voter/wvwv
 # (without confidence heads WVWV weights every vote 1).
-# Parameters, forward time and peak memory: README "Networks" table (network_benchmark).
+# Parameters, forward time and peak memory: docs/benchmarks.md, "Network forward" (network_benchmark).
 #   posevote check-config configs/ffb6d.yaml
 posevote: 1
 preprocess:

@@ -7,7 +7,7 @@
 #   - channel widths × 0.25 in both backbones and the DenseFusion convs;
 #   - head hidden widths 1024/512/128 → 256/128/64 (the keypoint head's 1024/512/256 → 256/128/128);
 #   - num_classes 22 → 7 (background + the 6 built-in objects of `posevote synth`, ids 1–6).
-# Parameters, forward time and peak memory: README "Networks" table (network_benchmark).
+# Parameters, forward time and peak memory: docs/benchmarks.md, "Network forward" (network_benchmark).
 #   posevote check-config configs/pvn3d-tiny.yaml
 posevote: 1
 preprocess:

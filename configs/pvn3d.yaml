@@ -1,19 +1,19 @@
-# PVN3D [PVN3D, CVPR 2020] at the paper sizes (anchors §3.4, §3.8): ResNet34-PSPNet image branch
+# PVN3D [PVN3D, CVPR 2020] at the paper sizes (docs/references.md §3.4, §3.8): ResNet34-PSPNet image branch
 # and PointNet++ MSG point branch (backbone/pointnet2: npoint 2048/1024/512/128, radii
 # (0.0175, 0.025), (0.025, 0.05), (0.05, 0.1), (0.1, 0.2) m, nsample 16/32, feature propagation
 # back to all 12 288 points), no fusion between the branches, DenseFusion as the final fusion,
 # and heads 1024 → 512 → 128 (keypoints: 256) → out without confidences. Voting as the reference evaluates:
-# classic MeanShift, h = 0.08 m (anchors §3.1, pvn3d_eval_utils.py). Switch to WVWV with
+# classic MeanShift, h = 0.08 m (docs/references.md §3.1, pvn3d_eval_utils.py). Switch to WVWV with
 #   posevote check-config configs/pvn3d.yaml --set voter.type=voter/wvwv
 # The image branch ends in PVN3D's `final` (conv1×1 64 → 128, no LogSoftmax: `final: pvn3d`), so
 # DenseFusion gives 128 + 128 + 512 + 1024 = 1792 channels per point as in pvn3d.py; the keypoint
 # head's last hidden layer is 256 wide (`kp_widths`), the seg and center heads' 128.
 # The point pyramid is not used by PointNet++ (it samples and groups on its own); one level keeps
-# the preprocess cheap. Parameters, forward time and peak memory: README "Networks" table.
+# the preprocess cheap. Parameters, forward time and peak memory: docs/benchmarks.md, "Network forward".
 #   posevote check-config configs/pvn3d.yaml
 posevote: 1
 preprocess:
-  num_points: 12288           # 8192 + 4096 (anchors §3.4)
+  num_points: 12288           # 8192 + 4096 (docs/references.md §3.4)
   seed: 0
   normals: reference
   pyramid: {levels: 1, neighbours: 16, sub_sampling_ratio: 4}

@@ -5,6 +5,12 @@ function(posevote_add_test)
   cmake_parse_arguments(T "PLUGINS" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${T_NAME} ${T_SOURCES})
   posevote_warnings(${T_NAME})
+  if(POSEVOTE_TEST_O1)
+    # The test sources only (the code under test is in the libraries, compiled at the build
+    # type's level): -O1 compiles them 19-27 % faster than -O3 (docs/reliability.md, "CI cost").
+    # Later flags win, so this overrides CMAKE_CXX_FLAGS_RELEASE's -O3 for these sources alone.
+    target_compile_options(${T_NAME} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
+  endif()
   target_link_libraries(${T_NAME} PRIVATE posevote_core GTest::gtest GTest::gtest_main ${T_LIBS})
   target_compile_definitions(${T_NAME} PRIVATE
     POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

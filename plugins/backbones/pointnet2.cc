@@ -9,6 +9,7 @@
 #include "backbones/pointnet2_grouping.h"
 #include "backbones/randla.h"  // GatherNeighbours
 #include "backbones/register.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/check.h"
 
 namespace posevote::backbones {
@@ -21,7 +22,7 @@ constexpr int kLevels = 4;
 constexpr int kScales = 2;
 constexpr int kInputFeatures = 6;  // cloud rows 3–8: rgb, normal
 
-// The reference MLP widths (width 1), anchors §3.8 / Pointnet2MSG.
+// The reference MLP widths (width 1), docs/references.md §3.8 / Pointnet2MSG.
 const int kSaWidths[kLevels][kScales][3] = {{{16, 16, 32}, {32, 32, 64}},
                                             {{64, 64, 128}, {64, 96, 128}},
                                             {{128, 196, 256}, {128, 196, 256}},
@@ -38,13 +39,13 @@ namespace pn2 {
 struct Pn2ConvBnReluImpl : tnn::Module {
   Pn2ConvBnReluImpl(int64_t in_channels, int64_t out_channels)
       : conv(register_module("conv", tnn::Conv2d(tnn::Conv2dOptions(in_channels, out_channels, 1).bias(false)))),
-        bn(register_module("bn", tnn::BatchNorm2d(out_channels))) {
+        bn(register_module("bn", nn::SyncBatchNorm2d(out_channels))) {
     torch::NoGradGuard no_grad;
     tnn::init::kaiming_normal_(conv->weight);
   }
   torch::Tensor forward(const torch::Tensor& x) { return torch::relu(bn(conv(x))); }
   tnn::Conv2d conv;
-  tnn::BatchNorm2d bn;
+  nn::SyncBatchNorm2d bn;
 };
 TORCH_MODULE(Pn2ConvBnRelu);
 

@@ -1,5 +1,5 @@
 // backbone/pointnet2: the point branch of [PVN3D], PointNet++ with multi-scale grouping
-// (`pvn3d/lib/pointnet2_utils` Pointnet2MSG, anchors §3.8), split into the shared stage names so
+// (`pvn3d/lib/pointnet2_utils` Pointnet2MSG, docs/references.md §3.8), split into the shared stage names so
 // that predictor/learned can pair it with backbone/resnet34_psp:
 //
 //   input  xyz = cloud rows 0–2 (B×N×3), features = cloud rows 3–8 (rgb 0–255, normal: 6 ch)

@@ -31,12 +31,12 @@ torch::Tensor LeakyRelu(const torch::Tensor& x) { return torch::leaky_relu(x, kL
 struct Fc0Impl : tnn::Module {
   Fc0Impl(int64_t in_channels, int64_t out_channels)
       : conv(register_module("conv", tnn::Conv1d(tnn::Conv1dOptions(in_channels, out_channels, 1).bias(false)))) {
-    bn = register_module("bn", std::make_shared<BnHolder<tnn::BatchNorm1d, tnn::BatchNorm1dOptions>>(out_channels))->bn;
+    bn = register_module("bn", std::make_shared<BnHolder<nn::SyncBatchNorm1d, tnn::BatchNorm1dOptions>>(out_channels))->bn;
     tnn::init::kaiming_normal_(conv->weight);
   }
   torch::Tensor forward(const torch::Tensor& x) { return LeakyRelu(bn(conv(x))); }
   tnn::Conv1d conv;
-  tnn::BatchNorm1d bn{nullptr};
+  nn::SyncBatchNorm1d bn{nullptr};
 };
 TORCH_MODULE(Fc0);
 
@@ -70,7 +70,7 @@ torch::Tensor NearestInterpolation(const torch::Tensor& features, const torch::T
 SharedMlpImpl::SharedMlpImpl(int64_t in_channels, int64_t out_channels, bool with_activation)
     : conv(register_module("conv", tnn::Conv2d(tnn::Conv2dOptions(in_channels, out_channels, 1).bias(false)))),
       activation(with_activation) {
-  bn = register_module("bn", std::make_shared<BnHolder<tnn::BatchNorm2d, tnn::BatchNorm2dOptions>>(out_channels))->bn;
+  bn = register_module("bn", std::make_shared<BnHolder<nn::SyncBatchNorm2d, tnn::BatchNorm2dOptions>>(out_channels))->bn;
   tnn::init::kaiming_normal_(conv->weight);  // pt_utils' default init
 }
 

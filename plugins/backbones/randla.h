@@ -1,5 +1,5 @@
 // backbone/randla: the point branch of [FFB6D] and [DFTr], the RandLA-Net encoder/decoder of the
-// reference `models/RandLA/RandLANet.py` with FFB6D's stage split (anchors §1.2). Default
+// reference `models/RandLA/RandLANet.py` with FFB6D's stage split (docs/references.md §1.2). Default
 // config (ConfigRandLA): 4 levels, 16-NN, sub-sampling ratio 4, d_out = [32, 64, 128, 256].
 //
 //   pre   fc0: Conv1d 9→8 + BN + LeakyReLU(0.2)                           8      N_0
@@ -18,7 +18,7 @@
 // attentive pooling scores each channel with a bias-free 1×1 conv, softmaxes over the k
 // neighbours, sums the weighted features and applies a 1×1 conv + BN + LeakyReLU. Every "+ BN"
 // is pt_utils' BatchNorm (eps 1e-6, momentum 0.99) and every activation LeakyReLU(0.2): the
-// RandLA `pytorch_utils.py` defaults, which anchors §1.2 calls ReLU. The random sampling
+// RandLA `pytorch_utils.py` defaults, which docs/references.md §1.2 calls ReLU. The random sampling
 // is the pyramid's: level l+1 is the first N_{l+1} points of level l (geometry/pyramid.h).
 //
 // Inputs: NetworkInput::cloud (B×9×N), xyz / neighbours / pool / interp per level; `levels`,
@@ -37,6 +37,7 @@
 
 #include "posevote/config/schema.h"
 #include "posevote/nn/interfaces.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/status.h"
 
 namespace posevote::backbones {
@@ -73,7 +74,7 @@ struct SharedMlpImpl : torch::nn::Module {
   SharedMlpImpl(int64_t in_channels, int64_t out_channels, bool with_activation);
   torch::Tensor forward(const torch::Tensor& x);  // B×C×N×k
   torch::nn::Conv2d conv{nullptr};
-  torch::nn::BatchNorm2d bn{nullptr};  // registered as bn.bn (pt_utils' _BNBase wrapper)
+  nn::SyncBatchNorm2d bn{nullptr};  // registered as bn.bn (pt_utils' _BNBase wrapper)
   bool activation = true;
 };
 TORCH_MODULE(SharedMlp);

@@ -1,5 +1,5 @@
 // The backbones family: backbone/resnet34_psp and backbone/randla, the image and point branches
-// of [FFB6D] and [DFTr] (anchors §1.2). Torch-free header: the factories live in the torch TUs.
+// of [FFB6D] and [DFTr] (docs/references.md §1.2). Torch-free header: the factories live in the torch TUs.
 #pragma once
 
 #include "posevote/plugin/registry.h"

@@ -9,6 +9,7 @@
 
 #include "backbones/common.h"
 #include "backbones/register.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/check.h"
 
 namespace posevote::backbones {
@@ -19,19 +20,19 @@ namespace tnn = torch::nn;
 
 // extractors.py BasicBlock: conv3×3 (stride) → BN → ReLU → conv3×3 → BN, plus the identity or a
 // 1×1 conv + BN downsample when the stride or the width changes, then ReLU. dilation is always 1
-// (the reference's _make_layer drops it for BasicBlock, anchors §1.2).
+// (the reference's _make_layer drops it for BasicBlock, docs/references.md §1.2).
 struct BasicBlockImpl : tnn::Module {
   BasicBlockImpl(int64_t in_planes, int64_t planes, int64_t stride)
       : conv1(register_module(
             "conv1", tnn::Conv2d(tnn::Conv2dOptions(in_planes, planes, 3).stride(stride).padding(1).bias(false)))),
-        bn1(register_module("bn1", tnn::BatchNorm2d(planes))),
+        bn1(register_module("bn1", nn::SyncBatchNorm2d(planes))),
         conv2(register_module("conv2", tnn::Conv2d(tnn::Conv2dOptions(planes, planes, 3).padding(1).bias(false)))),
-        bn2(register_module("bn2", tnn::BatchNorm2d(planes))) {
+        bn2(register_module("bn2", nn::SyncBatchNorm2d(planes))) {
     if (stride != 1 || in_planes != planes) {
       downsample = register_module(
           "downsample",
           tnn::Sequential(tnn::Conv2d(tnn::Conv2dOptions(in_planes, planes, 1).stride(stride).bias(false)),
-                          tnn::BatchNorm2d(planes)));
+                          nn::SyncBatchNorm2d(planes)));
     }
   }
   torch::Tensor forward(const torch::Tensor& x) {
@@ -40,9 +41,9 @@ struct BasicBlockImpl : tnn::Module {
     return torch::relu(out + (downsample ? downsample->forward(x) : x));
   }
   tnn::Conv2d conv1;
-  tnn::BatchNorm2d bn1;
+  nn::SyncBatchNorm2d bn1;
   tnn::Conv2d conv2;
-  tnn::BatchNorm2d bn2;
+  nn::SyncBatchNorm2d bn2;
   tnn::Sequential downsample{nullptr};
 };
 TORCH_MODULE(BasicBlock);
@@ -52,7 +53,7 @@ struct FeatsImpl : tnn::Module {
   explicit FeatsImpl(const int channels[4])
       : conv1(register_module("conv1",
                               tnn::Conv2d(tnn::Conv2dOptions(3, channels[0], 7).stride(2).padding(3).bias(false)))),
-        bn1(register_module("bn1", tnn::BatchNorm2d(channels[0]))),
+        bn1(register_module("bn1", nn::SyncBatchNorm2d(channels[0]))),
         maxpool(register_module("maxpool", tnn::MaxPool2d(tnn::MaxPool2dOptions(3).stride(2).padding(1)))) {
     constexpr int kBlocks[4] = {3, 4, 6, 3};
     constexpr int kStrides[4] = {1, 2, 1, 1};
@@ -79,7 +80,7 @@ struct FeatsImpl : tnn::Module {
     }
   }
   tnn::Conv2d conv1;
-  tnn::BatchNorm2d bn1;
+  nn::SyncBatchNorm2d bn1;
   tnn::MaxPool2d maxpool;
   tnn::Sequential layers[4] = {nullptr, nullptr, nullptr, nullptr};
 };
@@ -126,7 +127,7 @@ struct PspUpsampleImpl : tnn::Module {
                                                                .mode(torch::kBilinear)
                                                                .align_corners(true)),
                                              tnn::Conv2d(tnn::Conv2dOptions(in_channels, out_channels, 3).padding(1)),
-                                             tnn::BatchNorm2d(out_channels), tnn::PReLU()))) {}
+                                             nn::SyncBatchNorm2d(out_channels), tnn::PReLU()))) {}
   torch::Tensor forward(const torch::Tensor& x) { return conv->forward(x); }
   tnn::Sequential conv;
 };

@@ -1,5 +1,5 @@
 // backbone/resnet34_psp: the image branch of [FFB6D] and [DFTr], ResNet34 + PSPNet as in the
-// reference `models/cnn/pspnet.py` and `extractors.py` (anchors §1.2), stage by stage:
+// reference `models/cnn/pspnet.py` and `extractors.py` (docs/references.md §1.2), stage by stage:
 //
 //   pre  conv7×7 s2 + BN + ReLU + maxpool3 s2                          64   H/4
 //   ds0  layer1 (3 BasicBlocks)                                         64   H/4
@@ -13,7 +13,7 @@
 //   up2  `final` = conv1×1 64→64 + LogSoftmax over channels             64   H/2
 //   up3  PSPUpsample 64→64, then the same `final` again (shared weights) 64   H
 //
-// With `final: pvn3d` the end is [PVN3D]'s Modified_PSPNet (pvn3d/lib/pspnet.py, anchors §3.8):
+// With `final: pvn3d` the end is [PVN3D]'s Modified_PSPNet (pvn3d/lib/pspnet.py, docs/references.md §3.8):
 //   up2  identity (PVN3D runs no `final` at H/2)                        64   H/2
 //   up3  PSPUpsample 64→64, then `final` = conv1×1 64→128, no LogSoftmax 128  H
 //

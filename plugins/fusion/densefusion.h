@@ -1,7 +1,7 @@
 // Final fusions: gather the image features at the sampled pixels and combine them with the point
 // features into one B×C×N tensor for the heads.
 //
-// fusion/densefusion [DFTr, after PVN3D/DenseFusion] (anchors §1.5), rgb = gathered image
+// fusion/densefusion [DFTr, after PVN3D/DenseFusion] (docs/references.md §1.5), rgb = gathered image
 // features B×C_r×N, pts = B×C_p×N, w = `width`:
 //   feat_1 = [rgb ‖ pts]                                          C_r + C_p
 //   feat_2 = [ReLU(conv2_rgb)(rgb) ‖ ReLU(conv2_cld)(pts)]         2·256w

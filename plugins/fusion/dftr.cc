@@ -72,7 +72,7 @@ std::string ShapeText(const at::Tensor& t) {
 
 ConvBnReluImpl::ConvBnReluImpl(std::int64_t in_channels, std::int64_t out_channels)
     : conv_(register_module("conv", tnn::Conv2d(tnn::Conv2dOptions(in_channels, out_channels, 1).bias(false)))),
-      bn_(register_module("bn", tnn::BatchNorm2d(out_channels))) {
+      bn_(register_module("bn", nn::SyncBatchNorm2d(out_channels))) {
   torch::NoGradGuard no_grad;
   tnn::init::kaiming_normal_(conv_->weight);
 }

@@ -1,5 +1,5 @@
 // fusion/dftr: the Deep Fusion Transformer block [DFTr] with its residual wrapper, as the released
-// code builds it at the stages ds3 and up0 (anchors §1.3–1.4).
+// code builds it at the stages ds3 and up0 (docs/references.md §1.3–1.4).
 //
 // Wrapper (DftrWrapper), per stage, features F_I ∈ B×C_r×H×W and F_P ∈ B×C_p×N:
 //   r = ConvBnRelu(C_r→D)(F_I) flattened to B×D×(H·W);  p = ConvBnRelu(C_p→D)(F_P) as B×D×N;
@@ -43,6 +43,7 @@
 
 #include "posevote/config/schema.h"
 #include "posevote/nn/interfaces.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/status.h"
 
 namespace posevote::fusion {
@@ -83,7 +84,7 @@ class ConvBnReluImpl : public torch::nn::Module {
 
  private:
   torch::nn::Conv2d conv_{nullptr};
-  torch::nn::BatchNorm2d bn_{nullptr};
+  nn::SyncBatchNorm2d bn_{nullptr};
 };
 TORCH_MODULE(ConvBnRelu);
 
@@ -157,7 +158,7 @@ class DftrBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(DftrBlock);
 
-// The wrapper of anchors §1.3 around one DftrBlock.
+// The wrapper of docs/references.md §1.3 around one DftrBlock.
 class DftrWrapperImpl : public torch::nn::Module {
  public:
   DftrWrapperImpl(std::int64_t image_channels, std::int64_t point_channels, const DftrBlockConfig& config);

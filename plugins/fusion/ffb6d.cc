@@ -57,7 +57,7 @@ util::Result<nn::StageShape> Ffb6dFusion::Bind(const nn::StageShape& input) {
   int index = 0;
   if (!ParseStage(input.stage, encoder, index) || input.stage == "up3") {
     return util::InvalidArgument(label + ": FFB6D fusion indices exist only at the encoder stages ds0…ds3 and the "
-                                 "decoder stages up0…up2 (anchors §3.7)");
+                                 "decoder stages up0…up2 (docs/references.md §3.7)");
   }
   if (input.image_channels < 1 || input.point_channels < 1 || input.image_height < 1 || input.image_width < 1 ||
       input.num_points < 1) {

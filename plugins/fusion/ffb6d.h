@@ -1,5 +1,5 @@
 // fusion/ffb6d: [FFB6D]'s bidirectional fusion module at one encoder or decoder stage
-// (`ffb6d/models/ffb6d.py`, anchors §3.7). FFB6D places one at each of the 7 stages ds0…ds3 and
+// (`ffb6d/models/ffb6d.py`, docs/references.md §3.7). FFB6D places one at each of the 7 stages ds0…ds3 and
 // up0…up2; in posevote that is one instance per stage in the YAML `fusion:` list (the existing
 // mechanism: each block is bound to the shapes of its stage and finds its indices by that stage's
 // name), see configs/ffb6d.yaml.
@@ -16,7 +16,7 @@
 //   RGB→point: R = max over the k pixels of gather(F_I, r2p_idx)       B×C_r×N_p
 //              F_P' = r2p_fuse([F_P ‖ r2p_pre(R)])                     (r2p_pre: C_r→C_p, r2p_fuse: 2C_p→C_p)
 // Every conv is a 1×1 Conv2d (no bias) + BatchNorm2d + ReLU (pt_utils.Conv2d(bn=True), He-normal
-// init; fusion::ConvBnRelu). Channel table at paper sizes (anchors §3.7): encoder RGB
+// init; fusion::ConvBnRelu). Channel table at paper sizes (docs/references.md §3.7): encoder RGB
 // [64,128,512,1024] / points [64,128,256,512], decoder RGB [256,64,64] / points [256,128,64]: the
 // channels come from the bound stage, so a width-scaled backbone gets a matching block.
 //

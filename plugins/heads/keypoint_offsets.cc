@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "heads/register.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/plugin/plugin.h"
 
 namespace posevote::heads {
@@ -23,7 +24,7 @@ tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& width
     tnn::Conv1d conv(tnn::Conv1dOptions(channels, width, 1).bias(false));
     tnn::init::kaiming_normal_(conv->weight);
     seq->push_back(conv);
-    seq->push_back(tnn::BatchNorm1d(width));
+    seq->push_back(nn::SyncBatchNorm1d(width));
     seq->push_back(tnn::ReLU());
     channels = width;
   }
@@ -272,8 +273,20 @@ std::vector<std::int64_t> KeypointOffsetsModuleImpl::OutChannels() const {
   return out;
 }
 
+bool KeypointOffsetsModuleImpl::CanFoldBatchNorm() const {
+  for (const tnn::Sequential& branch : Branches()) {
+    for (const auto& m : branch->children()) {
+      const auto* bn = m->as<tnn::BatchNorm1dImpl>();
+      if (bn != nullptr && (bn->is_training() || !bn->options.track_running_stats() || !bn->running_mean.defined())) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
 nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::forward(const at::Tensor& fused) {
-  if (is_training() || at::GradMode::is_enabled()) return ForwardPerBranch(fused);
+  if (is_training() || at::GradMode::is_enabled() || !CanFoldBatchNorm()) return ForwardPerBranch(fused);
   return ForwardFused(fused);
 }
 

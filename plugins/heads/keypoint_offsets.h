@@ -1,11 +1,11 @@
 // head/keypoint_offsets [DFTr, FFB6D, PVN3D]: per-point segmentation logits, K keypoint offsets, the
-// center offset and sigmoid confidences, from the fused features B×C×N (anchors §1.5).
+// center offset and sigmoid confidences, from the fused features B×C×N (docs/references.md §1.5).
 //
 // Five independent heads, each a trunk of Conv1d(1×1, no bias) + BN + ReLU layers with `widths`
 // (1024, 512, 128 in the reference; pt_utils.Seq(1664).conv1d(..., bn=True)) and a final linear
 // Conv1d(1×1, with bias). `seg_widths`, `kp_widths` and `ctr_widths`, when not empty, replace
 // `widths` for rgbd_seg_layer, kp_ofst_layer and ctr_ofst_layer ([PVN3D]'s keypoint head is
-// 1024, 512, 256; anchors §3.8); the score heads always use `widths`:
+// 1024, 512, 256; docs/references.md §3.8); the score heads always use `widths`:
 //   rgbd_seg_layer       → num_classes logits                     seg_logits  B×n_cls×N
 //   kp_ofst_layer        → 3K, channels kp-major [kp0 xyz, kp1 xyz, ...]; view(B,K,3,N).permute
 //   ctr_ofst_layer       → 3 (with `center`)
@@ -49,7 +49,9 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
  public:
   KeypointOffsetsModuleImpl(std::int64_t in_channels, std::int64_t num_classes, const KeypointOffsetsOptions& options);
   // In training mode or with grad enabled: ForwardPerBranch. In eval mode without grad (no-grad or
-  // inference mode): ForwardFused.
+  // inference mode): ForwardFused, unless a BatchNorm layer normalises with its input's own
+  // statistics (in training mode, or without running statistics: predictor/learned `batchnorm:
+  // frame`), which cannot be folded into the convolutions; then ForwardPerBranch.
   nn::VectorFieldHead::Output forward(const at::Tensor& fused);
   // The five heads one after another, as the reference runs them.
   nn::VectorFieldHead::Output ForwardPerBranch(const at::Tensor& fused);
@@ -69,6 +71,8 @@ class KeypointOffsetsModuleImpl : public torch::nn::Module {
 
  private:
   std::vector<torch::nn::Sequential> Branches() const;  // seg, kp, then ctr, kp_score, ctr_score if present
+  // Every BatchNorm of the branches is in eval mode and normalises with its running statistics.
+  bool CanFoldBatchNorm() const;
   std::vector<std::int64_t> OutChannels() const;        // per branch of Branches()
   nn::VectorFieldHead::Output Assemble(const std::vector<at::Tensor>& raw, std::int64_t batch,
                                        std::int64_t points) const;

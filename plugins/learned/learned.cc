@@ -20,6 +20,31 @@ bool HeadFlag(const config::ComponentConfig& head, const char* key) {
   if (n == nullptr || !n->is_scalar()) return true;
   return n->AsBool().value_or(true);
 }
+// Makes every BatchNorm layer of `root` normalise with the statistics of its own input (batch
+// statistics, as in training) and never touch its saved statistics: track_running_stats goes off,
+// so torch's forward takes the batch-statistics branch, and the layer's running_mean / running_var
+// members are cleared, so there is nothing to update (the registered buffers keep the saved
+// values). Several threads may then run the forward at once, as in eval mode. The layer count.
+template <typename Impl>
+bool UseInputStatistics(torch::nn::Module& m) {
+  auto* bn = m.as<Impl>();
+  if (bn == nullptr) return false;
+  bn->options.track_running_stats(false);
+  bn->running_mean = at::Tensor();
+  bn->running_var = at::Tensor();
+  return true;
+}
+
+int UseInputBatchNormStatistics(torch::nn::Module& root) {
+  int layers = 0;
+  for (const auto& m : root.modules(/*include_self=*/true)) {
+    if (UseInputStatistics<torch::nn::BatchNorm1dImpl>(*m) || UseInputStatistics<torch::nn::BatchNorm2dImpl>(*m) ||
+        UseInputStatistics<torch::nn::BatchNorm3dImpl>(*m)) {
+      ++layers;
+    }
+  }
+  return layers;
+}
 }  // namespace
 
 config::OptionsSchema<LearnedPredictor::Options> LearnedPredictor::Schema() {
@@ -36,6 +61,9 @@ config::OptionsSchema<LearnedPredictor::Options> LearnedPredictor::Schema() {
   s.Add("precision", &Options::precision)
       .Choices({"float32", "bf16"})
       .Help("float32, or bf16: the forward under torch's CPU autocast in bfloat16 (needs AVX-512 BF16; inference only)");
+  s.Add("batchnorm", &Options::batchnorm)
+      .Choices({"running", "frame"})
+      .Help("BatchNorm statistics at inference: running (saved in the weights) or frame (the frame's own, as in training)");
   return s;
 }
 
@@ -81,6 +109,10 @@ util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const O
   }
   p->network_->to(torch::Device(options.device == "cuda" ? torch::kCUDA : torch::kCPU));
   p->network_->eval();
+  if (options.batchnorm == "frame") {
+    const int layers = UseInputBatchNormStatistics(*p->network_->module());
+    origin += "; BatchNorm on each frame's own statistics (" + std::to_string(layers) + " layers)";
+  }
   p->description_ = "predictor/learned: " + options.rgb_backbone.type + " + " + options.point_backbone.type + ", " +
                     std::to_string(options.fusion.size()) + " fusion blocks, " + options.final_fusion.type + ", " +
                     options.head.type + "; " + std::to_string(p->network_->num_parameters()) + " parameters; " +

@@ -1,5 +1,5 @@
 // predictor/learned: Observation → FieldPrediction through nn::Network (posevote/nn/network.h),
-// composed from the params' components (ARCHITECTURE §4):
+// composed from the params' components (docs/architecture.md §4):
 //
 //   predictor:
 //     type: predictor/learned
@@ -49,6 +49,12 @@ class LearnedPredictor final : public pipeline::FieldPredictor {
     // linear layers, matrix products and attention through oneDNN; BatchNorm, softmax and the
     // index gathers stay float32), inference only; refused on a CPU without AVX-512 BF16.
     std::string precision = "float32";
+    // running | frame: BatchNorm layers normalise with the running statistics saved in the
+    // weights (eval mode, torch's default), or with the statistics of the frame itself, as in
+    // training (batch statistics of a batch of one; the saved statistics are then unused and never
+    // changed). `frame` suits networks trained with small batches, whose running statistics can
+    // describe no single frame (docs/training.md, "BatchNorm at inference").
+    std::string batchnorm = "running";
   };
   static config::OptionsSchema<Options> Schema();
 

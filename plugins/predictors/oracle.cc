@@ -71,7 +71,12 @@ util::Result<pipeline::FieldPrediction> OraclePredictor::Predict(const pipeline:
   // All objects must share one keypoint count (the head's K).
   int num_keypoints = -1;
   std::map<int, Points3d> fields_in_cam;  // obj_id → F × 3 camera-frame field points
-  for (const pipeline::ObjectGroundTruth& gt : frame.ground_truth) {
+  // With an instance map, each point's fields are those of the instance it shows (several
+  // instances of one object); without one, of the object's (last) ground-truth entry.
+  const bool by_instance = static_cast<int>(observation.gt_instances.size()) == n;
+  std::vector<Points3d> instance_fields(frame.ground_truth.size());
+  for (std::size_t g = 0; g < frame.ground_truth.size(); ++g) {
+    const pipeline::ObjectGroundTruth& gt = frame.ground_truth[g];
     auto model = objects.find(gt.obj_id);
     if (model == objects.end()) continue;
     const int k = static_cast<int>(model->second.keypoints.rows());
@@ -81,6 +86,7 @@ util::Result<pipeline::FieldPrediction> OraclePredictor::Predict(const pipeline:
     }
     num_keypoints = k;
     fields_in_cam[gt.obj_id] = gt.cam_from_obj.Apply(model->second.FieldPoints(options_.center));
+    instance_fields[g] = fields_in_cam[gt.obj_id];
   }
   if (num_keypoints < 0) {
     num_keypoints = objects.empty() ? 0 : static_cast<int>(objects.begin()->second.keypoints.rows());
@@ -104,12 +110,21 @@ util::Result<pipeline::FieldPrediction> OraclePredictor::Predict(const pipeline:
   const bool error_confidence = options_.confidence == "error";
 
   for (int i = 0; i < n; ++i) {
-    auto fields = fields_in_cam.find(observation.gt_labels[i]);
-    if (fields == fields_in_cam.end()) continue;
-    out.labels[i] = fields->first;
+    const Points3d* fields = nullptr;
+    if (by_instance) {
+      const int g = observation.gt_instances[i] - 1;
+      if (g >= 0 && g < static_cast<int>(instance_fields.size()) && instance_fields[static_cast<std::size_t>(g)].rows() > 0 &&
+          frame.ground_truth[static_cast<std::size_t>(g)].obj_id == observation.gt_labels[i]) {
+        fields = &instance_fields[static_cast<std::size_t>(g)];
+      }
+    } else if (auto found = fields_in_cam.find(observation.gt_labels[i]); found != fields_in_cam.end()) {
+      fields = &found->second;
+    }
+    if (fields == nullptr) continue;
+    out.labels[i] = observation.gt_labels[i];
     const Eigen::Vector3d p = observation.points.row(i).cast<double>().transpose();
     for (int f = 0; f < num_fields; ++f) {
-      const Eigen::Vector3d truth = p - fields->second.row(f).transpose();
+      const Eigen::Vector3d truth = p - fields->row(f).transpose();
       const double length = truth.norm();
       const Eigen::Vector3d true_dir = length > 0 ? Eigen::Vector3d(truth / length) : Eigen::Vector3d::UnitZ();
       Eigen::Vector3d dir = true_dir;

@@ -5,6 +5,9 @@
 //
 // Per point i with ground-truth label l > 0 and field f (K keypoints, then the center):
 //   offset o_fi = p_i − cam_from_obj_l · kp_f           (metres, reference sign)
+// where cam_from_obj_l is the pose of the instance the point shows when the frame has an
+// instance map (Observation::gt_instances: several instances of one object), else of the
+// object's ground-truth entry (the last one, if it has several).
 // Noise, applied independently per point and field with a generator seeded by
 // (seed, frame_id):
 //   - angular: the direction is rotated by an angle ~ N(0, angular_noise_deg) about a random

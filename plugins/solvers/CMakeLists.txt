@@ -1,7 +1,7 @@
 # libposevote_solvers.so: solver/kabsch, refiner/ceres, refiner/icp (torch-free).
 #
 # PCL's config would look for VTK (and through it MPI and Qt) for its io and visualisation
-# parts, which this family does not use (shared/reference/deps.md §2).
+# parts, which this family does not use (docs/references.md §9).
 set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
 set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI ON)
 set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI2 ON)

@@ -1,6 +1,6 @@
 // refiner/icp: PCL's iterative closest point, the baseline behind the "+ICP" rows of the
 // PVN3D / FFB6D papers (PVN3D `eval_icp.py` refines the voted pose with ICP on the
-// segmented cloud; anchors §6 item 12).
+// segmented cloud; docs/references.md §6 item 12).
 //
 // Source = the model vertices (object frame, at most max_points spread evenly) posed by the
 // initial cam_from_obj; target = the observed object points RefineInput::votes->points

@@ -1,5 +1,5 @@
 // solver/kabsch: weighted least-squares rigid fit without scale (Kabsch / Umeyama) with the
-// reflection fix, the pose fit of PVN3D, FFB6D and DFTr (anchors §3.6, `best_fit_transform`).
+// reflection fix, the pose fit of PVN3D, FFB6D and DFTr (docs/references.md §3.6, `best_fit_transform`).
 //
 // Given model points a_i (object frame, m) and voted keypoints b_i (camera frame, m), finds
 // the proper rotation R and translation t (cam_from_obj: x_cam = R x_obj + t) that minimise

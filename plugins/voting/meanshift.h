@@ -1,5 +1,5 @@
 // voter/meanshift: Gaussian MeanShift on the point votes p_i − o_i, the voter of [PVN3D] and
-// [FFB6D] (anchors §3.1). Needs offsets with their true magnitude.
+// [FFB6D] (docs/references.md §3.1). Needs offsets with their true magnitude.
 //
 // Per field, on the n usable votes A_j = p_j − o_j (camera frame, m), with h = bandwidth_m and
 // w(x, y) = exp(−½‖x − y‖²/h²) (the reference's 1/(h√(2π)) cancels in each weighted mean):

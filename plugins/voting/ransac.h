@@ -1,4 +1,4 @@
-// voter/ransac: the 3-D analogue of PVNet's RANSAC voting [PVNet] (anchors §2.5), with
+// voter/ransac: the 3-D analogue of PVNet's RANSAC voting [PVNet] (docs/references.md §2.5), with
 // hypotheses from pairs of vote lines and a confidence-weighted least-squares refit.
 //
 // Per field, on the usable votes (point p_i, unit direction v_i = o_i/‖o_i‖):

@@ -3,7 +3,7 @@
 // Per field (keypoint or center) of one object: the unit directions v_i = o_i/‖o_i‖ of the
 // usable votes, optionally only the top_k most confident, and the minimum-norm solution of
 // A x = b with A = Σ c_i (I − v_i v_iᵀ), b = Σ c_i (I − v_i v_iᵀ) p_i (line_solver.h). This is
-// `vector2Kps.linear_decode_point` of the released DFTr code (anchors §2.2), which keeps the
+// `vector2Kps.linear_decode_point` of the released DFTr code (docs/references.md §2.2), which keeps the
 // top 80 by sigmoid confidence and solves with np.linalg.lstsq.
 //
 // Reported per field: the position (camera frame, m); condition = λ_max(A)/λ_min(A) (inf when

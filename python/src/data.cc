@@ -534,23 +534,40 @@ void BindData(py::module_& m) {
   // --- synthetic scenes ---
   m.def(
       "synth",
-      [](const std::string& out, int scenes, int frames, std::uint64_t seed, int width, int height, int min_objects,
-         int max_objects, int num_threads, const std::string& models_dir) {
+      [](const std::string& out, int scenes, int frames, std::uint64_t seed, int width, int height,
+         const py::object& min_objects, const py::object& max_objects, int num_threads, const std::string& models_dir,
+         const std::vector<int>& objects, bool builtin, int instances) {
         pipeline::SyntheticDatasetOptions o;
         o.num_scenes = scenes;
         o.frames_per_scene = frames;
         o.seed = seed;
         o.width = width;
         o.height = height;
-        o.min_objects = min_objects;
-        o.max_objects = max_objects;
+        // Given or not, as the command's --min-objects / --max-objects: a value given that there
+        // are not enough objects for is an error (min) or lowered with a warning (max); only the
+        // defaults adapt silently.
+        if (!min_objects.is_none()) {
+          o.min_objects = min_objects.cast<int>();
+          o.min_objects_given = true;
+        }
+        if (!max_objects.is_none()) {
+          o.max_objects = max_objects.cast<int>();
+          o.max_objects_given = true;
+        }
         o.num_threads = num_threads;
         o.models_dir = models_dir;
+        o.objects = objects;
+        o.builtin = builtin;
+        o.instances = instances;
+        std::vector<std::string> warnings;  // collected without the GIL, raised as Python warnings after
+        o.warning = [&warnings](const std::string& line) { warnings.push_back(line); };
         util::Result<pipeline::SyntheticDatasetSummary> summary = util::Internal("not run");
         {
           py::gil_scoped_release release;
           summary = pipeline::GenerateSyntheticDataset(out, o);
         }
+        const py::object warn = py::module_::import("warnings").attr("warn");
+        for (const std::string& line : warnings) warn(line, py::module_::import("builtins").attr("UserWarning"), 2);
         const auto s = ValueOrThrow(std::move(summary));
         py::dict d;
         d["num_objects"] = s.num_objects;
@@ -558,12 +575,18 @@ void BindData(py::module_& m) {
         d["num_instances"] = s.num_instances;
         d["num_occluded"] = s.num_occluded;
         d["seconds"] = s.seconds;
+        d["warnings"] = warnings;
         return d;
       },
       py::arg("out"), py::kw_only(), py::arg("scenes") = 1, py::arg("frames") = 10, py::arg("seed") = 0,
-      py::arg("width") = 640, py::arg("height") = 480, py::arg("min_objects") = 3, py::arg("max_objects") = 6,
-      py::arg("num_threads") = 1, py::arg("models_dir") = "",
-      "Writes a synthetic BOP dataset (split 'test') to `out`, as `posevote synth` (docs/synth.md).");
+      py::arg("width") = 640, py::arg("height") = 480, py::arg("min_objects") = py::none(),
+      py::arg("max_objects") = py::none(), py::arg("num_threads") = 1, py::arg("models_dir") = "",
+      py::arg("objects") = std::vector<int>{}, py::arg("builtin") = true, py::arg("instances") = 1,
+      "Writes a synthetic BOP dataset (split 'test') to `out`, as `posevote synth` (docs/synth.md): "
+      "min_objects / max_objects as --min-objects / --max-objects (None: the command's defaults; a "
+      "min_objects above the objects there are raises ValueError, a max_objects above them is lowered "
+      "with a UserWarning), objects as --objects, builtin=False as --no-builtin, instances as --instances. "
+      "Every warning is raised as a UserWarning and listed under 'warnings' of the returned dict.");
   m.def(
       "render_synthetic_frame",
       [](const py::handle& objects, std::uint64_t seed, int width, int height, int objects_per_frame,

@@ -1,12 +1,14 @@
 // The posevote command line, run as a user would: real binary, real plugin libraries, real
 // files. Each case checks the exit code and the exact diagnostics a person would read.
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <thread>
 
@@ -22,6 +24,7 @@
 #include "../eval/bop_scene_fixture.h"
 #include "cli_run.h"
 #include "posevote/io/results.h"
+#include "posevote/util/sha256.h"
 #include "posevote/util/strings.h"
 
 namespace {
@@ -63,7 +66,7 @@ TEST(Cli, AllErrorsOfAFileAreReportedWithPositions) {
 }
 
 TEST(Cli, CompositionNamesBothStages) {
-  const CliRun r = Posevote("check-config " + Data("directions_to_meanshift.yaml"));
+  const CliRun r = Posevote("check-config --compose " + Data("directions_to_meanshift.yaml"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "'voter/meanshift' (voter) needs 'offset_magnitude', which 'predictor/oracle' "
                                  "(predictor) does not provide"))
@@ -117,6 +120,105 @@ TEST(Cli, PluginsListsKeysLibrariesAndParams) {
   const auto parsed = nlohmann::json::parse(json.output);
   ASSERT_TRUE(parsed.is_array());
   for (const auto& entry : parsed) EXPECT_EQ(entry["key"].get<std::string>().rfind("voter/", 0), 0u);
+}
+
+// A plugin folder made by the test (mkdtemp: mode 0700, the user's) holding a copy of a test
+// fixture library and its manifest (alpha's manifest, naming the copy and, unless `sha256` is
+// given, its hash), and a config naming the folder in plugin_path whose voter comes from it.
+class PluginFolder {
+ public:
+  explicit PluginFolder(const std::string& library, const std::string& sha256 = "") {
+    std::string pattern = (std::filesystem::temp_directory_path() / "posevote_cli_plugins_XXXXXX").string();
+    if (mkdtemp(pattern.data()) == nullptr) std::abort();
+    dir_ = pattern;
+    const std::string name = std::filesystem::path(library).filename().string();
+    std::filesystem::copy_file(library, dir_ / name);
+    std::ifstream in(std::string(POSEVOTE_FIXTURE_ALPHA_MANIFEST), std::ios::binary);
+    std::string manifest((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const auto replace = [&](const std::string& from, const std::string& to) {
+      manifest.replace(manifest.find(from), from.size(), to);
+    };
+    replace("library: libposevote_alpha.so", "library: " + name);
+    const std::size_t hash = manifest.find("sha256: ") + 8;  // the value, to the end of its line
+    manifest.replace(hash, manifest.find('\n', hash) - hash,
+                     "\"" + (sha256.empty() ? util::Sha256OfFile(dir_ / name).value() : sha256) + "\"");
+    std::ofstream(dir_ / (name.substr(0, name.size() - 3) + ".manifest.yaml")) << manifest;
+    std::ofstream(config()) << "posevote: 1\nplugin_path: [" << dir_.string()
+                            << "]\npredictor: {type: predictor/oracle}\nvoter: {type: voter/mean}\n";
+  }
+  ~PluginFolder() {
+    std::error_code ignored;
+    std::filesystem::permissions(dir_, std::filesystem::perms::owner_all, ignored);
+    std::filesystem::remove_all(dir_, ignored);
+  }
+  std::string dir() const { return dir_.string(); }
+  std::string config() const { return (dir_ / "pipeline.yaml").string(); }
+
+ private:
+  std::filesystem::path dir_;
+};
+
+// Listing plugins and validating a config read manifests only: a library whose constructor calls
+// _exit(42), in a folder the config names, does not run; composing the pipeline opens it.
+TEST(Cli, PluginCodeRunsOnlyWhenAPipelineIsComposed) {
+  const PluginFolder folder(POSEVOTE_FIXTURE_EXIT42);
+  CliRun r = Posevote("check-config " + folder.config());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "ok (predictor predictor/oracle, voter voter/mean, solver solver/kabsch)")) << r.output;
+  r = Posevote("dump-config " + folder.config());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "min_points: 1")) << r.output;
+  r = Posevote("plugins --params --plugin-path " + folder.dir());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "voter/mean  " + folder.dir() + "/libposevote_exit42.so")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "fewest points that can be voted")) << r.output;
+  r = Posevote("check-config --compose " + folder.config());
+  EXPECT_EQ(r.exit_code, 42) << r.output;
+}
+
+TEST(Cli, UntrustedPluginFoldersAreRefusedWithTheReason) {
+  const PluginFolder folder(POSEVOTE_FIXTURE_ALPHA);
+  std::filesystem::permissions(folder.dir(), std::filesystem::perms::all);
+  CliRun r = Posevote("plugins --plugin-path " + folder.dir());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Contains(r.output, "error: plugin folder '" + folder.dir() +
+                                     "': not trusted: writable by group (mode 0777); make it writable by its owner "
+                                     "only (chmod go-w); set POSEVOTE_ALLOW_UNTRUSTED_PLUGINS=1 to load it anyway"))
+      << r.output;
+  EXPECT_FALSE(Contains(r.output, "voter/mean  ")) << r.output;
+  r = Posevote("check-config " + folder.config());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "not trusted: writable by group (mode 0777)")) << r.output;
+  r = Posevote("--allow-untrusted-plugins plugins --plugin-path " + folder.dir());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "voter/mean  " + folder.dir() + "/libposevote_alpha.so")) << r.output;
+
+  r = Posevote("plugins", "POSEVOTE_PLUGIN_PATH=plugins");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Contains(r.output, "error: plugin folder 'plugins': not trusted: not an absolute path (a relative entry "
+                                 "would resolve against the current directory)"))
+      << r.output;
+}
+
+TEST(Cli, ALibraryThatDoesNotMatchItsManifestIsRefusedWhenComposed) {
+  const PluginFolder folder(POSEVOTE_FIXTURE_ALPHA, std::string(64, 'f'));
+  CliRun r = Posevote("check-config " + folder.config());
+  EXPECT_EQ(r.exit_code, 0) << r.output;  // the manifest alone is consistent
+  r = Posevote("check-config --compose " + folder.config());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "error: voter: creating 'voter/mean': plugin library '" + folder.dir() +
+                                     "/libposevote_alpha.so': does not match its manifest '" + folder.dir() +
+                                     "/libposevote_alpha.manifest.yaml': the file's sha256 is "))
+      << r.output;
+  EXPECT_TRUE(Contains(r.output, ", the manifest says " + std::string(64, 'f'))) << r.output;
+  // Allowed, the library is opened and its voter created; the fixture's voters provide no
+  // capabilities, so composition then stops at the solver.
+  r = Posevote("--allow-untrusted-plugins check-config --compose " + folder.config());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_FALSE(Contains(r.output, "does not match its manifest")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "'solver/kabsch' (solver) needs 'keypoints', which 'voter/mean' (voter) does not "
+                                 "provide"))
+      << r.output;
 }
 
 #ifdef POSEVOTE_WITH_TORCH
@@ -503,6 +605,19 @@ TEST(Cli, RunNamesWhatIsMissingOrInconsistent) {
   EXPECT_EQ(type.exit_code, 1) << type.output;
   EXPECT_TRUE(Contains(type.output, rgb + ": --depth: expected a 16-bit single-channel image")) << type.output;
   std::filesystem::remove(camera);
+  // A PNG whose header claims 100000×100000 pixels: refused on its header, naming the file and the
+  // camera, never decoded (the IHDR chunk is all there is; decoding would fail much later).
+  const auto huge = std::filesystem::temp_directory_path() / "posevote_cli_run_huge.png";
+  const unsigned char ihdr[] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n', 0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                                0, 1, 0x86, 0xa0, 0, 1, 0x86, 0xa0, 8, 2, 0, 0, 0, 0, 0, 0, 0};
+  std::ofstream(huge, std::ios::binary).write(reinterpret_cast<const char*>(ihdr), sizeof(ihdr));
+  const CliRun big = Posevote("run --config " + Config("oracle.yaml") + " --rgb " + huge.string() + " --depth " +
+                              depth + " --camera " + (data / "camera.json").string());
+  EXPECT_EQ(big.exit_code, 1) << big.output;
+  EXPECT_TRUE(Contains(big.output, "error: --rgb: " + huge.string() + ": PNG header gives 100000×100000 pixels, larger "
+                                   "than the camera's 160×120 (" + (data / "camera.json").string() + "); not decoded"))
+      << big.output;
+  std::filesystem::remove(huge);
 }
 
 #ifdef POSEVOTE_WITH_TORCH

@@ -2,6 +2,8 @@
 // binary: PLY files another program wrote (tests/io/make_model_plys.py) → `model check` →
 // `synth --models --objects` / `dataset add-object` → `eval --config configs/oracle.yaml` and
 // `vote-bench --dataset`.
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -231,6 +233,141 @@ TEST(CustomObjects, FromPlyFilesToAScoredDataset) {
                bench.string());
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "has no such object (it has 7, 12, 13)")) << r.output;
+  fs::remove_all(dir);
+}
+
+// Several instances of one object (issue 21): `synth --instances 3` puts three copies of the
+// L-shaped block (asymmetric, so scored with ADD) in every frame; the oracle's fields through
+// `instances: {max: 3}` give every instance its pose, and without it (one pose per class from
+// all three copies' votes) they do not.
+TEST(CustomObjects, EveryInstanceOfThreeCopiesGetsItsPose) {
+  const fs::path dir = fs::temp_directory_path() / "posevote_custom_instances";
+  fs::remove_all(dir);
+  const fs::path data = dir / "data";
+  CliRun r = Posevote("synth --out " + data.string() +
+                      " --objects 1 --instances 3 --scenes 1 --frames 2 --width 320 --height 240 --seed 4");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json gt = Json(data / "test" / "000000" / "scene_gt.json");
+  const nlohmann::json gt_info = Json(data / "test" / "000000" / "scene_gt_info.json");
+  const double diameter_mm = Json(data / "models" / "models_info.json")["1"]["diameter"].get<double>();
+  ASSERT_EQ(gt.size(), 2u);
+  for (const auto& [im, instances] : gt.items()) {
+    ASSERT_EQ(instances.size(), 3u) << im;
+    for (std::size_t a = 0; a < 3; ++a) {
+      EXPECT_EQ(instances[a]["obj_id"], 1);
+      EXPECT_GT(gt_info[im][a]["px_count_visib"].get<int>(), 0) << im << " " << a;
+      char mask[64];
+      std::snprintf(mask, sizeof(mask), "%06d_%06zu.png", std::stoi(im), a);
+      EXPECT_TRUE(fs::exists(data / "test" / "000000" / "mask_visib" / mask)) << mask;
+      // Placed apart: the centres of two copies are more than half a diameter apart.
+      for (std::size_t b = 0; b < a; ++b) {
+        double d2 = 0;
+        for (int k = 0; k < 3; ++k) {
+          const double d = instances[a]["cam_t_m2c"][k].get<double>() - instances[b]["cam_t_m2c"][k].get<double>();
+          d2 += d * d;
+        }
+        EXPECT_GT(std::sqrt(d2), 0.5 * diameter_mm) << im << ": copies " << a << " and " << b;
+      }
+    }
+  }
+  // Oracle fields with configs/oracle.yaml's noise (5° angular, 10 % outliers).
+  const auto eval = [&](const std::string& extra, const fs::path& out) {
+    return Posevote("eval --config " + Config("oracle.yaml") + " --dataset " + data.string() + " --no-vsd --out " +
+                    out.string() + extra);
+  };
+  r = eval(" --set instances.max=3", dir / "eval3");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  nlohmann::json scores = Json(dir / "eval3" / "eval.json");
+  ASSERT_GE(scores["instances"].size(), 5u) << scores["instances"].dump();  // the targets: visib_fract ≥ 0.1
+  for (const auto& s : scores["instances"]) {
+    EXPECT_TRUE(s["add_or_adds_correct"].get<bool>()) << s.dump();
+    EXPECT_LT(s["add_or_adds_m"].get<double>(), 0.1e-3 * diameter_mm) << s.dump();
+  }
+  r = eval("", dir / "eval1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  scores = Json(dir / "eval1" / "eval.json");
+  int correct = 0;
+  for (const auto& s : scores["instances"]) correct += s["add_or_adds_correct"].get<bool>() ? 1 : 0;
+  EXPECT_LE(correct, 2) << scores["instances"].dump();  // at most one copy per frame, by chance
+  // vote-bench splits the votes as the pipeline does: one trial per copy with instances.max 3,
+  // each scored against the copy it is nearest to; one per frame without.
+  const auto bench = [&](const std::string& extra) {
+    const CliRun b = Posevote("vote-bench --config " + Config("oracle.yaml") + " --dataset " + data.string() +
+                              " --voters wvwv --out " + (dir / "bench").string() + extra);
+    EXPECT_EQ(b.exit_code, 0) << b.output;
+    return Json(dir / "bench" / "vote_bench.json")["rows"].at(0);
+  };
+  nlohmann::json row = bench(" --set instances.max=3");
+  EXPECT_EQ(row["trials"].get<int>(), 6) << row.dump();
+  EXPECT_EQ(row["accuracy_adds_01d"].get<double>(), 1.0) << row.dump();
+  row = bench("");
+  EXPECT_EQ(row["trials"].get<int>(), 2) << row.dump();
+  EXPECT_LT(row["accuracy_adds_01d"].get<double>(), 1.0) << row.dump();
+  // Frames ran but every estimate failed (here every instance's: a solver that takes any
+  // keypoint set under 100 m across as coincident): exit 1, the reports still written.
+  r = eval(" --set instances.max=3 --set solver.params.min_extent_m=100", dir / "failed");
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Contains(r.output, "every one of the 6 object estimate(s) of") &&
+              Contains(r.output, "failed: 6 × degenerate: solver/kabsch (object 1): source points are coincident"))
+      << r.output;
+  EXPECT_TRUE(fs::exists(dir / "failed" / "eval.json"));
+  // The clustering needs the center field with its length.
+  r = Posevote("check-config --compose " + Config("oracle.yaml") +
+               " --set instances.max=3 --set predictor.params.center=false");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "instances.max: instances.max 3 clusters the predicted object centers, which needs "
+                                 "'center'"))
+      << r.output;
+  fs::remove_all(dir);
+}
+
+// Dataset presets: detected from the folder's name, set by --preset, overridden by a flag.
+TEST(CustomObjects, DatasetPresetsAndTheirOverrides) {
+  const fs::path dir = fs::temp_directory_path() / "posevote_custom_presets";
+  fs::remove_all(dir);
+  const fs::path data = dir / "lmo";
+  CliRun r = Posevote("synth --out " + data.string() + " --objects 2,4 --scenes 1 --frames 1 --width 160 --height 120");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto eval = [&](const std::string& extra) {
+    return Posevote("eval --config " + Config("oracle.yaml") + " --dataset " + data.string() + " --no-vsd --out " +
+                    (dir / "eval").string() + extra);
+  };
+  // Detected: lmo's ADD-S objects and files; its 640×480 images and 1 mm depth units are checked.
+  r = eval("");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "eval: preset lmo (Occlusion LineMOD (BOP lmo); from the folder name; --preset none "
+                                 "turns it off): split test, camera camera.json, targets test_targets_bop19.json, "
+                                 "ADD-S objects 10,11, scored on models_eval"))
+      << r.output;
+  EXPECT_TRUE(Contains(r.output, "warning: preset lmo: its test images are 640×480")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "warning: preset lmo: its depth images are in units of 1 mm")) << r.output;
+  nlohmann::json scores = Json(dir / "eval" / "eval.json");
+  // The ADD-S objects in use: lmo's 10 and 11 are not here, so the can (2) and the box (4) are
+  // scored with ADD, not by their models_info.json symmetries.
+  EXPECT_EQ(scores["options"]["symmetric_obj_ids"], std::vector<int>{});
+  EXPECT_EQ(scores["preset"], "lmo");
+  EXPECT_EQ(scores["targets"], "test_targets_bop19.json");
+  EXPECT_EQ(scores["models_dir"], "models_eval");
+  // A flag overrides the preset's value; --preset none: models_info.json's symmetries (the can, the box).
+  r = eval(" --symmetric 4");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(Json(dir / "eval" / "eval.json")["options"]["symmetric_obj_ids"], (std::vector<int>{4}));
+  r = eval(" --preset none");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_FALSE(Contains(r.output, "eval: preset")) << r.output;
+  EXPECT_EQ(Json(dir / "eval" / "eval.json")["options"]["symmetric_obj_ids"], (std::vector<int>{2, 4}));
+  // tless reads test_primesense (which this dataset lacks); --split test overrides it.
+  r = eval(" --preset tless --split test");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "eval: preset tless (T-LESS (BOP tless, Primesense test images, CAD models); --preset): "
+                                 "targets test_targets_bop19.json, ADD-S objects 1,2,3,"))
+      << r.output;
+  EXPECT_TRUE(Contains(r.output, "warning: preset tless: its test images are 720×540")) << r.output;
+  EXPECT_EQ(Json(dir / "eval" / "eval.json")["split"], "test");
+  r = eval(" --preset ycb");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "--preset ycb: no such preset (there are lm, lmo, mp6d, tless, ycbv, and none)"))
+      << r.output;
   fs::remove_all(dir);
 }
 

@@ -158,7 +158,7 @@ TEST(ResNet34Psp, TinyStageShapes) {
                      {16, 120, 160}});
 }
 
-// The reference table (anchors §1.2) at 480×640: one forward in eval mode.
+// The reference table (docs/references.md §1.2) at 480×640: one forward in eval mode.
 TEST(ResNet34Psp, FullStageShapes) {
   torch::manual_seed(2);
   ResNet34PspBackbone backbone(ImageOptions(1.0));

@@ -3,12 +3,12 @@
 // DistributedSampler (run by Debian's PyTorch), and real two-process runs over Gloo on 127.0.0.1:
 // the binary spawns itself as the ranks (DistributedWorker.Run, selected by PV_DIST_ROLE).
 //
-// Parity test network: per-point 1×1 convolutions without BatchNorm. In train mode BatchNorm
-// normalises with the statistics of the batch it sees, which is the rank's batch of b, not the
-// global batch of N·b, so with BatchNorm two ranks of b differ from one process of 2b unless the
-// statistics are synchronised (no sync BN here; docs/scale-out.md). Dropout masks are drawn per
-// (step, rank) and would differ too; augmentation and sampling are seeded per sample position,
-// so they are the same.
+// Parity test network: per-point 1×1 convolutions, without BatchNorm, or with one synchronised
+// over the ranks (train.sync_batchnorm, nn/sync_batch_norm.h). In train mode an unsynchronised
+// BatchNorm normalises with the statistics of the rank's batch of b, not of the global batch of
+// N·b, so two ranks of b then differ from one process of 2b (checked too: the synchronised
+// equality is not a tolerance that any run passes). Dropout masks are drawn per (step, rank) and
+// would differ too; augmentation and sampling are seeded per sample position, so they are the same.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -34,6 +34,7 @@
 
 #include "posevote/nn/distributed.h"
 #include "posevote/nn/input.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/nn/trainer.h"
 #include "../train/small_world.h"
 
@@ -186,6 +187,28 @@ TEST(ShardPositionsTest, DisjointShardsCoverThePaddedOrder) {
   for (int c : seen) EXPECT_EQ(c, 1);
 }
 
+// ---- BatchNorm layers that can synchronise ---------------------------------------------------
+
+TEST(SyncBatchNormTest, PlainBatchNormLayersAreFoundByPath) {
+  auto root = std::make_shared<torch::nn::Module>();
+  auto inner = root->register_module("inner", std::make_shared<torch::nn::Module>());
+  inner->register_module("plain", torch::nn::BatchNorm2d(4));
+  root->register_module("synced", SyncBatchNorm1d(4));
+  root->register_module("seq", torch::nn::Sequential(torch::nn::Linear(2, 2), SyncBatchNorm2d(2)));
+  const BatchNormLayers found = FindBatchNormLayers(*root);
+  EXPECT_EQ(found.synchronisable, 2);
+  EXPECT_EQ(found.plain, (std::vector<std::string>{"inner.plain"}));
+  // Without a sync attached it is torch's BatchNorm, bit for bit, in training and in eval mode.
+  torch::manual_seed(3);
+  SyncBatchNorm2d ours(3);
+  torch::nn::BatchNorm2d theirs(3);
+  const at::Tensor x = torch::randn({2, 3, 4, 5}) * 3 + 1;
+  EXPECT_TRUE(torch::equal(ours->forward(x), theirs->forward(x)));
+  EXPECT_TRUE(torch::equal(ours->running_var, theirs->running_var));
+  ours->eval(), theirs->eval();
+  EXPECT_TRUE(torch::equal(ours->forward(x), theirs->forward(x)));
+}
+
 // ---- spawning ranks ----------------------------------------------------------------------------
 
 // This test binary as a worker, with PV_DIST_* set to `vars`.
@@ -232,15 +255,16 @@ DistributedOptions Loopback(int port, int world, int rank, double timeout_s) {
 
 // ---- the training world ------------------------------------------------------------------------
 
-// PointMlp without BatchNorm (see the top of the file).
-TrainableModel PerPointNetwork(std::uint64_t seed) {
+// PointMlp, without BatchNorm unless `batch_norm` (see the top of the file).
+TrainableModel PerPointNetwork(std::uint64_t seed, bool batch_norm = false) {
   torch::manual_seed(seed);
-  PointMlp net(3, 9, /*batch_norm=*/false);
+  PointMlp net(3, 9, batch_norm);
   return Trainable(net, [net](const NetworkInput& in) mutable { return net->forward(in); }, 3);
 }
 
-pipeline::TrainOptions Options(int batch_size) {
+pipeline::TrainOptions Options(int batch_size, bool sync_batchnorm) {
   pipeline::TrainOptions o;
+  o.sync_batchnorm = sync_batchnorm;
   o.epochs = 2;
   o.batch_size = batch_size;
   o.base_lr = 1e-3, o.max_lr = 1e-2;
@@ -254,11 +278,13 @@ pipeline::TrainOptions Options(int batch_size) {
 
 constexpr int kFrames = 8, kRankBatch = 2;
 
-// Trains; `stop_after` > 0 stops after that epoch. The parameters (detached copies) or the error.
+// Trains; `stop_after` > 0 stops after that epoch. The parameters, then the buffers (BatchNorm's
+// running statistics; detached copies), or the error.
 util::Result<std::vector<at::Tensor>> Train(const TrainableModel& model, int batch_size, const fs::path& dir,
-                                            ProcessGroup* group, bool resume, int stop_after) {
+                                            ProcessGroup* group, bool resume, int stop_after,
+                                            bool sync_batchnorm = false) {
   static const TrainingSet set = SmallSet(kFrames, 300);
-  auto trainer = Trainer::Create(model, Options(batch_size), SmallPreprocess(), set, dir, group);
+  auto trainer = Trainer::Create(model, Options(batch_size, sync_batchnorm), SmallPreprocess(), set, dir, group);
   if (!trainer.ok()) return trainer.status();
   TrainerCallbacks cb;
   int epochs = 0;
@@ -268,6 +294,7 @@ util::Result<std::vector<at::Tensor>> Train(const TrainableModel& model, int bat
   if (!summary.ok()) return summary.status();
   std::vector<at::Tensor> params;
   for (const at::Tensor& p : model.module->parameters()) params.push_back(p.detach().clone());
+  for (const at::Tensor& b : model.module->buffers()) params.push_back(b.detach().clone());
   return params;
 }
 
@@ -289,8 +316,9 @@ std::vector<at::Tensor> LoadTensors(const fs::path& path, std::size_t count) {
 double RelativeDifference(const std::vector<at::Tensor>& a, const std::vector<at::Tensor>& b) {
   double worst = 0;
   for (std::size_t i = 0; i < a.size(); ++i) {
-    const double scale = std::max(1e-12, b[i].abs().max().item<double>());
-    worst = std::max(worst, (a[i] - b[i]).abs().max().item<double>() / scale);
+    const at::Tensor x = a[i].to(torch::kFloat64), y = b[i].to(torch::kFloat64);
+    const double scale = std::max(1e-12, y.abs().max().item<double>());
+    worst = std::max(worst, (x - y).abs().max().item<double>() / scale);
   }
   return worst;
 }
@@ -308,10 +336,11 @@ TEST(DistributedWorker, Run) {
   auto group = ProcessGroup::Create(Loopback(std::atoi(Var("PV_DIST_PORT").c_str()), world, rank,
                                              std::atof(Var("PV_DIST_TIMEOUT").c_str())));
   ASSERT_TRUE(group.ok()) << group.status().ToString();
-  if (role == "train") {
+  if (role == "train" || role == "train-bn" || role == "train-syncbn") {
     const fs::path dir = Var("PV_DIST_DIR");
-    auto params = Train(PerPointNetwork(100 + rank),  // different initialisations: the broadcast must win
-                        kRankBatch, dir / "run", group.value().get(), false, std::atoi(Var("PV_DIST_STOP").c_str()));
+    auto params = Train(PerPointNetwork(100 + rank, role != "train"),  // different initialisations: the broadcast must win
+                        kRankBatch, dir / "run", group.value().get(), false, std::atoi(Var("PV_DIST_STOP").c_str()),
+                        role == "train-syncbn");
     ASSERT_TRUE(params.ok()) << params.status().ToString();
     SaveTensors(params.value(), dir / ("rank" + std::to_string(rank) + ".pt"));
   } else if (role == "die") {
@@ -319,6 +348,15 @@ TEST(DistributedWorker, Run) {
     at::Tensor x = torch::ones({4}, torch::kFloat64);
     ASSERT_TRUE(group.value()->AllReduceSum(x, "first").ok());
     ::raise(SIGKILL);
+  } else if (role == "survive") {
+    // One collective, then a second one that fails (another rank was killed): the error to a file.
+    at::Tensor x = torch::ones({4}, torch::kFloat64);
+    ASSERT_TRUE(group.value()->AllReduceSum(x, "first").ok());
+    const util::Status st = group.value()->AllReduceSum(x, "epoch 1 step 2: all-reduce of the gradients");
+    std::FILE* f = std::fopen((fs::path(Var("PV_DIST_DIR")) / "error.txt").c_str(), "w");
+    std::fputs(st.ok() ? "ok" : st.message().c_str(), f);
+    std::fclose(f);
+    std::exit(3);
   } else if (role == "train-die") {
     // Trains; rank 1 is killed during epoch 2 (by on_step: only rank 0 calls it, so via the loss).
     auto model = PerPointNetwork(7);
@@ -404,6 +442,32 @@ TEST_F(TwoRanks, DataParallelEqualsOneProcessWithTheGlobalBatch) {
   EXPECT_EQ(rows, 5);
 }
 
+// train.sync_batchnorm on a network with BatchNorm: two processes with batch b each = one
+// process with batch 2b (parameters and running statistics), as for the network without
+// BatchNorm above; without the sync they differ (each rank normalises with its own batch).
+TEST_F(TwoRanks, SyncBatchNormEqualsOneProcessWithTheGlobalBatch) {
+  ASSERT_EQ(RunWorkers("train-syncbn", 30), (std::vector<int>{0, 0}));
+  auto single = Train(PerPointNetwork(100, true), 2 * kRankBatch, dir_ / "single", nullptr, false, 0, true);
+  ASSERT_TRUE(single.ok()) << single.status().ToString();
+  ASSERT_EQ(single.value().size(), 5u + 3u);  // c1's weight, bn's and c2's weights and biases; bn's 3 buffers
+  const auto rank0 = LoadTensors(dir_ / "rank0.pt", single.value().size());
+  const auto rank1 = LoadTensors(dir_ / "rank1.pt", single.value().size());
+  EXPECT_EQ(RelativeDifference(rank0, rank1), 0.0);
+  const double synced = RelativeDifference(rank0, single.value());
+  EXPECT_LT(synced, 1e-6);
+  EXPECT_GT(RelativeDifference(PerPointNetwork(100, true).module->parameters(),
+                               {single.value().begin(), single.value().begin() + 5}),
+            1e-3);
+  // The same run without the sync.
+  fs::remove_all(dir_ / "run");
+  ASSERT_EQ(RunWorkers("train-bn", 30), (std::vector<int>{0, 0}));
+  const double per_rank = RelativeDifference(LoadTensors(dir_ / "rank0.pt", single.value().size()), single.value());
+  EXPECT_GT(per_rank, 1e-4);
+  std::printf("BatchNorm, two ranks of batch %d vs one process of batch %d: max relative difference %.3g with "
+              "train.sync_batchnorm, %.3g without\n",
+              kRankBatch, 2 * kRankBatch, synced, per_rank);
+}
+
 // A run of two ranks stopped after epoch 1, resumed by one process with the global batch: the
 // same weights as one process's uninterrupted run.
 TEST_F(TwoRanks, ResumeWithAnotherWorldSize) {
@@ -461,24 +525,61 @@ TEST(FaultsTest, RankZeroThatNeverAnswersIsNamed) {
       << group.status().message();
 }
 
+// This process as rank 0 of `world` (the others spawned on `port`, `victim` among them with the
+// "die" role): one collective with all of them, then, once the victim is killed, the next
+// collective's status (checked to come within the bound).
+util::Status CollectiveAfterAKill(int port, int world, pid_t victim) {
+  auto group = ProcessGroup::Create(Loopback(port, world, 0, 20));
+  EXPECT_TRUE(group.ok()) << group.status().ToString();
+  if (!group.ok()) return group.status();
+  at::Tensor x = torch::ones({4}, torch::kFloat64);
+  EXPECT_TRUE(group.value()->AllReduceSum(x, "first").ok());
+  EXPECT_EQ(x[0].item<double>(), static_cast<double>(world));
+  EXPECT_EQ(WaitFor(victim, steady_clock::now() + std::chrono::seconds(30)), 128 + SIGKILL);
+  const auto start = steady_clock::now();
+  const util::Status st = group.value()->AllReduceSum(x, "epoch 1 step 2: all-reduce of the gradients");
+  EXPECT_LT(std::chrono::duration<double>(steady_clock::now() - start).count(), 25.0);
+  return st;
+}
+
 // A rank killed between collectives: the survivor's next collective fails with the rank and phase.
 TEST(FaultsTest, AKilledRankEndsTheOtherWithAnError) {
   const int port = nn::FreeLoopbackPort();
   const pid_t child = SpawnWorker({{"PV_DIST_ROLE", "die"}, {"PV_DIST_RANK", "1"}, {"PV_DIST_WORLD", "2"},
                                    {"PV_DIST_PORT", std::to_string(port)}, {"PV_DIST_TIMEOUT", "20"}});
   ASSERT_GT(child, 0);
-  auto group = ProcessGroup::Create(Loopback(port, 2, 0, 20));
-  ASSERT_TRUE(group.ok()) << group.status().ToString();
-  at::Tensor x = torch::ones({4}, torch::kFloat64);
-  ASSERT_TRUE(group.value()->AllReduceSum(x, "first").ok());
-  EXPECT_EQ(x[0].item<double>(), 2.0);
-  EXPECT_EQ(WaitFor(child, steady_clock::now() + std::chrono::seconds(30)), 128 + SIGKILL);
-  const auto start = steady_clock::now();
-  const util::Status st = group.value()->AllReduceSum(x, "epoch 1 step 2: all-reduce of the gradients");
+  const util::Status st = CollectiveAfterAKill(port, 2, child);
   ASSERT_FALSE(st.ok());
-  EXPECT_LT(std::chrono::duration<double>(steady_clock::now() - start).count(), 25.0);
   EXPECT_NE(st.message().find("rank 0 of 2: epoch 1 step 2: all-reduce of the gradients: rank 1"), std::string::npos)
       << st.message();
+}
+
+// Three ranks, rank 2 killed between collectives: both others name it (their heartbeats go on,
+// its stopped) with the phase.
+TEST(FaultsTest, AKilledRankAmongThreeIsNamedByTheOthers) {
+  const fs::path dir = fs::temp_directory_path() / ("posevote_distributed_test_three_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const int port = nn::FreeLoopbackPort();
+  const auto worker = [&](const char* role, int rank) {
+    return SpawnWorker({{"PV_DIST_ROLE", role}, {"PV_DIST_RANK", std::to_string(rank)}, {"PV_DIST_WORLD", "3"},
+                        {"PV_DIST_PORT", std::to_string(port)}, {"PV_DIST_TIMEOUT", "20"},
+                        {"PV_DIST_DIR", dir.string()}});
+  };
+  const pid_t survivor = worker("survive", 1), victim = worker("die", 2);
+  ASSERT_GT(survivor, 0);
+  ASSERT_GT(victim, 0);
+  const util::Status st = CollectiveAfterAKill(port, 3, victim);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("rank 0 of 3: epoch 1 step 2: all-reduce of the gradients: rank 2 is gone"),
+            std::string::npos)
+      << st.message();
+  EXPECT_EQ(WaitFor(survivor, steady_clock::now() + std::chrono::seconds(30)), 3);
+  std::ifstream is(dir / "error.txt");
+  const std::string error((std::istreambuf_iterator<char>(is)), std::istreambuf_iterator<char>());
+  EXPECT_NE(error.find("rank 1 of 3: epoch 1 step 2: all-reduce of the gradients: rank 2 is gone"), std::string::npos)
+      << error;
+  fs::remove_all(dir);
 }
 
 // A training rank killed mid-epoch: the other stops with an error within the timeout.

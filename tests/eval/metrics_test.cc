@@ -208,7 +208,7 @@ TEST(MetricsTest, DiameterCriterionIsStrict) {
   EXPECT_EQ(AccuracyBelow(std::vector<double>(), 0.02), 0.0);
 }
 
-// The closed form of metrics_and_bop.md §2: 100·(0.1·m − Σ_{k<m} d_(k)) / (0.1·n).
+// The closed form of docs/references.md §8.4: 100·(0.1·m − Σ_{k<m} d_(k)) / (0.1·n).
 double ClosedFormAuc(const std::vector<double>& d, double max = 0.1) {
   const double n = static_cast<double>(d.size());
   std::vector<double> finite;
@@ -223,7 +223,7 @@ double ClosedFormAuc(const std::vector<double>& d, double max = 0.1) {
 }
 
 TEST(MetricsTest, YcbAucReferenceValues) {
-  // The values metrics_and_bop.md gives for the FFB6D function.
+  // The values docs/references.md §8.4 gives for the FFB6D function.
   EXPECT_NEAR(YcbVideoAuc(std::vector<double>{0.05}), 100.0, 1e-9);
   EXPECT_NEAR(YcbVideoAuc(std::vector<double>{0.02, 0.04}), 90.0, 1e-9);
   EXPECT_NEAR(YcbVideoAuc(std::vector<double>{0.01, 0.01, 0.05}), 280.0 / 3.0, 1e-9);

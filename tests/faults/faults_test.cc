@@ -1,8 +1,7 @@
 // Fault injection on the posevote command line (issue 22; docs/reliability.md, "Signals and
 // write failures"): the real binary in a child process, stopped by SIGINT or SIGTERM at several
 // points of `synth` and `eval`, run under a file size limit (RLIMIT_FSIZE, what `ulimit -f`
-// sets), and two synth writers on one folder (Limits can also set RLIMIT_AS; no case uses it
-// yet: see docs/reliability.md). Afterwards
+// sets) and a memory limit (RLIMIT_AS), and two synth writers on one folder. Afterwards
 // no file is truncated (every PNG decodes, every JSON parses, every PLY reads, no temporary is
 // left) and every refusal has its documented status and message. `train` is not here: it needs
 // the torch build, and its Ctrl-C stops after the current epoch (tests/train).
@@ -13,6 +12,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -35,7 +35,11 @@ namespace fs = std::filesystem;
 struct Limits {
   rlim_t file_size = RLIM_INFINITY;      // RLIMIT_FSIZE, bytes
   rlim_t address_space = RLIM_INFINITY;  // RLIMIT_AS, bytes
+  std::vector<std::string> env;          // NAME=VALUE entries added to the child's environment
 };
+
+// Every child ends within this time; one still running is killed (SIGKILL) and reported.
+constexpr auto kChildTimeout = std::chrono::seconds(120);
 
 // A posevote child process with its stdout and stderr on one pipe.
 class Child {
@@ -43,6 +47,19 @@ class Child {
   explicit Child(const std::vector<std::string>& args, const Limits& limits = {}) {
     int fds[2];
     PV_CHECK(::pipe2(fds, O_CLOEXEC) == 0);
+    // The child's environment, prepared before fork (nothing but async-signal-safe calls after).
+    std::vector<std::string> environment = limits.env;
+    for (char** e = environ; *e != nullptr; ++e) environment.emplace_back(*e);
+    std::vector<char*> envp;
+    for (std::string& e : environment) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    std::string exe = POSEVOTE_EXE;
+    std::vector<std::string> copy = args;
+    std::vector<char*> argv;
+    argv.push_back(exe.data());
+    for (std::string& a : copy) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    start_ = std::chrono::steady_clock::now();
     pid_ = ::fork();
     PV_CHECK(pid_ >= 0);
     if (pid_ == 0) {
@@ -55,13 +72,7 @@ class Child {
       };
       limit(RLIMIT_FSIZE, limits.file_size);
       limit(RLIMIT_AS, limits.address_space);
-      std::vector<char*> argv;
-      std::string exe = POSEVOTE_EXE;
-      argv.push_back(exe.data());
-      std::vector<std::string> copy = args;
-      for (std::string& a : copy) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      ::execv(exe.c_str(), argv.data());
+      ::execve(exe.c_str(), argv.data(), envp.data());  // the first NAME= entry wins: limits.env first
       ::_exit(127);
     }
     ::close(fds[1]);
@@ -80,9 +91,10 @@ class Child {
   pid_t pid() const { return pid_; }
   const std::string& output() const { return output_; }
 
-  // Reads the output until it contains `text` (true), or the child closes it or 60 s pass.
+  // Reads the output until it contains `text` (true), or the child closes it or 60 s pass (at most
+  // until kChildTimeout after the start).
   bool ReadUntil(const std::string& text) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    const auto end = std::min(std::chrono::steady_clock::now() + std::chrono::seconds(60), start_ + kChildTimeout);
     while (output_.find(text) == std::string::npos) {
       if (fd_ < 0 || std::chrono::steady_clock::now() > end) return false;
       pollfd p{fd_, POLLIN, 0};
@@ -103,17 +115,30 @@ class Child {
 
   // Waits for the end; the exit status (128 + signal for a process killed by one, as a shell
   // reports it, with killed_by_signal set).
+  // A child still running kChildTimeout after its start is killed: timed_out, status 128 + 9.
   int Wait() {
     ReadUntil(std::string(1, '\0'));  // to the end of the output
     int status = 0;
-    PV_CHECK(::waitpid(pid_, &status, 0) == pid_);
+    pid_t done = 0;
+    while ((done = ::waitpid(pid_, &status, WNOHANG)) == 0) {
+      if (std::chrono::steady_clock::now() > start_ + kChildTimeout) {
+        timed_out = true;
+        ::kill(pid_, SIGKILL);
+        done = ::waitpid(pid_, &status, 0);
+        break;
+      }
+      ::usleep(20'000);
+    }
+    PV_CHECK(done == pid_);
     reaped_ = true;
     killed_by_signal = WIFSIGNALED(status);
     return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   }
   bool killed_by_signal = false;
+  bool timed_out = false;
 
  private:
+  std::chrono::steady_clock::time_point start_;
   pid_t pid_ = -1;
   int fd_ = -1;
   bool reaped_ = false;
@@ -124,6 +149,7 @@ class Child {
 std::pair<int, std::string> RunPosevote(const std::vector<std::string>& args, const Limits& limits = {}) {
   Child child(args, limits);
   const int code = child.Wait();
+  EXPECT_FALSE(child.timed_out) << "still running after " << kChildTimeout.count() << " s, killed: " << child.output();
   EXPECT_FALSE(child.killed_by_signal) << "killed by a signal: " << child.output();
   return {code, child.output()};
 }
@@ -307,6 +333,41 @@ TEST(Faults, FileSizeLimitIsAWriteErrorNamingTheFile) {
   EXPECT_TRUE(Contains(eval_output, "error: " + out.string() + "/eval.json: cannot write: File too large")) << eval_output;
   ExpectNoTruncatedFile(out);
   EXPECT_FALSE(fs::exists(out / "eval.json"));
+  fs::remove_all(out);
+}
+
+// Out of memory while a file is read is an error naming the file, status 1, never an abort
+// (status 134): eval of a copy of the reference dataset whose scene_gt.json is a valid JSON
+// array of 24 million numbers (48 MB; over 0.5 GB parsed), under a 768 MiB address-space limit.
+// The unchanged copy is scored under the same limit first (this eval starts at 500 MiB under
+// `ulimit -v` and fails to map its libraries at 300 MiB), so the limit leaves room for the work.
+TEST(Faults, MemoryLimitIsAnErrorNamingTheFile) {
+  constexpr rlim_t kAddressSpace = rlim_t{768} << 20;
+  Limits limits;
+  limits.address_space = kAddressSpace;
+  // OpenBLAS's worker threads retry a failed allocation forever, and its exit waits for them
+  // (docs/reliability.md): one thread, so that the limit tests posevote, not OpenBLAS.
+  limits.env = {"OPENBLAS_NUM_THREADS=1", "POSEVOTE_THREADS=1"};
+  const fs::path out = TempFolder("memory_eval");
+  const std::vector<std::string> eval = {"eval", "--dataset", (out / "data").string(), "--results",
+                                         EmptyResults().string(), "--out", (out / "eval").string(), "--no-vsd"};
+  fs::copy(Reference(), out / "data", fs::copy_options::recursive);
+  {
+    const auto [code, output] = RunPosevote(eval, limits);
+    ASSERT_EQ(code, 0) << output;
+  }
+  const fs::path scene_gt = out / "data" / "test" / "000000" / "scene_gt.json";
+  {
+    std::string big = "[";
+    big.reserve(48u << 20);
+    for (int i = 0; i < 24'000'000; ++i) big += "0,";
+    big.back() = ']';
+    std::ofstream(scene_gt, std::ios::binary) << big;
+  }
+  const auto [code, output] = RunPosevote(eval, limits);
+  EXPECT_EQ(code, 1) << output;
+  EXPECT_TRUE(Contains(output, scene_gt.string())) << output;
+  EXPECT_TRUE(Contains(output, "out of memory")) << output;
   fs::remove_all(out);
 }
 

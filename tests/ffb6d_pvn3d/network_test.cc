@@ -19,6 +19,7 @@
 #include "posevote/nn/input.h"
 #include "posevote/nn/loss.h"
 #include "posevote/nn/network.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
@@ -60,10 +61,21 @@ const std::vector<std::string> kStages = {"ds0", "ds1", "ds2", "ds3", "up0", "up
 
 // ---- composition -----------------------------------------------------------------------------
 
+// train.sync_batchnorm reaches every BatchNorm (PointNet++, the FFB6D fusion, the heads).
+TEST(TinyNetworks, EveryBatchNormCanSynchronise) {
+  for (const std::string& name : kTinyConfigs) {
+    auto net = MakeNet(NetConfig(name));
+    ASSERT_NE(net, nullptr) << name;
+    const nn::BatchNormLayers found = nn::FindBatchNormLayers(*net->module());
+    EXPECT_TRUE(found.plain.empty()) << name << ": " << found.plain.front();
+    EXPECT_GT(found.synchronisable, 10) << name;
+  }
+}
+
 TEST(Ffb6dNetwork, FullConfigHasTheFusionChannelTableAtAllSevenStages) {
   auto net = MakeNet(NetConfig("ffb6d.yaml"));
   ASSERT_NE(net, nullptr);
-  // anchors §3.7: encoder RGB [64,128,512,1024] / points [64,128,256,512] at 19200/4800/4800/4800
+  // docs/references.md §3.7: encoder RGB [64,128,512,1024] / points [64,128,256,512] at 19200/4800/4800/4800
   // pixels and 3200/800/200/50 points; decoder RGB [256,64,64] / points [256,128,64] at
   // 19200/76800/76800 pixels and 200/800/3200 points.
   const std::vector<int> rgb = {64, 128, 512, 1024, 256, 64, 64};
@@ -105,7 +117,7 @@ TEST(Pvn3dNetwork, FullConfigHasThePointNet2StageTable) {
   EXPECT_EQ(net->stages()[6].rgb.image_channels, 64);
   const auto tensors = net->NamedTensors();
   EXPECT_EQ(tensors.at("rgb_backbone.final.0.weight").sizes(), (c10::IntArrayRef{128, 64, 1, 1}));
-  // DenseFusion over 128 (image) + 128 (points): 256 + 512 + 1024 = 1792 (anchors §3.8).
+  // DenseFusion over 128 (image) + 128 (points): 256 + 512 + 1024 = 1792 (docs/references.md §3.8).
   EXPECT_EQ(tensors.at("head.rgbd_seg_layer.0.weight").sizes(), (c10::IntArrayRef{1024, 1792, 1}));
   // Heads: seg 1792→1024→512→128→22, kp →1024→512→256→24, ctr →1024→512→128→3.
   EXPECT_EQ(tensors.at("head.rgbd_seg_layer.6.weight").sizes(), (c10::IntArrayRef{128, 512, 1}));
@@ -115,7 +127,7 @@ TEST(Pvn3dNetwork, FullConfigHasThePointNet2StageTable) {
   EXPECT_EQ(tensors.at("head.ctr_ofst_layer.9.weight").sizes(), (c10::IntArrayRef{3, 128, 1}));
   // The reference PVN3D's state_dict holds 39 185 800 parameters (FFB6D's README rounds it to
   // 39.2 M); 585 876 of them are modules its forward never uses (the ResNet's ImageNet fc, PSPNet's
-  // final_seg and classifier: docs/network.md, "PVN3D's parameter count"), so ours has the rest.
+  // final_seg and classifier: docs/network.md, "Parameter counts"), so ours has the rest.
   EXPECT_EQ(net->num_parameters(), 39'185'800 - 513'000 - 1'430 - 71'446);
 }
 
@@ -130,7 +142,7 @@ TEST(TinyNetworks, StagesHaveTheScaledLayout) {
     EXPECT_EQ(c.image_height, 120);
     EXPECT_EQ(c.num_points, 2048);
     EXPECT_EQ(c.num_classes, 7);
-    // Image strides of anchors §1.2; points: RandLA's ratio-4 levels (FFB6D) or the configured
+    // Image strides of docs/references.md §1.2; points: RandLA's ratio-4 levels (FFB6D) or the configured
     // set abstraction centres 512/256/128/32 (PVN3D-tiny).
     const std::vector<int> stride = {4, 8, 8, 8, 4, 2, 2, 1};
     const bool ffb6d = name.starts_with("ffb6d");

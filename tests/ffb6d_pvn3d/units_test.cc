@@ -88,7 +88,7 @@ TEST(Ffb6dFusion, MatchesTheLoopComputationAtAnEncoderAndADecoderStage) {
 }
 
 TEST(Ffb6dFusion, LayersFollowTheChannelTable) {
-  // anchors §3.7 at ds3: RGB 1024, points 512: r2p_pre 1024→512, r2p_fuse 1024→512,
+  // docs/references.md §3.7 at ds3: RGB 1024, points 512: r2p_pre 1024→512, r2p_fuse 1024→512,
   // p2r_pre 512→1024, p2r_fuse 2048→1024.
   fusion::Ffb6dFusion block({});
   ASSERT_TRUE(block.Bind(Stage("ds3", 1024, 60, 80, 512, 50)).ok());

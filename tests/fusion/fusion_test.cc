@@ -180,7 +180,7 @@ TEST(DftrFusion, BindErrorsNameTheStage) {
   EXPECT_NE(points_result.status().message().find("'up0'"), std::string::npos);
 }
 
-// Closed-form parameter counts of anchors §1.4 (block) and §1.3 (wrapper).
+// Closed-form parameter counts of docs/references.md §1.4 (block) and §1.3 (wrapper).
 std::int64_t BlockParameters(std::int64_t d, std::int64_t tokens, std::int64_t ratio, std::int64_t layers) {
   const std::int64_t cross = 2 * (4 * d * d + d);                                // wq, wk, wv without bias; proj with
   const std::int64_t layer = 4 * (d * d + d) + 2 * (2 * d) +                     // MHSA, two LayerNorms
@@ -200,8 +200,8 @@ TEST(DftrFusion, ParameterCountsAtPaperSizesMatchTheAnchors) {
   const std::int64_t ds3_total = CountParameters(*ds3.module());
   EXPECT_EQ(ds3_block, BlockParameters(2048, 4850, 2, 1));
   EXPECT_EQ(ds3_total - ds3_block, WrapperParameters(1024, 512, 2048));
-  EXPECT_NEAR(ds3_block / 1e6, 77.1, 0.05);               // anchors: ≈ 77.1 M
-  EXPECT_NEAR((ds3_total - ds3_block) / 1e6, 6.3, 0.05);  // anchors: + 6.3 M
+  EXPECT_NEAR(ds3_block / 1e6, 77.1, 0.05);               // docs/references.md §1.4: ≈ 77.1 M
+  EXPECT_NEAR((ds3_total - ds3_block) / 1e6, 6.3, 0.05);  // docs/references.md §1.4: + 6.3 M
 
   DftrFusion up0(DftrOptions{});  // dim 512
   ASSERT_TRUE(up0.Bind(Stage("up0", 256, 120, 160, 256, 200)).ok());
@@ -209,8 +209,8 @@ TEST(DftrFusion, ParameterCountsAtPaperSizesMatchTheAnchors) {
   const std::int64_t up0_total = CountParameters(*up0.module());
   EXPECT_EQ(up0_block, BlockParameters(512, 19400, 2, 1));
   EXPECT_EQ(up0_total - up0_block, WrapperParameters(256, 256, 512));
-  EXPECT_NEAR(up0_block / 1e6, 14.1, 0.05);               // anchors: ≈ 14.1 M
-  EXPECT_NEAR((up0_total - up0_block) / 1e6, 0.5, 0.05);  // anchors: + 0.5 M
+  EXPECT_NEAR(up0_block / 1e6, 14.1, 0.05);               // docs/references.md §1.4: ≈ 14.1 M
+  EXPECT_NEAR((up0_total - up0_block) / 1e6, 0.5, 0.05);  // docs/references.md §1.4: + 0.5 M
   std::printf("params: ds3 block %lld + wrapper %lld, up0 block %lld + wrapper %lld\n",
               static_cast<long long>(ds3_block), static_cast<long long>(ds3_total - ds3_block),
               static_cast<long long>(up0_block), static_cast<long long>(up0_total - up0_block));
@@ -262,7 +262,7 @@ void ExpectGradientOnEveryParameter(DftrVariant variant) {
 
 TEST(DftrFusion, GradientsReachEveryParameterPaper) { ExpectGradientOnEveryParameter(DftrVariant::kPaper); }
 // With attention dropout on: without it the released variant's RGB→point keys are all equal, so
-// pre_r2p_attn.{wq,wk} get no gradient (README, "variants").
+// pre_r2p_attn.{wq,wk} get no gradient (plugins/fusion/README.md, "Variants").
 TEST(DftrFusion, GradientsReachEveryParameterReleased) { ExpectGradientOnEveryParameter(DftrVariant::kReleased); }
 
 at::Tensor RunSeeded(std::uint64_t seed) {

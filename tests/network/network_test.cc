@@ -18,6 +18,7 @@
 #include "posevote/nn/network.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/nn/runtime.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
 #include "posevote/plugin/loader.h"
@@ -62,7 +63,7 @@ TEST(NetworkComposition, TinyStagesHaveTheReferenceLayout) {
   std::vector<std::string> names;
   for (const auto& s : net->stages()) names.push_back(s.stage);
   EXPECT_EQ(names, (std::vector<std::string>{"ds0", "ds1", "ds2", "ds3", "up0", "up1", "up2", "up3"}));
-  // Strides of anchors §1.2 (image) and ratio-4 levels (points).
+  // Strides of docs/references.md §1.2 (image) and ratio-4 levels (points).
   const std::vector<int> stride = {4, 8, 8, 8, 4, 2, 2, 1};
   const int n = c.num_points;
   const std::vector<int> points = {n / 4, n / 16, n / 64, n / 256, n / 64, n / 16, n / 4, n};
@@ -77,10 +78,20 @@ TEST(NetworkComposition, TinyStagesHaveTheReferenceLayout) {
   EXPECT_LE(net->num_parameters() * 4, 20'000'000);
 }
 
+// train.sync_batchnorm reaches every BatchNorm of the network (backbones, fusion, head).
+TEST(NetworkComposition, EveryBatchNormOfTheTinyNetworkCanSynchronise) {
+  auto net = MakeNet(NetConfig("dftr-tiny.yaml"));
+  ASSERT_NE(net, nullptr);
+  const nn::BatchNormLayers found = nn::FindBatchNormLayers(*net->module());
+  EXPECT_TRUE(found.plain.empty()) << found.plain.front();
+  EXPECT_GT(found.synchronisable, 50);
+  std::printf("dftr-tiny: %d BatchNorm layers, all synchronisable\n", found.synchronisable);
+}
+
 TEST(NetworkComposition, FullConfigMatchesThePaperSizes) {
   auto net = MakeNet(NetConfig("dftr.yaml"));
   ASSERT_NE(net, nullptr);
-  // anchors §1.2–1.3: ds3 RGB 1024@60×80 and points 512@50; up0 RGB 256@120×160, points 256@200;
+  // docs/references.md §1.2–1.3: ds3 RGB 1024@60×80 and points 512@50; up0 RGB 256@120×160, points 256@200;
   // up3 64@480×640 and 64@12800.
   const auto& st = net->stages();
   ASSERT_EQ(st.size(), 8u);
@@ -96,7 +107,7 @@ TEST(NetworkComposition, FullConfigMatchesThePaperSizes) {
   EXPECT_EQ(st[7].rgb.image_height, 480);
   EXPECT_EQ(st[7].point.point_channels, 64);
   EXPECT_EQ(st[7].point.num_points, 12800);
-  // The DFTr blocks' positional embeddings: 1×4850×2048 and 1×19400×512 (anchors §1.3).
+  // The DFTr blocks' positional embeddings: 1×4850×2048 and 1×19400×512 (docs/references.md §1.3).
   const auto tensors = net->NamedTensors();
   ASSERT_TRUE(tensors.count("fusion.ds3.dftr.pos_emb"));
   EXPECT_EQ(tensors.at("fusion.ds3.dftr.pos_emb").sizes(), (c10::IntArrayRef{1, 4850, 2048}));
@@ -601,6 +612,65 @@ TEST(LearnedPredictor, Bf16IsCloseToFloat32OrRefusedWithoutAvx512Bf16) {
     EXPECT_GT(mean_mm, 0.0) << "field " << f << ": bf16 gave float32's offsets exactly (autocast not active?)";
     EXPECT_LT((f32->confidences[f] - b16->confidences[f]).cwiseAbs().mean(), 0.02) << "field " << f;
   }
+}
+
+// batchnorm: frame normalises every BatchNorm layer with the frame's own statistics: the
+// prediction equals a forward of the same weights with only the BatchNorm layers in training mode
+// (dropout stays off), and does not depend on the saved running statistics (weights whose running
+// statistics are scaled give the same fields, while `running` changes).
+TEST(LearnedPredictor, FrameBatchNormUsesTheFramesStatisticsNotTheSavedOnes) {
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  const Sample& s = TinySample();
+  auto net = MakeNet(NetConfig("dftr-tiny.yaml"), 42);
+  ASSERT_NE(net, nullptr);
+  const std::string saved = TempPath("bn_saved.pt"), scaled = TempPath("bn_scaled.pt");
+  ASSERT_TRUE(net->Save(saved).ok());
+  {
+    at::NoGradGuard no_grad;
+    for (auto& [name, t] : net->NamedTensors()) {
+      if (name.ends_with("running_var")) t.mul_(25.0);
+      if (name.ends_with("running_mean")) t.add_(0.5);
+    }
+  }
+  ASSERT_TRUE(net->Save(scaled).ok());
+  const auto predict = [&](const std::string& weights, const std::string& mode) {
+    const pipeline::LoadedConfig loaded =
+        LoadConfig("dftr-tiny.yaml", {"predictor.params.weights=" + weights, "predictor.params.batchnorm=" + mode});
+    util::Diagnostics diagnostics;
+    auto composed = pipeline::Pipeline::Compose(loaded.options, GetPlugins().registry, diagnostics);
+    EXPECT_NE(composed, nullptr) << diagnostics.ToString();
+    auto prediction = composed->predictor().Predict(s.frame, s.observation, {});
+    EXPECT_TRUE(prediction.ok()) << prediction.status().message();
+    return std::move(prediction).value();
+  };
+  const auto mean_change_mm = [](const pipeline::FieldPrediction& a, const pipeline::FieldPrediction& b) {
+    double sum = 0;
+    for (int f = 0; f < a.num_fields(); ++f) sum += 1e3 * (a.offsets[f] - b.offsets[f]).rowwise().norm().mean();
+    return sum / a.num_fields();
+  };
+  const pipeline::FieldPrediction frame_saved = predict(saved, "frame"), frame_scaled = predict(scaled, "frame");
+  const pipeline::FieldPrediction running_saved = predict(saved, "running"), running_scaled = predict(scaled, "running");
+  EXPECT_LT(mean_change_mm(frame_saved, frame_scaled), 1e-3) << "frame statistics must not read the saved ones";
+  EXPECT_GT(mean_change_mm(running_saved, running_scaled), 1.0) << "the saved statistics should matter in running mode";
+  EXPECT_GT(mean_change_mm(frame_saved, running_saved), 1e-3) << "batchnorm: frame changed nothing";
+
+  // The independent computation: the saved weights, eval mode, then the BatchNorm layers alone in
+  // training mode (batch statistics of this batch of one).
+  auto reference = MakeNet(NetConfig("dftr-tiny.yaml"), 7);
+  ASSERT_NE(reference, nullptr);
+  ASSERT_TRUE(reference->Load(saved).ok());
+  reference->eval();
+  for (const auto& m : reference->module()->modules(/*include_self=*/true)) {
+    if (m->as<torch::nn::BatchNorm1dImpl>() || m->as<torch::nn::BatchNorm2dImpl>()) m->train(true);
+  }
+  at::NoGradGuard no_grad;
+  const at::Tensor offsets = reference->Forward(s.input).offsets[0].contiguous();  // F×N×3
+  for (int f = 0; f < frame_saved.num_fields(); ++f) {
+    const at::Tensor ours = torch::from_blob(const_cast<float*>(frame_saved.offsets[f].data()), {offsets.size(1), 3});
+    EXPECT_TRUE(at::allclose(ours, offsets[f], 1e-4, 1e-5)) << "field " << f;
+  }
+  std::filesystem::remove(saved);
+  std::filesystem::remove(scaled);
 }
 
 TEST(LearnedPredictor, LoadsItsCheckpointAndNamesAMissingWeightsFile) {

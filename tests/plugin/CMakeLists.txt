@@ -16,9 +16,24 @@ foreach(name alpha borrower empty failing future half rawthrow throwing twin)
     OUTPUT_NAME posevote_${name}
     LIBRARY_OUTPUT_DIRECTORY ${fixture_dir})
   list(APPEND fixture_targets ${target})
+  if(name STREQUAL "alpha" OR name STREQUAL "twin")
+    posevote_plugin_manifest(${target})  # the loadable ones get their manifest, as real plugins do
+  endif()
   string(TOUPPER ${name} upper)
   list(APPEND fixture_definitions POSEVOTE_FIXTURE_${upper}="$<TARGET_FILE:${target}>")
 endforeach()
+# Alpha's plugins in a library whose constructor calls _exit(42) (fixtures/exit42.cc). It has no
+# manifest of its own: the tests write one (alpha's, with this file's name and hash), since
+# writing it here would open it.
+add_library(posevote_test_fixture_exit42 MODULE fixtures/alpha.cc fixtures/exit42.cc)
+posevote_plugin_module_options(posevote_test_fixture_exit42)
+target_link_libraries(posevote_test_fixture_exit42 PRIVATE posevote_core)
+set_target_properties(posevote_test_fixture_exit42 PROPERTIES
+  OUTPUT_NAME posevote_exit42
+  LIBRARY_OUTPUT_DIRECTORY ${fixture_dir}/exit42)
+list(APPEND fixture_targets posevote_test_fixture_exit42)
+list(APPEND fixture_definitions POSEVOTE_FIXTURE_EXIT42="$<TARGET_FILE:posevote_test_fixture_exit42>")
+
 # A correct entry point in a library the loader never picks up (its name does not match
 # libposevote_*.so), linked into the borrower fixture as a dependency.
 add_library(posevote_test_entry_provider SHARED fixtures/provider.cc)
@@ -34,7 +49,7 @@ list(APPEND fixture_definitions POSEVOTE_FIXTURE_PROVIDER="$<TARGET_FILE:posevot
 configure_file(fixtures/bogus.txt ${fixture_dir}/libposevote_bogus.so COPYONLY)
 list(APPEND fixture_definitions POSEVOTE_FIXTURE_BOGUS="${fixture_dir}/libposevote_bogus.so")
 
-posevote_add_test(NAME plugin_test SOURCES abi_test.cc loader_test.cc search_path_test.cc trust_test.cc)
+posevote_add_test(NAME plugin_test SOURCES abi_test.cc loader_test.cc manifest_test.cc search_path_test.cc trust_test.cc)
 add_dependencies(plugin_test ${fixture_targets})
 target_compile_definitions(plugin_test PRIVATE ${fixture_definitions}
   POSEVOTE_INSTALL_PLUGIN_DIR="${POSEVOTE_INSTALL_PLUGIN_DIR}"

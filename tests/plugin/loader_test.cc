@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <ostream>
 #include <set>
@@ -304,19 +305,25 @@ TEST(LoaderTest, UnknownKeyListsKnownKeysOfThatKindAndTheClosestMatch) {
             "unknown plugin 'solver/kabsch'; no plugins of kind 'solver' are loaded");
 }
 
+// LoadFolders describes libraries by their manifests: the broken fixtures have none (writing one
+// would open them) and are refused as such, unopened; twin's manifest duplicates alpha's key.
 TEST(LoadFoldersTest, LoadsTheGoodLibrariesAndReportsEachBadOne) {
   const std::string dir = POSEVOTE_FIXTURE_DIR;
   Registry registry;
   Loader loader;
   const util::Status status = loader.LoadFolders({dir}, registry);
-  // Files load in name order; the first failure (the text file) gives the code.
-  EXPECT_EQ(status.code(), StatusCode::kParseError);
+  // Files are described in name order; the first failure (the text file) gives the code.
+  EXPECT_EQ(status.code(), StatusCode::kNotFound);
   const std::vector<std::string> lines = util::Split(status.message(), '\n');
   const std::vector<std::string> bad = {"bogus", "borrower", "empty",    "failing", "future",
                                         "half",  "rawthrow", "throwing", "twin"};
   ASSERT_EQ(lines.size(), bad.size()) << status.message();
   for (std::size_t i = 0; i < bad.size(); ++i) {
-    EXPECT_THAT(lines[i], StartsWith(Prefix(dir + "/libposevote_" + bad[i] + ".so"))) << i;
+    const std::string library = dir + "/libposevote_" + bad[i] + ".so";
+    EXPECT_THAT(lines[i], StartsWith(Prefix(library))) << i;
+    if (i + 1 < bad.size()) {
+      EXPECT_THAT(lines[i], HasSubstr("no manifest '" + dir + "/libposevote_" + bad[i] + ".manifest.yaml' beside it"));
+    }
   }
   EXPECT_THAT(lines.back(),
               HasSubstr("plugin 'voter/mean' from " + dir + "/libposevote_twin.so is already registered by " + dir +
@@ -331,6 +338,7 @@ TEST(LoadFoldersTest, AFileNameLoadedFromAnEarlierFolderHidesLaterOnes) {
   const std::string first = folder.Sub("first");
   const std::string second = folder.Sub("second");
   folder.Link("first/libposevote_alpha.so", kAlpha);
+  folder.Link("first/libposevote_alpha.manifest.yaml", ManifestPathFor(kAlpha));
   // Loading this one would fail (twin duplicates voter/mean): it must not be tried.
   folder.Link("second/libposevote_alpha.so", kTwin);
   folder.Link("second/not_a_plugin.so", POSEVOTE_FIXTURE_BOGUS);  // wrong name: ignored
@@ -347,12 +355,23 @@ TEST(LoadFoldersTest, AFileNameLoadedFromAnEarlierFolderHidesLaterOnes) {
 TEST(LoadFoldersTest, AFileNameThatFailedInAnEarlierFolderIsTriedAgain) {
   TempFolder folder;
   const std::string stale = folder.Link("stale/libposevote_alpha.so", POSEVOTE_FIXTURE_FUTURE);
+  {
+    // The manifest of a library built against a future posevote.
+    std::ifstream in(ManifestPathFor(kAlpha));
+    std::stringstream text;
+    text << in.rdbuf();
+    std::string manifest = text.str();
+    manifest.replace(manifest.find("abi_version: 2"), 14, "abi_version: 999");
+    std::ofstream(folder.Sub("stale/libposevote_alpha.manifest.yaml")) << manifest;
+  }
   const std::string good = folder.Link("good/libposevote_alpha.so", kAlpha);
+  folder.Link("good/libposevote_alpha.manifest.yaml", ManifestPathFor(kAlpha));
   Registry registry;
   Loader loader;
   const util::Status status = loader.LoadFolders({folder.Sub("stale"), folder.Sub("good")}, registry);
   EXPECT_EQ(status.code(), StatusCode::kAbiMismatch);
-  EXPECT_THAT(status.message(), StartsWith(Prefix(stale) + "ABI mismatch: abi_version 999"));
+  EXPECT_THAT(status.message(), StartsWith(Prefix(stale) + "ABI mismatch (manifest '" + folder.Sub("stale") +
+                                           "/libposevote_alpha.manifest.yaml'): abi_version 999"));
   EXPECT_EQ(util::Split(status.message(), '\n').size(), 1u);
   EXPECT_EQ(registry.Find("voter/mean")->library, good);
 }

@@ -37,6 +37,10 @@ class TrustFolder {
     library_ = (path_ / "libposevote_alpha.so").string();
     fs::copy_file(POSEVOTE_FIXTURE_ALPHA, library_);
     PV_CHECK(chmod(library_.c_str(), 0755) == 0);
+    // Its manifest, as the build writes it beside the original (the copy is the same file).
+    const std::string manifest = ManifestPathFor(library_);
+    fs::copy_file(ManifestPathFor(POSEVOTE_FIXTURE_ALPHA), manifest);
+    PV_CHECK(chmod(manifest.c_str(), 0644) == 0);
   }
   ~TrustFolder() {
     std::error_code ignored;

@@ -269,3 +269,15 @@ def test_objects_and_synthetic_frames(synthetic_objects):
     b = posevote.render_synthetic_frame(synthetic_objects, 3, width=80, height=60)
     np.testing.assert_array_equal(a["depth"], b["depth"])
     assert a["label_map"].dtype == np.int32 and set(np.unique(a["label_map"])) <= {0, 1, 2, 3, 4}
+
+
+def test_synth_object_counts_are_never_clamped_silently(tmp_path):
+    # As `posevote synth`: a min_objects there are not enough objects for is an error, a
+    # max_objects above them is lowered with a warning; the defaults adapt without one.
+    with pytest.raises(ValueError, match="--min-objects 3 is more than the 2 object"):
+        posevote.synth(str(tmp_path / "a"), frames=1, width=32, height=24, objects=[1, 2], min_objects=3)
+    with pytest.warns(UserWarning, match="--max-objects 9 is more than the 2 object"):
+        s = posevote.synth(str(tmp_path / "b"), frames=1, width=32, height=24, objects=[1, 2], max_objects=9)
+    assert s["num_objects"] == 2 and len(s["warnings"]) == 1
+    s = posevote.synth(str(tmp_path / "c"), frames=1, width=32, height=24, objects=[4], instances=2)
+    assert s["num_instances"] == 2 and s["warnings"] == []

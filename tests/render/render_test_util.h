@@ -7,7 +7,7 @@
 
 namespace posevote::render::testing {
 
-// YCB-Video K1 (anchors §4.1).
+// YCB-Video K1 (docs/references.md §4.1).
 inline geometry::CameraIntrinsics YcbCamera() { return {1066.778, 1067.487, 312.9869, 241.3109, 640, 480}; }
 
 // The ray (Z = 1) through the point where the rasteriser samples pixel (u, v): (u + 0.5, v + 0.5),

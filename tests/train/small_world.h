@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "posevote/nn/input.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/nn/trainer.h"
 #include "posevote/pipeline/synthetic.h"
 
@@ -42,12 +43,14 @@ inline TrainingSet SmallSet(int frames, int first_seed = 100) {
 }
 
 // A small but real network: per-point 1×1 convolutions over the 9-channel cloud (xyz, rgb/255,
-// normals) to the head outputs, with a BatchNorm between them unless `batch_norm` is false (the
-// data-parallel parity test's network: BatchNorm sees per-rank batches, tests/distributed).
+// normals) to the head outputs, with a BatchNorm between them unless `batch_norm` is false
+// (synchronisable: train.sync_batchnorm, tests/distributed).
 struct PointMlpImpl : torch::nn::Module {
   PointMlpImpl(int classes, int fields, bool batch_norm = true) : classes(classes), fields(fields) {
-    c1 = register_module("c1", torch::nn::Conv1d(torch::nn::Conv1dOptions(9, 32, 1)));
-    if (batch_norm) bn = register_module("bn", torch::nn::BatchNorm1d(32));
+    // Without a bias before the BatchNorm (pt_utils' bn=True layers): its gradient would be 0 up
+    // to rounding, which Adam scales up to full steps of noise.
+    c1 = register_module("c1", torch::nn::Conv1d(torch::nn::Conv1dOptions(9, 32, 1).bias(!batch_norm)));
+    if (batch_norm) bn = register_module("bn", SyncBatchNorm1d(32));
     c2 = register_module("c2", torch::nn::Conv1d(torch::nn::Conv1dOptions(32, classes + fields * 4, 1)));
   }
   VectorFieldHead::Output forward(const NetworkInput& in) {
@@ -65,7 +68,7 @@ struct PointMlpImpl : torch::nn::Module {
   }
   int classes, fields;
   torch::nn::Conv1d c1{nullptr}, c2{nullptr};
-  torch::nn::BatchNorm1d bn{nullptr};
+  SyncBatchNorm1d bn{nullptr};
 };
 TORCH_MODULE(PointMlp);
 

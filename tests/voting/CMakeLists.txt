@@ -6,5 +6,7 @@ posevote_add_test(NAME voting_test
     meanshift_test.cc
     ransac_test.cc
     mask_filter_test.cc
+    instances_test.cc
+    pipeline_warnings_test.cc
     registration_test.cc
   LIBS posevote_voting_impl)

@@ -1,4 +1,4 @@
-// The center-cluster mask filter (pipeline/mask_filter.h) on a constructed two-object scene.
+// The center-cluster mask filter (pipeline/mask_filter.h) on constructed scenes.
 #include "posevote/pipeline/mask_filter.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +7,7 @@
 #include <limits>
 #include <map>
 #include <random>
+#include <span>
 #include <vector>
 
 #include "voting/meanshift.h"
@@ -159,6 +160,73 @@ TEST(MaskFilterTest, AClassWithoutAModelBecomesBackground) {
   ASSERT_TRUE(reference.ok());
   EXPECT_EQ(result->labels, reference->labels);
   for (int label : result->labels) EXPECT_NE(label, 2);
+}
+
+// Two copies of object 1 far apart (A, B) and object 2 (C) whose center is 7 cm from B's, with
+// exact center offsets; 10 of B's points are segmented as object 2. One voted center per class
+// lies between A and B, so B's points are nearer object 2's center and are lost to it; with the
+// instance modes of SplitByInstance as candidates every point of both copies is object 1.
+TEST(MaskFilterTest, SeveralInstancesKeepThePointsOfEveryCopy) {
+  const Eigen::Vector3d a(-0.25, 0, 0.8), b(0.25, 0, 0.8), c(0.25, 0.07, 0.8);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> cube(-0.05, 0.05);
+  std::vector<Eigen::Vector3d> point, center;
+  std::vector<int> label, truth;
+  const auto add = [&](const Eigen::Vector3d& at, int count, int lab, int tru) {
+    for (int k = 0; k < count; ++k) {
+      point.push_back(at + Eigen::Vector3d(cube(rng), cube(rng), cube(rng)));
+      center.push_back(at);
+      label.push_back(lab);
+      truth.push_back(tru);
+    }
+  };
+  add(a, 80, 1, 1);
+  add(b, 60, 1, 1);
+  add(b, 10, 2, 1);
+  add(c, 80, 2, 2);
+  const int n = static_cast<int>(point.size());
+  FieldPrediction prediction;
+  prediction.num_keypoints = 1;
+  prediction.has_center = true;
+  prediction.offsets.assign(2, Points3f::Zero(n, 3));
+  prediction.labels = label;
+  Points3f points(n, 3);
+  for (int i = 0; i < n; ++i) {
+    points.row(i) = point[i].transpose().cast<float>();
+    prediction.offsets[1].row(i) = (point[i] - center[i]).transpose().cast<float>();
+  }
+  const std::map<int, double> radius{{1, 0.1}, {2, 0.1}};
+
+  // One center per class: copy B's 60 object-1 points go to object 2.
+  auto voted = FilterMaskByCenters(prediction, points, radius, 0.8, AllPointsWvwv());
+  ASSERT_TRUE(voted.ok()) << voted.status().ToString();
+  int lost = 0;
+  for (int i = 80; i < 140; ++i) lost += voted->labels[i] == 2 ? 1 : 0;
+  EXPECT_EQ(lost, 60);
+
+  const std::vector<ObjectVotes> instances =
+      SplitByInstance(prediction, points, {{1, 0.2}, {2, 0.2}}, InstanceOptions{2, 0.2, 20});
+  auto result = FilterMaskByCenters(prediction, points, radius, 0.8, std::span<const ObjectVotes>(instances));
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXPECT_EQ(result->labels, truth);
+  EXPECT_EQ(result->num_relabelled, 10);
+  EXPECT_TRUE(result->skipped.empty());
+  EXPECT_TRUE(result->centers.empty());
+  // The candidates: object 1's two modes (A with 80 points first), then object 2's (C, pulled
+  // a little towards B by the 10 mislabelled votes, which are too few to be an instance).
+  ASSERT_EQ(result->candidates.size(), 3u);
+  EXPECT_EQ(result->candidates[0].first, 1);
+  EXPECT_LT((result->candidates[0].second - a).norm(), 1e-5);
+  EXPECT_EQ(result->candidates[1].first, 1);
+  EXPECT_LT((result->candidates[1].second - b).norm(), 1e-5);
+  EXPECT_EQ(result->candidates[2].first, 2);
+  EXPECT_LT((result->candidates[2].second - c).norm(), 0.01);
+
+  // No instance center for a labelled class: skipped, its points keep their labels.
+  auto without_two = FilterMaskByCenters(prediction, points, radius, 0.8, std::span<const ObjectVotes>(instances).first(2));
+  ASSERT_TRUE(without_two.ok());
+  ASSERT_EQ(without_two->skipped.count(2), 1u);
+  EXPECT_EQ(without_two->skipped.at(2).code(), util::StatusCode::kNotFound);
 }
 
 TEST(MaskFilterTest, RejectsBadInputs) {

@@ -19,7 +19,7 @@ struct ReferenceMode {
   int inliers = 0;
 };
 
-// The reference code's definition (anchors §3.1), line by line, in double: Gaussian kernel with
+// The reference code's definition (docs/references.md §3.1), line by line, in double: Gaussian kernel with
 // its normalisation, C ← A, updates until the largest move is < 1e-3·h (at most max_iterations
 // updates), neighbour counts among C (blurring) or A (classic), first index of the maximum.
 ReferenceMode ReferenceMeanShift(const std::vector<Eigen::Vector3d>& votes, double h, int max_iterations,

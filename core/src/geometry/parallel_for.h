@@ -9,6 +9,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <exception>
+#include <mutex>
 #include <thread>
 #include <vector>
 
@@ -17,7 +19,10 @@ namespace posevote::geometry::internal {
 // Calls body(begin, end) for consecutive chunks [begin, end) of [0, n), at most `chunk` long, on
 // min(num_threads, number of chunks) threads including the caller. Each chunk is one contiguous
 // range handled by one thread, in increasing order within the call. body must be safe to run
-// concurrently on disjoint ranges and must not throw.
+// concurrently on disjoint ranges. An exception thrown by body on any thread (std::bad_alloc
+// above all) stops the handing out of chunks, and the first one is rethrown in the caller after
+// every thread has joined, instead of ending the process in std::terminate; a helper thread that
+// cannot be started (std::system_error: no memory or no threads left) only leaves fewer threads.
 template <typename Body>
 void ParallelFor(int n, int chunk, int num_threads, const Body& body) {
   if (n <= 0) return;
@@ -29,16 +34,29 @@ void ParallelFor(int n, int chunk, int num_threads, const Body& body) {
     return;
   }
   std::atomic<int> next{0};
-  auto work = [&] {
-    for (int begin = next.fetch_add(chunk); begin < n; begin = next.fetch_add(chunk)) {
-      body(begin, std::min(n, begin + chunk));
+  std::mutex failure_mutex;
+  std::exception_ptr failure;
+  auto work = [&]() noexcept {
+    try {
+      for (int begin = next.fetch_add(chunk); begin < n; begin = next.fetch_add(chunk)) {
+        body(begin, std::min(n, begin + chunk));
+      }
+    } catch (...) {
+      next.store(n);  // no more chunks for anyone
+      const std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
     }
   };
   std::vector<std::thread> helpers;
-  helpers.reserve(static_cast<std::size_t>(threads - 1));
-  for (int t = 1; t < threads; ++t) helpers.emplace_back(work);
+  try {
+    helpers.reserve(static_cast<std::size_t>(threads - 1));
+    for (int t = 1; t < threads; ++t) helpers.emplace_back(work);
+  } catch (const std::exception&) {
+    // Fewer helpers: the caller and the ones started share the chunks.
+  }
   work();
   for (std::thread& helper : helpers) helper.join();
+  if (failure) std::rethrow_exception(failure);
 }
 
 }  // namespace posevote::geometry::internal

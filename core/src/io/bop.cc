@@ -570,6 +570,43 @@ Checked<cv::Mat> ReadImage(const fs::path& path, int flags) {
   return image;
 }
 
+// The header read and checked (no wider or taller than the camera, no more than kMaxImagePixels),
+// then the image decoded and its size checked against the header.
+// With `expected` (another image of the same frame, named by expected_source), the header must
+// give exactly that size, also checked before decoding.
+Checked<cv::Mat> ReadImageWithinCamera(const fs::path& path, int flags, int camera_width, int camera_height,
+                                       const std::string& camera_source,
+                                       const std::optional<cv::Size>& expected = std::nullopt,
+                                       const std::string& expected_source = "") {
+  Checked<ImageHeader> header = internal::ReadImageHeader(path);
+  if (!header.ok()) return header.problem();
+  const std::string claimed = std::to_string(header->width) + "×" + std::to_string(header->height);
+  if (header->width > camera_width || header->height > camera_height) {
+    return ImageProblem(StatusCode::kInvalidArgument, path,
+                        std::string(header->format) + " header gives " + claimed + " pixels, larger than the camera's " +
+                            std::to_string(camera_width) + "×" + std::to_string(camera_height) + " (" +
+                            camera_source + "); not decoded");
+  }
+  if (static_cast<std::int64_t>(header->width) * header->height > kMaxImagePixels) {
+    return ImageProblem(StatusCode::kInvalidArgument, path,
+                        std::string(header->format) + " header gives " + claimed + " pixels, more than the limit of " +
+                            std::to_string(kMaxImagePixels) + "; not decoded");
+  }
+  if (expected && cv::Size(header->width, header->height) != *expected) {
+    return ImageProblem(StatusCode::kInvalidArgument, path,
+                        "image is " + claimed + ", but " + expected_source + " is " +
+                            std::to_string(expected->width) + "×" + std::to_string(expected->height));
+  }
+  Checked<cv::Mat> image = ReadImage(path, flags);
+  if (!image.ok()) return image;
+  if (image->cols != header->width || image->rows != header->height) {
+    return ImageProblem(StatusCode::kParseError, path,
+                        "decoded image is " + std::to_string(image->cols) + "×" + std::to_string(image->rows) +
+                            ", but its " + header->format + " header says " + claimed);
+  }
+  return image;
+}
+
 std::string DescribeType(const cv::Mat& image) {
   static constexpr const char* kDepths[] = {"8U", "8S", "16U", "16S", "32S", "32F", "64F", "16F"};
   return std::to_string(image.cols) + "×" + std::to_string(image.rows) + " " + kDepths[image.depth()] + "C" +
@@ -760,35 +797,11 @@ Checked<BopFrame> BopDataset::Impl::Load(int scene_id, const ImageSlot& slot,
   std::string size_source;
   const geometry::CameraIntrinsics& camera = slot.info.camera;
   const auto read = [&](const fs::path& path, int flags) -> Checked<cv::Mat> {
-    Checked<ImageHeader> header = internal::ReadImageHeader(path);
-    if (!header.ok()) return header.problem();
-    const std::string claimed = std::to_string(header->width) + "×" + std::to_string(header->height);
-    if (header->width > camera.width || header->height > camera.height) {
-      return ImageProblem(StatusCode::kInvalidArgument, path,
-                          std::string(header->format) + " header gives " + claimed +
-                              " pixels, larger than the camera's " + std::to_string(camera.width) + "×" +
-                              std::to_string(camera.height) + " (" + camera_path.string() + "); not decoded");
-    }
-    if (static_cast<std::int64_t>(header->width) * header->height > kMaxImagePixels) {
-      return ImageProblem(StatusCode::kInvalidArgument, path,
-                          std::string(header->format) + " header gives " + claimed +
-                              " pixels, more than the limit of " + std::to_string(kMaxImagePixels) + "; not decoded");
-    }
-    const cv::Size header_size(header->width, header->height);
-    if (size && header_size != *size) {
-      return ImageProblem(StatusCode::kInvalidArgument, path,
-                          "image is " + claimed + ", but " + size_source + " is " + std::to_string(size->width) + "×" +
-                              std::to_string(size->height));
-    }
-    Checked<cv::Mat> image = ReadImage(path, flags);
+    Checked<cv::Mat> image =
+        ReadImageWithinCamera(path, flags, camera.width, camera.height, camera_path.string(), size, size_source);
     if (!image.ok()) return image;
-    if (image->size() != header_size) {
-      return ImageProblem(StatusCode::kParseError, path,
-                          "decoded image is " + std::to_string(image->cols) + "×" + std::to_string(image->rows) +
-                              ", but its " + header->format + " header says " + claimed);
-    }
     if (!size) {
-      size = header_size;
+      size = image->size();
       size_source = path.string();
     }
     return image;
@@ -943,6 +956,13 @@ util::Result<std::map<int, BopModelInfo>> ParseBopModelsInfo(std::string_view te
 
 util::Result<std::map<int, BopModelInfo>> ReadBopModelsInfo(const fs::path& path) {
   return ModelsInfoFromJson(internal::LoadJsonFile(path), path.string());
+}
+
+util::Result<cv::Mat> ReadCameraImage(const std::filesystem::path& path, int imread_flags, int camera_width,
+                                      int camera_height, const std::string& camera_source) {
+  Checked<cv::Mat> image = ReadImageWithinCamera(path, imread_flags, camera_width, camera_height, camera_source);
+  if (!image.ok()) return image.status();
+  return std::move(image.value());
 }
 
 cv::Mat DepthToMetres(const cv::Mat& depth_png, double depth_scale_mm) {

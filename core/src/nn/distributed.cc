@@ -229,19 +229,71 @@ struct ProcessGroup::Impl {
   std::string Where(const std::string& phase) const {
     return "rank " + std::to_string(options.rank) + " of " + std::to_string(options.world_size) + ": " + phase;
   }
-  // The other ranks, for a collective that failed: with two ranks, which one it was waiting for.
-  std::string Peers() const {
-    if (options.world_size == 2) return "rank " + std::to_string(1 - options.rank);
-    return "another rank";
+  // After a failed collective with more than two ranks: the other ranks that show no sign of
+  // life for kSurvey (their heartbeat stands still and they have not reported a failure of their
+  // own, as this rank does first). Empty when the store cannot tell (no heartbeats yet, or it
+  // closed before every rank was looked at once).
+  static constexpr std::chrono::milliseconds kSurvey{4 * kBeat};
+  std::vector<int> SilentRanks() const {
+    std::vector<int> silent;
+    if (!heartbeat.joinable()) return silent;
+    const auto alive = [](int r) { return "posevote/alive/" + std::to_string(r); };
+    const auto failed = [](int r) { return "posevote/failed/" + std::to_string(r); };
+    const int n = options.world_size;
+    std::vector<std::int64_t> first(static_cast<std::size_t>(n), 0);
+    std::vector<bool> seen(static_cast<std::size_t>(n), false);
+    seen[static_cast<std::size_t>(options.rank)] = true;
+    bool looked = false;
+    try {
+      store->set(failed(options.rank), std::vector<std::uint8_t>{1});
+      for (int r = 0; r < n; ++r) {
+        if (!seen[static_cast<std::size_t>(r)]) first[static_cast<std::size_t>(r)] = store->add(alive(r), 0);
+      }
+      looked = true;
+      const auto deadline = std::chrono::steady_clock::now() + kSurvey;
+      while (true) {
+        bool all = true;
+        for (int r = 0; r < n; ++r) {
+          const std::size_t i = static_cast<std::size_t>(r);
+          if (seen[i]) continue;
+          seen[i] = store->check({failed(r)}) || store->add(alive(r), 0) != first[i];
+          all = all && seen[i];
+        }
+        if (all || std::chrono::steady_clock::now() > deadline) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+    } catch (const std::exception&) {
+      if (!looked) return silent;  // the store is gone: rank 0's process ended (dead or done)
+    }
+    for (int r = 0; r < n; ++r) {
+      if (!seen[static_cast<std::size_t>(r)]) silent.push_back(r);
+    }
+    return silent;
   }
   util::Status Failed(const std::string& phase, const std::exception& e) const {
     std::string what = e.what();
     if (const std::size_t nl = what.find("\nException raised from"); nl != std::string::npos) what.resize(nl);
     const bool timeout = what.find("imed out") != std::string::npos || what.find("imeout") != std::string::npos;
-    return util::FailedPrecondition(Where(phase) + ": " +
-                                    (timeout ? Peers() + " did not take part within --dist-timeout " + Seconds(options.timeout)
-                                             : Peers() + " is gone (its process died or its connection closed)") +
-                                    " [c10d: " + what + "]");
+    // Which rank: with two, the other; with more, the ones whose heartbeat stopped.
+    std::string who = "another rank";
+    bool dead = false;
+    if (options.world_size == 2) {
+      who = "rank " + std::to_string(1 - options.rank);
+    } else if (const std::vector<int> silent = SilentRanks(); !silent.empty()) {
+      who = silent.size() > 1 ? "ranks " : "rank ";
+      for (std::size_t i = 0; i < silent.size(); ++i) who += (i > 0 ? ", " : "") + std::to_string(silent[i]);
+      dead = true;
+    }
+    const std::string plural = who.rfind("ranks ", 0) == 0 ? " are" : " is";
+    std::string why;
+    if (dead) {
+      why = who + plural + " gone (no heartbeat for " + Seconds(kSurvey) + ": the process died, was stopped or lost the network)";
+    } else if (timeout) {
+      why = who + " did not take part within --dist-timeout " + Seconds(options.timeout);
+    } else {
+      why = who + plural + " gone (its process died or its connection closed)";
+    }
+    return util::FailedPrecondition(Where(phase) + ": " + why + " [c10d: " + what + "]");
   }
   util::Status Run(const std::string& phase, const std::function<void()>& body) const {
     try {

@@ -77,7 +77,7 @@ constexpr std::array kRules = {
     Rule{"rndla.", "point_backbone.", kKeep},
     // PVN3D's PointNet++ (pvn3d.py: self.pointnet2 = Pointnet2MSG): SA_modules / FP_modules as ours.
     Rule{"pointnet2.", "point_backbone.", kUnwrapAllBn},
-    // ---- DFTr blocks: the only used list entries are ds index 3 and up index 0 (anchors §1.3) ----
+    // ---- DFTr blocks: the only used list entries are ds index 3 and up index 0 (docs/references.md §1.3) ----
     Rule{"ds_fuse_r2p_pre_layers.0.", "fusion.ds3.rgb_pre.", kUnwrapBn},
     Rule{"ds_fuse_p2r_pre_layers.0.", "fusion.ds3.point_pre.", kUnwrapBn},
     Rule{"ds_dftr_layer.0.", "fusion.ds3.dftr.", kKeep},

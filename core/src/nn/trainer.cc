@@ -21,6 +21,7 @@
 #include "posevote/nn/distributed.h"
 #include "posevote/nn/input.h"
 #include "posevote/nn/loss.h"
+#include "posevote/nn/sync_batch_norm.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/util/files.h"
@@ -274,6 +275,11 @@ struct Trainer::Impl {
   std::unique_ptr<torch::optim::Adam> optimizer;
   std::vector<at::Tensor> parameters;
   ProcessGroup* group = nullptr;  // data-parallel when set (nn/distributed.h)
+  // train.sync_batchnorm over a group: attached to the network's layers while the trainer lives.
+  std::unique_ptr<BatchNormSync> bn_sync;
+  ~Impl() {
+    if (bn_sync) (void)AttachBatchNormSync(*model.module, nullptr);
+  }
 
   int world_size() const { return group == nullptr ? 1 : group->world_size(); }
   int rank() const { return group == nullptr ? 0 : group->rank(); }
@@ -311,6 +317,11 @@ util::Result<std::unique_ptr<Trainer>> Trainer::Create(TrainableModel model, con
   impl->data = &data;
   impl->out_dir = std::move(out_dir);
   impl->group = group;
+  if (options.sync_batchnorm && group != nullptr && group->world_size() > 1) {
+    auto sync = std::make_unique<BatchNormSync>(*group);
+    if (auto layers = AttachBatchNormSync(*impl->model.module, sync.get()); !layers.ok()) return layers.status();
+    impl->bn_sync = std::move(sync);
+  }
   for (const auto& p : impl->model.module->parameters()) {
     if (p.requires_grad()) impl->parameters.push_back(p);
   }
@@ -476,12 +487,14 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
       for (auto& group : m.optimizer->param_groups()) static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
       torch::manual_seed(Mix(static_cast<std::uint64_t>(opt.seed), static_cast<std::uint64_t>(step),
                              0x57E9 + static_cast<std::uint64_t>(m.rank())));
+      const std::string where = "epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1);
+      if (m.bn_sync) m.bn_sync->Begin(where);
       const VectorFieldHead::Output out = m.model.forward(batch.value().input);
+      if (m.bn_sync && !m.bn_sync->ok()) return m.bn_sync->End();
       const LossTerms terms = ComputeLoss(out, batch.value().targets, opt.loss);
       double total = terms.total.item<double>();
       double seg = terms.seg.item<double>(), kp = terms.kp.item<double>(), ctr = terms.ctr.item<double>();
       lap(record.profile.forward_s);
-      const std::string where = "epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1);
       at::Tensor backward_loss = terms.total;
       if (m.group != nullptr) {
         // The global batch's losses (seg: mean of the ranks' means; kp, ctr: sums over the batch),
@@ -499,6 +512,7 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
       }
       m.optimizer->zero_grad();
       backward_loss.backward();
+      if (m.bn_sync) PV_RETURN_IF_ERROR(m.bn_sync->End());
       if (m.group != nullptr) {
         PV_RETURN_IF_ERROR(m.group->AllReduceMeanGradients(m.parameters, where + ": all-reduce of the gradients"));
       }

@@ -20,8 +20,10 @@ Frame ToFrame(const io::BopFrame& bop_frame) {
   for (const io::BopGroundTruth& gt : info.ground_truth) frame.ground_truth.push_back({gt.obj_id, gt.cam_from_obj});
   if (!bop_frame.masks_visib.empty() && bop_frame.masks_visib.size() == info.ground_truth.size()) {
     frame.label_map = cv::Mat::zeros(bop_frame.masks_visib[0].size(), CV_32SC1);
+    frame.instance_map = cv::Mat::zeros(bop_frame.masks_visib[0].size(), CV_32SC1);
     for (std::size_t g = 0; g < bop_frame.masks_visib.size(); ++g) {
       frame.label_map.setTo(info.ground_truth[g].obj_id, bop_frame.masks_visib[g]);
+      frame.instance_map.setTo(static_cast<int>(g) + 1, bop_frame.masks_visib[g]);
     }
   }
   return frame;
@@ -94,6 +96,7 @@ namespace posevote::pipeline {
 util::Result<SplitSource> SplitSource::Open(const std::filesystem::path& root, const Options& options) {
   io::BopDatasetOptions dataset_options;
   dataset_options.split = options.split;
+  dataset_options.camera_file = options.camera_file;
   auto opened = io::BopDataset::Open(root, dataset_options);
   if (!opened.ok()) return opened.status();
   SplitSource source;

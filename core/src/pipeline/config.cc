@@ -40,6 +40,17 @@ config::OptionsSchema<MaskFilterOptions> MakeMaskFilterSchema() {
       .Help("relabel only if the voted center is within this factor of the object radius");
   return s;
 }
+config::OptionsSchema<InstanceOptions> MakeInstanceSchema() {
+  config::OptionsSchema<InstanceOptions> s;
+  s.Add("max", &InstanceOptions::max)
+      .Range(1, 1000)
+      .Help("instances per object and frame, separated by MeanShift on the center votes; 1 = one per class");
+  s.Add("bandwidth_rel", &InstanceOptions::bandwidth_rel)
+      .Range(1e-3, 10.0)
+      .Help("MeanShift bandwidth as a fraction of the object's diameter");
+  s.Add("min_points", &InstanceOptions::min_points).Range(1, 1 << 22).Help("points a cluster needs to be an instance");
+  return s;
+}
 config::OptionsSchema<LossOptions> MakeLossSchema() {
   config::OptionsSchema<LossOptions> s;
   s.Add("seg_weight", &LossOptions::seg_weight).Min(0).Help("weight of the segmentation focal loss");
@@ -74,6 +85,8 @@ config::OptionsSchema<TrainOptions> MakeTrainSchema() {
   s.Add("bn_recalibration_batches", &TrainOptions::bn_recalibration_batches)
       .Range(0, 100000)
       .Help("after each epoch, recompute BatchNorm statistics over this many un-augmented training batches (0 = off)");
+  s.Add("sync_batchnorm", &TrainOptions::sync_batchnorm)
+      .Help("with several processes: BatchNorm statistics of the global batch, all-reduced over the ranks (false = each rank's own)");
   s.Add("canonical_symmetric_targets", &TrainOptions::canonical_symmetric_targets)
       .Help("offset targets of a symmetric object from its canonical equivalent pose (false = the raw pose, as the reference)");
   s.AddNested("loss", &TrainOptions::loss, MakeLossSchema()).Help("loss weights (DFTr of_l1_loss + focal)");
@@ -87,6 +100,8 @@ config::OptionsSchema<PipelineOptions> MakePipelineSchema() {
   s.AddNested("preprocess", &PipelineOptions::preprocess, MakePreprocessSchema()).Help("frame preprocessing");
   s.Add("predictor", &PipelineOptions::predictor).Kind("predictor").Required().Help("field predictor");
   s.AddNested("mask_filter", &PipelineOptions::mask_filter, MakeMaskFilterSchema()).Help("center-cluster mask filter");
+  s.AddNested("instances", &PipelineOptions::instances, MakeInstanceSchema())
+      .Help("several instances of one object: MeanShift on the per-point center votes [PVN3D]");
   s.Add("voter", &PipelineOptions::voter).Kind("voter").Required().Help("keypoint voter");
   s.Add("solver", &PipelineOptions::solver).Kind("solver").Help("pose solver");
   s.Add("refiner", &PipelineOptions::refiner).Kind("refiner").Help("optional pose refiner");

@@ -141,16 +141,10 @@ util::Result<ExperimentReport> RunExperiment(const Pipeline& pipeline, std::span
       report.stage_times.Add(outcome.stages_ms);
       outcome.poses[0] = result.value().poses;
       if (!compare.empty()) {
-        // The same mask-filtered fields, voted again: one forward pass for every voter.
-        const FieldPrediction& fields = result.value().prediction;
-        const std::vector<VoteInput> votes = SplitByObject(fields, fields.PointsOr(observation.value().points));
+        // The same mask-filtered fields and instances, voted again: one forward pass for every voter.
         for (std::size_t v = 0; v < compare.size(); ++v) {
-          for (const VoteInput& object_votes : votes) {
-            auto model = objects.find(object_votes.obj_id);
-            if (model == objects.end()) continue;
-            outcome.poses[1 + v].push_back(
-                pipeline.EstimatePose(object_votes, model->second, outcome.has_center, *compare[v].voter));
-          }
+          outcome.poses[1 + v] =
+              pipeline.EstimatePoses(result.value().votes, objects, outcome.has_center, *compare[v].voter);
         }
       }
       for (std::size_t v = 0; v < report.voters.size(); ++v) {

@@ -1,5 +1,6 @@
 #include "posevote/pipeline/mask_filter.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -68,15 +69,22 @@ util::Status CheckInputs(const FieldPrediction& prediction, const Points3f& poin
 
 }  // namespace
 
-util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
-                                                   const std::map<int, double>& radius_m, double radius_factor,
-                                                   const Voter& center_voter) {
-  PV_RETURN_IF_ERROR(CheckInputs(prediction, points, radius_factor));
-  const int n = prediction.num_points();
+namespace {
+
+// Steps shared by both filters: the classes' limits (radius_factor · radius), the classes without
+// a model made background, then (Relabel) every foreground point given its nearest candidate.
+struct Filter {
   std::map<int, double> limits;  // class → radius_factor · radius, for the classes present
-  std::set<int> unknown;         // labelled classes without an object model
+  MaskFilterResult result;
+};
+
+util::Result<Filter> Prepare(const FieldPrediction& prediction, const Points3f& points,
+                             const std::map<int, double>& radius_m, double radius_factor) {
+  PV_RETURN_IF_ERROR(CheckInputs(prediction, points, radius_factor));
+  Filter filter;
+  std::set<int> unknown;  // labelled classes without an object model
   for (int label : prediction.labels) {
-    if (label <= 0 || limits.count(label) > 0 || unknown.count(label) > 0) continue;
+    if (label <= 0 || filter.limits.count(label) > 0 || unknown.count(label) > 0) continue;
     const auto radius = radius_m.find(label);
     if (radius == radius_m.end()) {
       unknown.insert(label);
@@ -85,10 +93,9 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
     if (!(radius->second > 0.0) || !std::isfinite(radius->second)) {
       return util::InvalidArgument("mask filter: no positive radius for object " + std::to_string(label));
     }
-    limits[label] = radius_factor * radius->second;
+    filter.limits[label] = radius_factor * radius->second;
   }
-
-  MaskFilterResult result;
+  MaskFilterResult& result = filter.result;
   result.labels = prediction.labels;
   // A class the scene has no model for cannot be posed: its points become background, and the
   // class is reported as skipped (a network trained on more objects than the dataset has).
@@ -101,8 +108,45 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
       ++result.num_relabelled;
     }
   }
-  std::vector<std::pair<int, Eigen::Vector3d>> candidates;  // sorted by class id (std::map order)
-  for (const auto& [obj_id, limit] : limits) {
+  return filter;
+}
+
+// Relabels by result.candidates (sorted by class id: ties go to the lower one).
+MaskFilterResult Relabel(const FieldPrediction& prediction, const Points3f& points, Filter filter) {
+  MaskFilterResult& result = filter.result;
+  if (result.candidates.empty()) return std::move(result);
+  const Points3f& center_offsets = prediction.offsets[prediction.num_keypoints];
+  for (int i = 0; i < prediction.num_points(); ++i) {
+    if (result.labels[i] <= 0) continue;  // background, or a class without a model (above)
+    const Eigen::Vector3d q =
+        points.row(i).transpose().cast<double>() - center_offsets.row(i).transpose().cast<double>();
+    if (!q.allFinite()) continue;
+    int nearest = 0;
+    double nearest_distance = std::numeric_limits<double>::infinity();
+    for (const auto& [obj_id, center] : result.candidates) {
+      const double distance = (q - center).norm();
+      if (distance < nearest_distance) {
+        nearest_distance = distance;
+        nearest = obj_id;
+      }
+    }
+    if (nearest_distance < filter.limits.at(nearest) && result.labels[i] != nearest) {
+      result.labels[i] = nearest;
+      ++result.num_relabelled;
+    }
+  }
+  return std::move(result);
+}
+
+}  // namespace
+
+util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
+                                                   const std::map<int, double>& radius_m, double radius_factor,
+                                                   const Voter& center_voter) {
+  auto filter = Prepare(prediction, points, radius_m, radius_factor);
+  if (!filter.ok()) return filter.status();
+  MaskFilterResult& result = filter->result;
+  for (const auto& [obj_id, limit] : filter->limits) {
     auto voted = center_voter.Vote(CenterVotes(prediction, points, obj_id));
     if (!voted.ok()) {
       result.skipped[obj_id] = voted.status();
@@ -114,31 +158,31 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
     }
     const Eigen::Vector3d center = voted->positions.row(0).transpose();
     result.centers[obj_id] = center;
-    candidates.emplace_back(obj_id, center);
+    result.candidates.emplace_back(obj_id, center);  // std::map order: by class id
   }
-  if (candidates.empty()) return result;
+  return Relabel(prediction, points, std::move(filter).value());
+}
 
-  const Points3f& center_offsets = prediction.offsets[prediction.num_keypoints];
-  for (int i = 0; i < n; ++i) {
-    if (result.labels[i] <= 0) continue;  // background, or a class without a model (above)
-    const Eigen::Vector3d q =
-        points.row(i).transpose().cast<double>() - center_offsets.row(i).transpose().cast<double>();
-    if (!q.allFinite()) continue;
-    int nearest = 0;
-    double nearest_distance = std::numeric_limits<double>::infinity();
-    for (const auto& [obj_id, center] : candidates) {
-      const double distance = (q - center).norm();
-      if (distance < nearest_distance) {
-        nearest_distance = distance;
-        nearest = obj_id;
-      }
-    }
-    if (nearest_distance < limits.at(nearest) && result.labels[i] != nearest) {
-      result.labels[i] = nearest;
-      ++result.num_relabelled;
+util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
+                                                   const std::map<int, double>& radius_m, double radius_factor,
+                                                   std::span<const ObjectVotes> instances) {
+  auto filter = Prepare(prediction, points, radius_m, radius_factor);
+  if (!filter.ok()) return filter.status();
+  MaskFilterResult& result = filter->result;
+  for (const ObjectVotes& instance : instances) {
+    const int obj_id = instance.votes.obj_id;
+    if (filter->limits.count(obj_id) > 0 && instance.center.allFinite()) {
+      result.candidates.emplace_back(obj_id, instance.center);
     }
   }
-  return result;
+  std::stable_sort(result.candidates.begin(), result.candidates.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (const auto& [obj_id, limit] : filter->limits) {
+    const bool found = std::any_of(result.candidates.begin(), result.candidates.end(),
+                                   [&](const auto& c) { return c.first == obj_id; });
+    if (!found) result.skipped[obj_id] = util::NotFound("mask filter: no instance center for object " + std::to_string(obj_id));
+  }
+  return Relabel(prediction, points, std::move(filter).value());
 }
 
 }  // namespace posevote::pipeline

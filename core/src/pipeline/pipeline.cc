@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <thread>
 
 #include "posevote/geometry/depth.h"
@@ -68,6 +69,18 @@ std::unique_ptr<Pipeline> Pipeline::Compose(const PipelineOptions& options, cons
                         "false): set preprocess.pyramid.fusion_indices: true");
     }
   }
+  if (options.instances.max > 1) {
+    // The instances are clusters of the predicted centers p − o_ctr: the center field and its length.
+    const std::vector<std::string> provided = p->predictor_->Provides();
+    for (const std::string_view need : {plugin::capability::kCenter, plugin::capability::kOffsetMagnitude}) {
+      if (std::find(provided.begin(), provided.end(), need) != provided.end()) continue;
+      diagnostics.Error(options.predictor.mark, "instances.max",
+                        "instances.max " + std::to_string(options.instances.max) +
+                            " clusters the predicted object centers, which needs '" + std::string(need) + "'; '" +
+                            p->predictor_->key() + "' (predictor) does not provide it; it provides: " +
+                            (provided.empty() ? std::string("nothing") : util::Join(provided, ", ")));
+    }
+  }
   CheckFeeds(*p->predictor_, "predictor", *p->voter_, "voter", options.voter.mark, diagnostics);
   CheckFeeds(*p->voter_, "voter", *p->solver_, "solver", options.solver.mark, diagnostics);
   if (p->refiner_) CheckFeeds(*p->solver_, "solver", *p->refiner_, "refiner", options.refiner.mark, diagnostics);
@@ -106,6 +119,9 @@ util::Result<Observation> PreprocessFrame(const Frame& frame, const PreprocessOp
   const bool has_labels =
       !frame.label_map.empty() && frame.label_map.type() == CV_32SC1 && frame.label_map.size() == frame.depth.size();
   if (has_labels) obs.gt_labels.resize(n);
+  const bool has_instances = !frame.instance_map.empty() && frame.instance_map.type() == CV_32SC1 &&
+                             frame.instance_map.size() == frame.depth.size();
+  if (has_instances) obs.gt_instances.resize(n);
   for (int i = 0; i < n; ++i) {
     const int row = idx[i] / obs.width;
     const int col = idx[i] % obs.width;
@@ -117,6 +133,7 @@ util::Result<Observation> PreprocessFrame(const Frame& frame, const PreprocessOp
       obs.colors.row(i) << c[0], c[1], c[2];
     }
     if (has_labels) obs.gt_labels[i] = frame.label_map.at<int>(row, col);
+    if (has_instances) obs.gt_instances[i] = frame.instance_map.at<int>(row, col);
   }
 
   if (pre.normals != "none") {
@@ -165,6 +182,95 @@ std::vector<VoteInput> SplitByObject(const FieldPrediction& prediction, const Po
                                  prediction.confidences, rows));
   }
   return inputs;
+}
+
+namespace {
+
+// An int param of the predictor, when it has one.
+std::optional<std::int64_t> PredictorIntParam(const PipelineOptions& options, std::string_view key) {
+  const config::ConfigNode& params = options.predictor.params;
+  const config::ConfigNode* node = params.is_map() ? params.Find(key) : nullptr;
+  return node != nullptr && node->is_scalar() ? node->AsInt() : std::nullopt;
+}
+
+// SplitByObject's inputs, each with support 1.
+std::vector<ObjectVotes> OnePerObject(const FieldPrediction& prediction, const Points3f& points) {
+  std::vector<ObjectVotes> out;
+  for (VoteInput& votes : SplitByObject(prediction, points)) out.push_back({std::move(votes), 1.0});
+  return out;
+}
+
+}  // namespace
+
+std::string ImageSizeWarning(const PipelineOptions& options, int width, int height) {
+  const std::optional<std::int64_t> w = PredictorIntParam(options, "image_width");
+  const std::optional<std::int64_t> h = PredictorIntParam(options, "image_height");
+  if (!w || !h || (*w == width && *h == height)) return "";
+  return "the network (" + options.predictor.type + ") is built for " + std::to_string(*w) + "×" + std::to_string(*h) +
+         " images, the dataset's are " + std::to_string(width) + "×" + std::to_string(height) +
+         ": it will refuse every frame; use a config built for " + std::to_string(width) + "×" + std::to_string(height) +
+         " (e.g. --set predictor.params.image_width=" + std::to_string(width) +
+         " --set predictor.params.image_height=" + std::to_string(height) + " with weights trained at that size)";
+}
+
+std::string UnknownObjectsWarning(const PipelineOptions& options, const ObjectSet& objects) {
+  const std::optional<std::int64_t> num_classes = PredictorIntParam(options, "num_classes");
+  if (!num_classes || objects.empty()) return "";
+  std::vector<std::string> ids;
+  for (const auto& [obj_id, model] : objects) {
+    if (obj_id > 0 && obj_id < *num_classes) return "";
+    ids.push_back(std::to_string(obj_id));
+  }
+  const std::string known = *num_classes <= 1   ? std::string("no object")
+                            : *num_classes == 2 ? std::string("object 1")
+                                                : "objects 1-" + std::to_string(*num_classes - 1);
+  return "the network (" + options.predictor.type + ", num_classes " + std::to_string(*num_classes) + ") knows " +
+         known + "; none of the dataset's objects (" + util::Join(ids, ", ") +
+         ") is among them, so it will find none: train it on these objects (posevote train), or use a network "
+         "trained on them";
+}
+
+std::vector<ObjectVotes> SplitByInstance(const FieldPrediction& prediction, const Points3f& points,
+                                         const std::map<int, double>& diameter_m, const InstanceOptions& options) {
+  std::vector<ObjectVotes> out;
+  const int center = prediction.num_keypoints;
+  const bool clusterable = prediction.has_center && prediction.offsets_have_magnitude &&
+                           static_cast<int>(prediction.offsets.size()) > center &&
+                           prediction.offsets[static_cast<std::size_t>(center)].rows() == points.rows();
+  if (!clusterable) return OnePerObject(prediction, points);
+  std::map<int, std::vector<int>> members;
+  for (int i = 0; i < prediction.num_points(); ++i) {
+    if (prediction.labels[i] > 0) members[prediction.labels[i]].push_back(i);
+  }
+  const Points3f& center_offsets = prediction.offsets[static_cast<std::size_t>(center)];
+  for (const auto& [obj_id, rows] : members) {
+    const auto diameter = diameter_m.find(obj_id);
+    if (diameter == diameter_m.end() || !(diameter->second > 0)) continue;
+    Points3d centers(static_cast<Eigen::Index>(rows.size()), 3);
+    for (std::size_t j = 0; j < rows.size(); ++j) {
+      centers.row(static_cast<Eigen::Index>(j)) =
+          (points.row(rows[j]) - center_offsets.row(rows[j])).cast<double>();
+    }
+    const CenterClusters clusters = ClusterCenters(centers, options.bandwidth_rel * diameter->second);
+    if (clusters.modes.empty()) continue;
+    // Clusters are largest first: the instances are a prefix (at least the largest).
+    std::size_t kept = 1;
+    while (kept < clusters.modes.size() && static_cast<int>(kept) < options.max &&
+           clusters.members[kept] >= options.min_points) {
+      ++kept;
+    }
+    for (std::size_t k = 0; k < kept; ++k) {
+      std::vector<int> instance_rows;
+      for (std::size_t j = 0; j < rows.size(); ++j) {
+        if (clusters.assignment[j] == static_cast<int>(k)) instance_rows.push_back(rows[j]);
+      }
+      out.push_back({GatherVotes(obj_id, prediction.offsets_have_magnitude, points, prediction.offsets,
+                                 prediction.confidences, instance_rows),
+                     static_cast<double>(clusters.members[k]) / static_cast<double>(clusters.members[0]),
+                     clusters.modes[k]});
+    }
+  }
+  return out;
 }
 
 namespace {
@@ -249,6 +355,27 @@ PoseEstimate Pipeline::EstimatePose(const VoteInput& votes, const ObjectModel& m
   return est;
 }
 
+std::vector<ObjectVotes> Pipeline::SplitVotes(const FieldPrediction& prediction, const Points3f& points,
+                                              const ObjectSet& objects) const {
+  if (options_.instances.max <= 1) return OnePerObject(prediction, points);
+  std::map<int, double> diameter_m;
+  for (const auto& [obj_id, model] : objects) diameter_m[obj_id] = model.diameter;
+  return SplitByInstance(prediction, points, diameter_m, options_.instances);
+}
+
+std::vector<PoseEstimate> Pipeline::EstimatePoses(std::span<const ObjectVotes> inputs, const ObjectSet& objects,
+                                                  bool has_center, const Voter& voter) const {
+  std::vector<PoseEstimate> poses;
+  for (const ObjectVotes& input : inputs) {
+    auto model = objects.find(input.votes.obj_id);
+    if (model == objects.end()) continue;  // a label of an object we have no model for
+    PoseEstimate est = EstimatePose(input.votes, model->second, has_center, voter);
+    est.score *= input.support;
+    poses.push_back(std::move(est));
+  }
+  return poses;
+}
+
 util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Observation& observation,
                                                    const ObjectSet& objects) const {
   FrameResult result;
@@ -265,28 +392,46 @@ util::Result<FrameResult> Pipeline::RunObservation(const Frame& frame, const Obs
                           std::to_string(points.rows()) + " points");
   }
 
+  const bool several = options_.instances.max > 1;
+  bool split = false;      // result.votes already holds the split of the final labels
+  double instances_ms = 0;  // both splits, when the mask filter needs one before it
   if (options_.mask_filter.enabled && result.prediction.has_center) {
     // The center votes use the pipeline's own voter (DFTr votes centers with WVWV, FFB6D with
-    // MeanShift, each the voter of its pipeline).
-    watch.Restart();
+    // MeanShift, each the voter of its pipeline); with several instances the candidates are the
+    // instances' MeanShift modes, so the labels are split first (timed as "instances").
     std::map<int, double> radius_m;
     for (const auto& [obj_id, model] : objects) radius_m[obj_id] = model.radius;
-    auto filtered = FilterMaskByCenters(result.prediction, points, radius_m,
-                                        options_.mask_filter.radius_factor, *voter_);
+    util::Result<MaskFilterResult> filtered = util::Internal("mask filter not run");
+    if (several) {
+      watch.Restart();
+      result.votes = SplitVotes(result.prediction, points, objects);
+      instances_ms = watch.ElapsedMs();
+      watch.Restart();
+      filtered = FilterMaskByCenters(result.prediction, points, radius_m, options_.mask_filter.radius_factor,
+                                     std::span<const ObjectVotes>(result.votes));
+    } else {
+      watch.Restart();
+      filtered = FilterMaskByCenters(result.prediction, points, radius_m, options_.mask_filter.radius_factor, *voter_);
+    }
     if (!filtered.ok()) return filtered.status();
+    // Labels the filter left as they were are split as they were.
+    split = several && filtered->num_relabelled == 0;
     result.prediction.labels = std::move(filtered.value().labels);
     result.timings.Add("mask_filter", watch.ElapsedMs());
   }
 
   double vote_ms = 0, solve_ms = 0, refine_ms = 0;
-  for (const VoteInput& votes : SplitByObject(result.prediction, points)) {
-    auto model = objects.find(votes.obj_id);
-    if (model == objects.end()) continue;  // a label of an object we have no model for
-    PoseEstimate est = EstimatePose(votes, model->second, result.prediction.has_center);
+  if (!split) {
+    watch.Restart();
+    result.votes = SplitVotes(result.prediction, points, objects);
+    instances_ms += watch.ElapsedMs();
+  }
+  if (several) result.timings.Add("instances", instances_ms);
+  result.poses = EstimatePoses(result.votes, objects, result.prediction.has_center, *voter_);
+  for (const PoseEstimate& est : result.poses) {
     for (const auto& [stage, ms] : est.timings.stages_ms) {
       (stage == "vote" ? vote_ms : stage == "solve" ? solve_ms : refine_ms) += ms;
     }
-    result.poses.push_back(std::move(est));
   }
   result.timings.Add("vote", vote_ms);
   result.timings.Add("solve", solve_ms);

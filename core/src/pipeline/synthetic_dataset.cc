@@ -159,6 +159,11 @@ Scene ComposeScene(const std::vector<SyntheticModel>& models, const SyntheticDat
   std::shuffle(order.begin(), order.end(), rng);
   order.resize(static_cast<std::size_t>(count));
   std::sort(order.begin(), order.end());
+  if (options.instances > 1) {  // each drawn object `instances` times, copies side by side in the list
+    std::vector<int> copies;
+    for (const int m : order) copies.insert(copies.end(), static_cast<std::size_t>(options.instances), m);
+    order = std::move(copies);
+  }
 
   // Rest each object on a bounding-box face, yaw at random, and pack the footprints.
   std::vector<std::pair<Eigen::Vector2d, double>> footprints;
@@ -311,6 +316,7 @@ util::Status ValidateOptions(const SyntheticDatasetOptions& o) {
   if (!(o.depth_scale > 0)) return util::InvalidArgument("synth: depth_scale must be positive");
   if (!(o.models_scale > 0)) return util::InvalidArgument("synth: models_scale must be positive");
   if (o.num_threads < 1) return util::InvalidArgument("synth: --threads must be at least 1");
+  if (o.instances < 1) return util::InvalidArgument("synth: --instances must be at least 1");
   return util::Status::Ok();
 }
 
@@ -508,6 +514,7 @@ std::map<std::string, std::string> RecordArguments(const SyntheticDatasetOptions
   // before they existed still resumes.
   if (o.models_center) arguments["models_center"] = "true";
   if (!o.builtin) arguments["builtin"] = "false";
+  if (o.instances != 1) arguments["instances"] = std::to_string(o.instances);
   if (!o.objects.empty()) {
     std::string ids;
     for (const int id : o.objects) ids += (ids.empty() ? "" : ",") + std::to_string(id);

@@ -12,12 +12,16 @@
 #include <cstring>
 #include <exception>
 #include <filesystem>
+#include <memory>
+#include <mutex>
 #include <set>
 #include <string_view>
 #include <system_error>
 #include <utility>
 
 #include "posevote/plugin/abi.h"
+#include "posevote/plugin/manifest.h"
+#include "posevote/util/sha256.h"
 #include "posevote/util/strings.h"
 
 namespace posevote::plugin {
@@ -84,7 +88,9 @@ std::string OctalMode(mode_t mode) {
 }  // namespace
 
 util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder) {
-  const std::string what = std::string(is_folder ? "plugin folder '" : "plugin library '") + path + "': ";
+  const bool is_manifest = std::string_view(path).ends_with(".manifest.yaml");
+  const std::string what =
+      std::string(is_folder ? "plugin folder '" : is_manifest ? "plugin manifest '" : "plugin library '") + path + "': ";
   const std::string remedy = std::string("; set ") + kAllowUntrustedVariable + "=1 to load it anyway";
   if (!fs::path(path).is_absolute()) {
     return util::FailedPrecondition(what + "not trusted: not an absolute path (a relative entry would resolve " +
@@ -109,15 +115,12 @@ util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder) {
   return util::Status::Ok();
 }
 
-util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
-  std::error_code error;
-  if (!fs::exists(path, error)) return LibraryError(util::StatusCode::kNotFound, path, "file not found");
-  const fs::path real_path = fs::canonical(path, error);
-  if (error) return LibraryError(util::StatusCode::kIoError, path, "cannot resolve the path: " + error.message());
-  for (const LoadedLibrary& loaded : libraries_) {
-    if (loaded.real_path == real_path.string() && loaded.registry == &registry) return util::Status::Ok();
-  }
+namespace {
 
+// Opens `real_path` (after the caller resolved it) and runs its register function into
+// `staging`; `family` gets the ABI record's family. Messages name `path` as the caller gave it.
+util::Status OpenLibrary(const std::string& path, const std::string& real_path, Registry& staging,
+                         std::string& family) {
   // Opened by its real path so that a bare file name is never looked up on the library path.
   // The handle is deliberately never closed (see the header).
   void* handle = dlopen(real_path.c_str(), RTLD_NOW | RTLD_LOCAL);
@@ -145,7 +148,6 @@ util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
   PosevoteRegisterFn register_function = nullptr;
   static_assert(sizeof(register_function) == sizeof(register_symbol));
   std::memcpy(&register_function, &register_symbol, sizeof(register_function));
-  Registry staging;
   std::vector<char> message(kErrorBufferSize, '\0');
   int result = 0;
   // The entry point must not throw (it is a C function); a hand-written one might.
@@ -163,18 +165,190 @@ util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
                         "register function failed: " +
                             (message.front() != '\0' ? std::string(message.data()) : std::string("(no message)")));
   }
+  family = abi->family != nullptr ? abi->family : "";
+  staging.SetLibrary(path);
+  return util::Status::Ok();
+}
 
+std::string EmittedSchema(const config::ParamSchema& schema) { return config::EmitYaml(SchemaToNode(schema)); }
+
+// A library described by its manifest and opened on first use: the factory of each of its
+// registry entries opens it (once, for all of them), checks it against the manifest and calls
+// the library's own factory. Thread-safe: Open is serialised.
+class LazyLibrary {
+ public:
+  LazyLibrary(std::string path, std::string real_path, std::string manifest_path, Manifest manifest, bool verify)
+      : path_(std::move(path)),
+        real_path_(std::move(real_path)),
+        manifest_path_(std::move(manifest_path)),
+        manifest_(std::move(manifest)),
+        verify_(verify) {}
+
+  util::Result<std::unique_ptr<Plugin>> Create(const std::string& key, const config::ConfigNode& params) {
+    PV_RETURN_IF_ERROR(Open());
+    const PluginInfo* info = opened_.Find(key);
+    PV_CHECK(info != nullptr);  // Open checked that the library registers every key of the manifest
+    return info->factory(params);
+  }
+
+ private:
+  util::Status Open() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!tried_) {
+      tried_ = true;
+      status_ = OpenAndVerify();
+    }
+    return status_;
+  }
+
+  util::Status Mismatch(const std::string& what) const {
+    return LibraryError(util::StatusCode::kFailedPrecondition, path_,
+                        "does not match its manifest '" + manifest_path_ + "': " + what +
+                            "; rebuild the library (its manifest is written with it) or set " +
+                            kAllowUntrustedVariable + "=1 to load it anyway");
+  }
+
+  util::Status OpenAndVerify() {
+    if (verify_) {
+      // The library may have been replaced since it was described: check it again, then its hash.
+      PV_RETURN_IF_ERROR(CheckPluginPathTrusted(path_, /*is_folder=*/false));
+      util::Result<std::string> hash = util::Sha256OfFile(real_path_);
+      if (!hash.ok()) return LibraryError(hash.status().code(), path_, hash.status().message());
+      if (*hash != manifest_.sha256) {
+        return Mismatch("the file's sha256 is " + *hash + ", the manifest says " + manifest_.sha256 +
+                        " (the library was changed after its manifest was written)");
+      }
+    }
+    std::string family;
+    PV_RETURN_IF_ERROR(OpenLibrary(path_, real_path_, opened_, family));
+    std::vector<std::string> listed;
+    for (const ManifestPlugin& plugin : manifest_.plugins) listed.push_back(plugin.key);
+    const std::vector<std::string> registered = opened_.Keys();
+    if (registered != listed) {
+      // Always refused: the registry entries (and their keys) came from the manifest.
+      return Mismatch("it registers " + util::Join(registered, ", ") + "; the manifest lists " +
+                      util::Join(listed, ", "));
+    }
+    if (verify_) {
+      for (const ManifestPlugin& plugin : manifest_.plugins) {
+        if (EmittedSchema(*opened_.Find(plugin.key)->schema) != EmittedSchema(*plugin.schema)) {
+          return Mismatch("the params of '" + plugin.key + "' differ");
+        }
+      }
+    }
+    return util::Status::Ok();
+  }
+
+  const std::string path_;
+  const std::string real_path_;
+  const std::string manifest_path_;
+  const Manifest manifest_;
+  const bool verify_;
+  std::mutex mutex_;
+  bool tried_ = false;
+  util::Status status_;
+  Registry opened_;  // what the library itself registered
+};
+
+}  // namespace
+
+util::Result<std::string> Loader::RealPathIfNew(const std::string& path, const Registry& registry) const {
+  std::error_code error;
+  if (!fs::exists(path, error)) return LibraryError(util::StatusCode::kNotFound, path, "file not found");
+  const fs::path real_path = fs::canonical(path, error);
+  if (error) return LibraryError(util::StatusCode::kIoError, path, "cannot resolve the path: " + error.message());
+  for (const LoadedLibrary& loaded : libraries_) {
+    if (loaded.real_path == real_path.string() && loaded.registry == &registry) return std::string();
+  }
+  return real_path.string();
+}
+
+util::Status Loader::LoadLibrary(const std::string& path, Registry& registry) {
+  util::Result<std::string> resolved = RealPathIfNew(path, registry);
+  if (!resolved.ok()) return resolved.status();
+  if (resolved->empty()) return util::Status::Ok();  // already in this registry
+  const std::string real_path = *resolved;
+  Registry staging;
   LoadedLibrary loaded;
+  PV_RETURN_IF_ERROR(OpenLibrary(path, real_path, staging, loaded.family));
   loaded.path = path;
-  loaded.real_path = real_path.string();
-  loaded.family = abi->family != nullptr ? abi->family : "";
+  loaded.real_path = real_path;
   loaded.keys = staging.Keys();
   loaded.registry = &registry;
-  staging.SetLibrary(path);
   util::Status merged = registry.Merge(std::move(staging));
   if (!merged.ok()) return LibraryError(merged.code(), path, merged.message());
   libraries_.push_back(std::move(loaded));
   return util::Status::Ok();
+}
+
+util::Status Loader::DescribeLibrary(const std::string& path, Registry& registry, bool verify) {
+  util::Result<std::string> resolved = RealPathIfNew(path, registry);
+  if (!resolved.ok()) return resolved.status();
+  if (resolved->empty()) return util::Status::Ok();  // already in this registry
+  const std::string real_path = *resolved;
+  const std::string manifest_path = ManifestPathFor(path);
+  std::error_code error;
+  if (!fs::exists(manifest_path, error)) {
+    return LibraryError(util::StatusCode::kNotFound, path,
+                        "no manifest '" + manifest_path +
+                            "' beside it (a plugin library is described by its manifest before it is opened; "
+                            "posevote_add_plugin_library writes it at build time, posevote_plugin_manifest LIBRARY "
+                            "MANIFEST writes one)");
+  }
+  if (verify) PV_RETURN_IF_ERROR(CheckPluginPathTrusted(manifest_path, /*is_folder=*/false));
+  util::Result<Manifest> manifest = ReadManifest(manifest_path);
+  if (!manifest.ok()) return LibraryError(manifest.status().code(), path, manifest.status().message());
+  const std::string file_name = fs::path(path).filename().string();
+  if (manifest->library != file_name) {
+    return LibraryError(util::StatusCode::kFailedPrecondition, path,
+                        "its manifest '" + manifest_path + "' describes '" + manifest->library + "', not '" +
+                            file_name + "'");
+  }
+  const std::string mismatch = AbiMismatch(manifest->abi.View(), HostAbi(manifest->abi.family.c_str()));
+  if (!mismatch.empty()) {
+    return LibraryError(util::StatusCode::kAbiMismatch, path,
+                        "ABI mismatch (manifest '" + manifest_path + "'): " + mismatch +
+                            "; rebuild it against this posevote");
+  }
+
+  LoadedLibrary loaded;
+  loaded.path = path;
+  loaded.real_path = real_path;
+  loaded.manifest = manifest_path;
+  loaded.family = manifest->abi.family;
+  loaded.registry = &registry;
+  auto lazy = std::make_shared<LazyLibrary>(path, real_path, manifest_path, *manifest, verify);
+  Registry staging;
+  for (const ManifestPlugin& plugin : manifest->plugins) {
+    PluginInfo info;
+    info.key = plugin.key;
+    info.description = plugin.description;
+    info.schema = plugin.schema;
+    info.factory = [lazy, key = plugin.key](const config::ConfigNode& params) { return lazy->Create(key, params); };
+    info.library = path;
+    util::Status added = staging.Add(std::move(info));
+    if (!added.ok()) return LibraryError(added.code(), path, "manifest '" + manifest_path + "': " + added.message());
+  }
+  loaded.keys = staging.Keys();
+  util::Status merged = registry.Merge(std::move(staging));
+  if (!merged.ok()) return LibraryError(merged.code(), path, merged.message());
+  libraries_.push_back(std::move(loaded));
+  return util::Status::Ok();
+}
+
+util::Result<Manifest> MakeManifest(const std::string& path) {
+  Registry registry;
+  Loader loader;
+  PV_RETURN_IF_ERROR(loader.LoadLibrary(path, registry));
+  Manifest manifest;
+  manifest.library = fs::path(path).filename().string();
+  const std::string family = loader.libraries().front().family;
+  manifest.abi = ManifestAbi::From(HostAbi(family.c_str()));
+  util::Result<std::string> hash = util::Sha256OfFile(path);
+  if (!hash.ok()) return hash.status();
+  manifest.sha256 = *hash;
+  for (const PluginInfo* info : registry.List()) manifest.plugins.push_back({info->key, info->description, info->schema});
+  return manifest;
 }
 
 util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Registry& registry) {
@@ -215,7 +389,7 @@ util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Regist
           continue;
         }
       }
-      util::Status status = LoadLibrary(file.string(), registry);
+      util::Status status = DescribeLibrary(file.string(), registry, check_trust);
       if (status.ok()) {
         loaded_names.insert(name);
       } else {

@@ -1,4 +1,4 @@
-# A full pipeline config in the shape of ARCHITECTURE.md section 4.
+# A full pipeline config in the shape of docs/architecture.md §4.
 posevote: 1                      # config format version
 plugin_path: []                  # optional extra plugin folders
 objects: {from: dataset}         # or a models folder + keypoints files

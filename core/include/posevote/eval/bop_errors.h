@@ -1,5 +1,5 @@
 // The BOP'19 pose-error functions: VSD, MSSD and MSPD, the symmetry set they minimise over, and
-// the two shortcuts of bop_toolkit's eval_calc_errors.py (metrics_and_bop.md §2; bop_toolkit
+// the two shortcuts of bop_toolkit's eval_calc_errors.py (docs/references.md §8.1; bop_toolkit
 // bop_toolkit_lib/{pose_error,visibility,misc}.py).
 //
 // Units: metres, pixels; poses are cam_from_obj (x_cam = R·x_obj + t). Depth images are

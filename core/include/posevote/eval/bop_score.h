@@ -1,6 +1,6 @@
 // BOP'19 localisation scoring: greedy matching of estimates to ground-truth instances, recall
 // and Average Recall, as bop_toolkit's eval_calc_scores.py, pose_matching.py and score.py
-// define them (metrics_and_bop.md §2, "Recall, AR").
+// define them (docs/references.md §8.3).
 //
 // The unit of work is one target: an (image, object) pair of test_targets_bop19.json. Its
 // estimates are the top inst_count estimates of that object in that image, by decreasing

@@ -1,6 +1,6 @@
 // Pose-error metrics: ADD, ADD-S, ADD(-S), rotation and translation errors, the "0.1·diameter"
 // accuracy and the YCB-Video AUC, with the definitions of bop_toolkit's pose_error.py and of the
-// PoseCNN / PVN3D / FFB6D evaluation code (metrics_and_bop.md §2, anchors §4.4).
+// PoseCNN / PVN3D / FFB6D evaluation code (docs/references.md §8.1, §8.4, §4.4).
 //
 // Units: metres (and degrees for rotations). Poses are cam_from_obj: x_cam = R·x_obj + t.
 // `model_points` are object-frame points, one per row (BOP's models_eval vertices, YCB-Video's

@@ -1,5 +1,5 @@
 // Depth → points: back-projection with the reference pinhole convention and seeded sampling of
-// valid pixels (anchors §3.4, §6 items 3 and 8).
+// valid pixels (docs/references.md §3.4, §6 items 3 and 8).
 #pragma once
 
 #include <cstdint>

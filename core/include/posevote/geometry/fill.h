@@ -2,7 +2,7 @@
 // (J. Ku, A. Harakeh, S. Waslander, "In Defense of Classical Image Processing: Fast Depth
 // Completion on the CPU", CRV 2018; ip_basic `fill_in_multiscale`), with the parameters that
 // [FFB6D] and [PVN3D] use for YCB-Video (`depth_map_utils_ycb.py`, max_depth = 3 m, no
-// extrapolation, bilateral blur; anchors §6 item 6).
+// extrapolation, bilateral blur; docs/references.md §6 item 6).
 #pragma once
 
 #include <opencv2/core/mat.hpp>

@@ -1,4 +1,4 @@
-// Object keypoints by farthest point sampling (FPS), as PVN3D/FFB6D/DFTr select them (anchors §3.3).
+// Object keypoints by farthest point sampling (FPS), as PVN3D/FFB6D/DFTr select them (docs/references.md §3.3).
 //
 // The reference C++ (FFB6D utils/dataset_tools/fps/src/farthest_point_sampling.cpp) has two
 // variants. The default one starts from a random vertex (`srand(time(0))`) and is therefore not

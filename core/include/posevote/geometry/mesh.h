@@ -4,7 +4,7 @@
 // Frames and units: every mesh lives in its own object frame, in metres. Faces are wound
 // counter-clockwise seen from outside, so (v1 − v0) × (v2 − v0) is the outward normal.
 // The procedural builders centre their output on the bounding-box centre (the BOP model origin,
-// metrics_and_bop.md §1), so `ComputeModelInfo(mesh).center` is zero up to rounding.
+// docs/references.md §7), so `ComputeModelInfo(mesh).center` is zero up to rounding.
 // All functions are pure (no shared state) and safe to call from several threads at once.
 #pragma once
 
@@ -71,11 +71,11 @@ TriangleMesh MakeBoxWithHandle(double size_x, double size_y, double size_z, doub
 
 // --- Statistics -----------------------------------------------------------------------------
 
-// Model statistics in BOP's sense (models_info.json, metrics_and_bop.md §1):
+// Model statistics in BOP's sense (models_info.json, docs/references.md §7):
 //   diameter: the largest distance between two vertices (exact: brute force over all pairs,
 //             O(V²): about 50 M pairs, ~0.1 s, for 10 k vertices);
 //   bbox_min/bbox_max: the axis-aligned bounding box of the vertices;
-//   center: the bounding-box centre (PVN3D/FFB6D use the mean of the box corners, anchors §3.3);
+//   center: the bounding-box centre (PVN3D/FFB6D use the mean of the box corners, docs/references.md §3.3);
 //   radius: the largest distance from `center` to a vertex (pipeline::ObjectModel::radius; the
 //           reference radius.txt is half the box diagonal, which is ≥ this value).
 // All in metres. Empty input gives all zeros.

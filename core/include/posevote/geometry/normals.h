@@ -1,7 +1,7 @@
 // Surface normals from a depth image, as organised CV_32FC3 maps (nx, ny, nz) in the camera
 // frame (x right, y down, z forward), one per pixel, (0, 0, 0) where there is none:
 //   - the reference routine of [FFB6D]/[DFTr]: a bit-exact port of normalSpeed's
-//     `depth_normal` (hfutcgncas/normalSpeed, normal.cpp at 2e73483; anchors §6 item 7);
+//     `depth_normal` (hfutcgncas/normalSpeed, normal.cpp at 2e73483; docs/references.md §6 item 7);
 //   - PCL's integral-image normal estimation on the organised cloud, as an alternative.
 // Selected in the config by `preprocess.normals: reference | pcl | none`.
 #pragma once

@@ -1,7 +1,7 @@
 // Neighbour indices for the point backbone: exact kNN over 3-D points (a nanoflann kd-tree, the
 // library the reference loaders use), the [RandLA-Net] level pyramid that [FFB6D] and [DFTr]
-// feed it (anchors §1.1, §6 item 8), and [FFB6D]'s bidirectional fusion indices between point
-// levels and strided pixel maps (anchors §3.7).
+// feed it (docs/references.md §1.1, §6 item 8), and [FFB6D]'s bidirectional fusion indices between point
+// levels and strided pixel maps (docs/references.md §3.7).
 //
 // Index conventions: every point set is a prefix of the sampled points (Observation::points):
 // level l holds points [0, N_l). Indices into a level or a stage's point set are therefore rows

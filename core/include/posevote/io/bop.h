@@ -1,4 +1,4 @@
-// BOP datasets on disk (metrics_and_bop.md §1; bop_toolkit docs/bop_datasets_format.md):
+// BOP datasets on disk (docs/references.md §7; bop_toolkit docs/bop_datasets_format.md):
 //
 //   ROOT/camera[_TYPE].json           fx fy cx cy (or cam_K), width, height, depth_scale
 //   ROOT/models[_eval]/models_info.json, obj_NNNNNN.ply (millimetres)
@@ -254,6 +254,15 @@ util::Result<std::vector<BopImageInfo>> ReadBopScene(const std::filesystem::path
 // A BOP depth image (CV_16UC1) in metres: value × depth_scale_mm / 1000 as float, 0 stays 0
 // (what LoadFrame returns). PV_CHECKs the type.
 cv::Mat DepthToMetres(const cv::Mat& depth_png, double depth_scale_mm);
+
+// Reads one image of a camera of camera_width × camera_height pixels: its PNG, JPEG or TIFF
+// header first, refused before decoding when it is wider or taller than the camera or holds
+// more than 2^26 pixels (kInvalidArgument "PATH: PNG header gives W×H pixels, larger than the
+// camera's w×h (CAMERA_SOURCE); not decoded"); then decoded by cv::imread with `imread_flags`
+// (kParseError naming the file when it does not decode or decodes to another size than its
+// header's). The BOP reader reads every frame image this way; so does `posevote run`.
+util::Result<cv::Mat> ReadCameraImage(const std::filesystem::path& path, int imread_flags, int camera_width,
+                                      int camera_height, const std::string& camera_source);
 
 // Reads a camera[_TYPE].json on its own (the file BopDataset::Open reads), e.g. the camera of a
 // single frame for `posevote run`. Errors name the file and the key, as BopDataset's.

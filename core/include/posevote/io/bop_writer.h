@@ -1,4 +1,4 @@
-// Writing BOP datasets (metrics_and_bop.md §1; bop_toolkit docs/bop_datasets_format.md), the
+// Writing BOP datasets (docs/references.md §7; bop_toolkit docs/bop_datasets_format.md), the
 // inverse of io/bop.h: what these functions write, BopDataset reads back to the same values.
 //
 //   ROOT/camera.json                 WriteBopCamera

@@ -1,4 +1,4 @@
-// Keypoint files of an object model (anchors §3.3).
+// Keypoint files of an object model (docs/references.md §3.3).
 //
 // posevote's own file is a small JSON object, one per model:
 //   {"obj_id": 1, "units": "m", "center": [x, y, z], "keypoints": [[x, y, z], ...],

@@ -1,4 +1,4 @@
-// BOP'19 result files (metrics_and_bop.md §1, bop_toolkit's inout.save_bop_results /
+// BOP'19 result files (docs/references.md §7, bop_toolkit's inout.save_bop_results /
 // load_bop_results): CSV with the header line
 //   scene_id,im_id,obj_id,score,R,t,time
 // and one estimate per line: R = 9 numbers separated by spaces (row-major), t = 3 numbers in

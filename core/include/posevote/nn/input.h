@@ -1,15 +1,15 @@
-// Building the network's input batch (nn::NetworkInput, the reference loader's dict, anchors §1.1)
+// Building the network's input batch (nn::NetworkInput, the reference loader's dict, docs/references.md §1.1)
 // from preprocessed frames.
 //
 // Layout (B observations, all of the same size; N sampled points; level l of the pyramid has N_l
 // points, N_0 = N; k neighbours per level):
-//   rgb        B×3×H×W float32, RGB order, 0–255, no normalisation (anchors §6 item 1)
+//   rgb        B×3×H×W float32, RGB order, 0–255, no normalisation (docs/references.md §6 item 1)
 //   cloud      B×9×N   float32: x, y, z (m, camera frame), r, g, b (0–255), nx, ny, nz
 //   choose     B×N     int64: flat pixel index row·W + column of each point
 //   xyz[l]     B×N_l×3 float32: the first N_l sampled points
 //   neighbours[l] B×N_l×k int64, pool[l] B×N_{l+1}×k int64, interp[l] B×N_l×1 int64
 //              (geometry::PointPyramid::Level: neighbours, pool, upsample)
-//   [FFB6D] fusion indices, only when the pyramid has them (anchors §3.7), one entry per stage in
+//   [FFB6D] fusion indices, only when the pyramid has them (docs/references.md §3.7), one entry per stage in
 //   the pyramid's order (ds0…ds{L−1}, then up0…):
 //     r2p_ds[l] / r2p_up[j]  B×P×k_f int64: nearest pixels of each stage point (point_to_pixels)
 //     p2r_ds[l] / p2r_up[j]  B×(rows·cols)×1 int64: nearest stage point of each strided pixel

@@ -1,4 +1,4 @@
-// The abstract interfaces of the learned plugin kinds (ARCHITECTURE §2): backbone, fusion,
+// The abstract interfaces of the learned plugin kinds (docs/architecture.md §2): backbone, fusion,
 // head. They live in libposevote_nn, the only core library that links LibTorch.
 //
 // Tensors follow the reference code's layouts: images B×C×H×W (RGB, float 0–255, no
@@ -39,8 +39,8 @@ namespace posevote::nn {
 // "[2, 9, 2048] Float", or "undefined": a tensor's sizes and element type for error messages.
 std::string TensorText(const at::Tensor& t);
 
-// One batch of network inputs, built from Observations (the reference loader's dict, anchors
-// §1.1). Level i of the point pyramid has N_i points; level 0 is the sampled cloud.
+// One batch of network inputs, built from Observations (the reference loader's dict,
+// docs/references.md §1.1). Level i of the point pyramid has N_i points; level 0 is the sampled cloud.
 struct NetworkInput {
   at::Tensor rgb;                         // B×3×H×W float, 0–255
   at::Tensor cloud;                       // B×9×N float: xyz (m, camera frame), rgb 0–255, unit normal
@@ -49,7 +49,7 @@ struct NetworkInput {
   std::vector<at::Tensor> neighbours;     // per level: B×N_i×k int64, kNN within the level
   std::vector<at::Tensor> pool;           // per level: B×N_{i+1}×k int64, kNN rows of the kept points
   std::vector<at::Tensor> interp;         // per level: B×N_i×1 int64, 1-NN into level i+1
-  // [FFB6D] fusion indices (anchors §3.7), empty unless the preprocess asked for them.
+  // [FFB6D] fusion indices (docs/references.md §3.7), empty unless the preprocess asked for them.
   std::vector<at::Tensor> r2p_ds, p2r_ds, r2p_up, p2r_up;
 };
 

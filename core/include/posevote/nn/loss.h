@@ -1,4 +1,4 @@
-// The training loss of DFTr as its released code computes it (anchors §2.4;
+// The training loss of DFTr as its released code computes it (docs/references.md §2.4;
 // DFTr models/loss.py::of_l1_loss, FFB6D models/loss.py::FocalLoss):
 //
 //   total = seg_weight·Focal + kp_weight·L_kp + ctr_weight·L_ctr

@@ -1,5 +1,5 @@
 // nn::Network: the learned predictor's network composed from its YAML components
-// (ARCHITECTURE §4): an image backbone, a point backbone, fusion blocks at named stages, a final
+// (docs/architecture.md §4): an image backbone, a point backbone, fusion blocks at named stages, a final
 // fusion and a head, each `{type: kind/name, params: {...}}` created through the plugin registry
 // and bound to the input shapes (image H×W, N points, num_classes) once, at composition time.
 //

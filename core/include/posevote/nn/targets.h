@@ -1,6 +1,6 @@
 // Training targets and augmentation (torch-free; the trainer turns them into tensors).
 //
-// Targets per sampled point, from the ground-truth poses of the frame (anchors §2.4, §3.5):
+// Targets per sampled point, from the ground-truth poses of the frame (docs/references.md §2.4, §3.5):
 //   label    = the object id of the point's pixel in the visible-mask label map
 //              (Observation::gt_labels; 0 = background);
 //   offset_f = p − (R·kp_f + t) for keypoint f of that object's model (f < K), and
@@ -9,7 +9,7 @@
 // With several instances of one object in a frame, the label map cannot tell them apart: a
 // point takes the pose of the instance whose posed center is nearest to it.
 //
-// Augmentation (the reference's synthetic-frame augmentation, anchors §3.10, reduced to what a
+// Augmentation (the reference's synthetic-frame augmentation, docs/references.md §3.10, reduced to what a
 // frame with masks allows): colour jitter (brightness, contrast, saturation, hue), a random
 // background (the colours of label-0 pixels replaced by smooth random colour noise), and
 // Gaussian depth noise on valid pixels. All of it is drawn from a seeded std::mt19937_64, so a

@@ -1,4 +1,4 @@
-// Training of a learned field predictor (issue 7; anchors §2.4, §3.10).
+// Training of a learned field predictor (issue 7; docs/references.md §2.4, §3.10).
 //
 //   data:   the frames of a BOP-format split (TrainingSet), each loaded with its visible masks,
 //           augmented (nn/targets.h AugmentFrame), preprocessed with the config's preprocess
@@ -166,7 +166,9 @@ class Trainer {
   // averaged gradient is then that of the N·batch_size global batch. Logged losses are the global
   // batch's. Only rank 0 writes under out_dir, calls on_step/on_epoch/validate and decides
   // stop_requested; torch's RNG (dropout) is seeded per (step, rank). BatchNorm sees per-rank
-  // batches (no sync BN). Resuming works with another world size (the epoch's step count and
+  // batches, unless options.sync_batchnorm: then every layer's statistics are the global batch's
+  // (nn/sync_batch_norm.h; kInvalidArgument at Create when the network has a BatchNorm that cannot
+  // synchronise), and N ranks of batch_size train as one process of N·batch_size. Resuming works with another world size (the epoch's step count and
   // learning-rate schedule are then those of the new one).
   static util::Result<std::unique_ptr<Trainer>> Create(TrainableModel model, const pipeline::TrainOptions& options,
                                                        const pipeline::PreprocessOptions& preprocess,

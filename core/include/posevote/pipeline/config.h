@@ -1,4 +1,4 @@
-// The pipeline's top-level configuration (ARCHITECTURE §4) and how a config file becomes a
+// The pipeline's top-level configuration (docs/architecture.md §4) and how a config file becomes a
 // validated PipelineOptions: parse → apply --set overrides → load the plugin libraries on the
 // search path → validate every section against its schema (plugins' own schemas included).
 #pragma once
@@ -10,6 +10,7 @@
 #include "posevote/config/node.h"
 #include "posevote/config/schema.h"
 #include "posevote/geometry/pyramid.h"
+#include "posevote/pipeline/instances.h"
 #include "posevote/plugin/loader.h"
 #include "posevote/plugin/registry.h"
 #include "posevote/util/diagnostics.h"
@@ -33,8 +34,8 @@ struct MaskFilterOptions {
 };
 
 // The `train:` section, read by `posevote train` (core/nn/trainer.h) and ignored by the
-// pipeline itself. Loss as DFTr's released code (anchors §2.4), optimiser and schedule as FFB6D
-// (anchors §3.10).
+// pipeline itself. Loss as DFTr's released code (docs/references.md §2.4), optimiser and schedule as FFB6D
+// (docs/references.md §3.10).
 struct LossOptions {
   double seg_weight = 2.0;     // × focal loss on the segmentation
   double kp_weight = 1.0;      // × keypoint offset loss (summed over keypoints and batch)
@@ -65,6 +66,11 @@ struct TrainOptions {
   // average over this many un-augmented training batches (precise BN); 0 = keep training's
   // exponential running averages, as the reference does.
   int bn_recalibration_batches = 0;
+  // Data-parallel training (posevote train over a process group): every BatchNorm layer
+  // normalises with the global batch's statistics, all-reduced over the ranks in its forward and
+  // backward (torch.nn.SyncBatchNorm; nn/sync_batch_norm.h); false = each rank's own batch's.
+  // No effect in one process.
+  bool sync_batchnorm = false;
   // Targets of an object with symmetries from its canonical equivalent pose
   // (nn::ComputePointTargets); false = the raw ground-truth pose, as the reference does.
   bool canonical_symmetric_targets = false;
@@ -78,6 +84,7 @@ struct PipelineOptions {
   PreprocessOptions preprocess;
   config::ComponentConfig predictor;      // required
   MaskFilterOptions mask_filter;
+  InstanceOptions instances;              // several instances per object (pipeline/instances.h)
   config::ComponentConfig voter;          // required
   config::ComponentConfig solver{"solver/kabsch", {}, {}, {}};
   config::ComponentConfig refiner;        // optional (type empty = none)

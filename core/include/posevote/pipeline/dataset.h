@@ -22,7 +22,8 @@ namespace posevote::pipeline {
 // not copies); frame_id "SCENE/IMAGE" with 6-digit ids ("000048/000001") and scene_id, im_id;
 // ground_truth in scene_gt.json order. label_map (CV_32SC1 object id per pixel, 0 = background)
 // is built from the visible masks when the frame has them (a pixel in two masks takes the later
-// instance's id), and left empty otherwise.
+// instance's id), and left empty otherwise; instance_map likewise, with 1 + the instance's index
+// in ground_truth.
 Frame ToFrame(const io::BopFrame& bop_frame);
 
 // An ObjectModel from a model mesh (metres), its models_info.json entry and, optionally, its
@@ -54,6 +55,7 @@ class SplitSource {
   struct Options {
     std::string split = "test";
     std::string models_dir = "models";
+    std::string camera_file;  // io::BopDatasetOptions::camera_file ("" = the reader's choice)
     int num_keypoints = 8;  // FPS keypoints for a model without a keypoints file
     int max_frames = 0;     // at most this many images, the first in id order (0: all)
   };

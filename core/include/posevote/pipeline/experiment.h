@@ -72,7 +72,7 @@ struct ExperimentFrame {
   util::Status status;     // not OK: the pipeline refused the frame (no poses)
   bool has_center = false; // the fields include the center
   // [0] the pipeline's voter, [1 + i] compare[i]: one estimate per object found (failed ones
-  // carry their status), sorted by obj_id.
+  // carry their status; one per instance with instances.max > 1), sorted by obj_id.
   std::vector<std::vector<PoseEstimate>> poses;
   std::vector<std::pair<std::string, double>> stages_ms;  // "preprocess", then the pipeline's stages
   double total_ms = 0;                                    // the pipeline's wall time for the frame

@@ -1,4 +1,4 @@
-// The abstract interfaces of the torch-free plugin kinds (ARCHITECTURE §2). The learned kinds
+// The abstract interfaces of the torch-free plugin kinds (docs/architecture.md §2). The learned kinds
 // (backbone, fusion, head) are in posevote/nn/interfaces.h.
 //
 // Every implementation must be safe to call concurrently through const methods: one composed

@@ -1,4 +1,4 @@
-// The center-cluster mask filter of [FFB6D] and [DFTr] (anchors §2.3, §3.2): a switchable step
+// The center-cluster mask filter of [FFB6D] and [DFTr] (docs/references.md §2.3, §3.2): a switchable step
 // between the predictor and the per-object voters that repairs the segmentation with the
 // predicted object centers. It changes the masks, and so the metrics, which is why it is its own
 // step (pipeline config `mask_filter: {enabled, radius_factor}`) and not part of a voter.
@@ -27,9 +27,12 @@
 
 #include <Eigen/Core>
 #include <map>
+#include <span>
+#include <utility>
 #include <vector>
 
 #include "posevote/pipeline/interfaces.h"
+#include "posevote/pipeline/pipeline.h"  // ObjectVotes
 #include "posevote/pipeline/types.h"
 #include "posevote/util/status.h"
 
@@ -38,6 +41,7 @@ namespace posevote::pipeline {
 struct MaskFilterResult {
   std::vector<int> labels;                 // N labels after the filter
   std::map<int, Eigen::Vector3d> centers;  // voted center of each candidate class (camera frame, m)
+  std::vector<std::pair<int, Eigen::Vector3d>> candidates;  // every (class, center) points were relabelled by
   std::map<int, util::Status> skipped;     // classes whose center could not be voted, and why
   int num_relabelled = 0;                  // points whose label changed
 };
@@ -53,5 +57,14 @@ struct MaskFilterResult {
 util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
                                                    const std::map<int, double>& radius_m, double radius_factor,
                                                    const Voter& center_voter);
+
+// The same with several instances per object (the pipeline's `instances.max` > 1): the
+// candidates are the instances' own centers (ObjectVotes::center, the MeanShift modes of
+// SplitByInstance on this prediction), several per class, so that each point goes to its
+// nearest instance; no center is voted and `centers` stays empty. A labelled class with a radius
+// but no finite instance center is no candidate and is listed in `skipped` (kNotFound).
+util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& prediction, const Points3f& points,
+                                                   const std::map<int, double>& radius_m, double radius_factor,
+                                                   std::span<const ObjectVotes> instances);
 
 }  // namespace posevote::pipeline

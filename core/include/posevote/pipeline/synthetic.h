@@ -42,7 +42,7 @@ geometry::TriangleMesh ObjectMesh(const ObjectModel& object);
 
 struct SyntheticSceneOptions {
   int width = 640, height = 480;
-  // YCB-Video's K1 (anchors §4.1: real videos < 60, all synthetic and test frames).
+  // YCB-Video's K1 (docs/references.md §4.1: real videos < 60, all synthetic and test frames).
   double fx = 1066.778, fy = 1067.487, cx = 312.9869, cy = 241.3109;
   // Objects per frame: 0 = every object of the set, otherwise a seeded random subset of this size.
   int objects_per_frame = 0;

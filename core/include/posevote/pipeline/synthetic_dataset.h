@@ -73,6 +73,10 @@ struct SyntheticDatasetOptions {
   // 3 to 6, lowered to the number of objects there are.
   int min_objects = 3, max_objects = 6;
   bool min_objects_given = false, max_objects_given = false;
+  // Copies of each drawn object per scene (`synth --instances`): each placed on its own spot of
+  // the table like any other object, with its own scene_gt.json entry and masks; the objects
+  // per scene above count distinct objects.
+  int instances = 1;
   // Camera: distance to the table centre (m), elevation above the table (deg).
   double min_distance_m = 0.55, max_distance_m = 1.1;
   double min_elevation_deg = 25, max_elevation_deg = 70;

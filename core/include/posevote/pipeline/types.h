@@ -1,4 +1,4 @@
-// The data types of the pipeline's data path (ARCHITECTURE §1):
+// The data types of the pipeline's data path (docs/architecture.md §1):
 //   Frame → Observation → FieldPrediction → VoteInput (per object) → Keypoints → PoseEstimate
 //
 // Conventions (all types):
@@ -40,6 +40,9 @@ struct Frame {
   // predictor and by evaluation, never by a learned predictor).
   std::vector<ObjectGroundTruth> ground_truth;
   cv::Mat label_map;                   // CV_32SC1 object id per pixel (0 = background), may be empty
+  // CV_32SC1 per pixel 1 + the index in ground_truth of the instance seen there (0 = none), may
+  // be empty: what tells two instances of one object apart (a dataset's per-instance masks).
+  cv::Mat instance_map;
   // Where a dataset frame comes from (SplitSource::LoadFrame sets them for a BOP split; empty and
   // -1 for other frames): the scene folder ROOT/SPLIT/SCENE and the BOP ids. predictor/replay
   // finds its files by them.
@@ -61,6 +64,7 @@ struct Observation {
   Eigen::VectorXi pixel_index;     // N: row * width + column of each point
   PointPyramid pyramid;
   std::vector<int> gt_labels;      // N: ground-truth object id per point when the frame has a label map
+  std::vector<int> gt_instances;   // N: Frame::instance_map per point when the frame has one (else empty)
   int width = 0, height = 0;
 };
 

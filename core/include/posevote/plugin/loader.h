@@ -1,5 +1,13 @@
 // Loader: finds plugin libraries and loads them into a Registry.
 //
+// Two ways in. LoadLibrary(path) opens a library at once (tests, posevote_plugin_manifest).
+// LoadFolders, the search path's way, opens nothing: it reads each library's manifest
+// (plugin/manifest.h) and registers what the manifest lists, with factories that open the
+// library on the first Create of any of its plugins, after checking that the file still passes
+// the trust checks, that its SHA-256 is the manifest's, and (once opened) that it registers the
+// keys and param schemas the manifest lists (docs/plugins.md, "Manifests"). So listing plugins
+// and validating a config (schemas, defaults) never runs plugin code; composing a pipeline does.
+//
 // Libraries are opened with RTLD_NOW | RTLD_LOCAL and are never closed: objects created by a
 // library's factories may live anywhere in the process, so a library stays loaded for the
 // life of the process (a library that failed to load stays mapped too; nothing of it is
@@ -11,7 +19,7 @@
 // library's path (PluginInfo::library) and merged into the target registry only when all of
 // them can be, so a failing library leaves the registry unchanged.
 //
-// Search path, in order (ARCHITECTURE §3): the config's `plugin_path`, then the folders in
+// Search path, in order (docs/architecture.md §3): the config's `plugin_path`, then the folders in
 // POSEVOTE_PLUGIN_PATH (colon-separated), then the build tree's plugin folder, then the
 // install prefix's. In each folder every file named libposevote_*.so is a plugin library;
 // a file name loaded from an earlier folder hides the same file name in later ones.
@@ -29,6 +37,7 @@
 #include <string>
 #include <vector>
 
+#include "posevote/plugin/manifest.h"
 #include "posevote/plugin/registry.h"
 #include "posevote/util/diagnostics.h"
 #include "posevote/util/status.h"
@@ -38,7 +47,8 @@ namespace posevote::plugin {
 struct LoadedLibrary {
   std::string path;                    // as given to LoadLibrary; also stamped on its PluginInfo::library
   std::string real_path;               // canonical path: the file's identity
-  std::string family;                  // from its ABI record
+  std::string family;                  // from its ABI record (or its manifest's)
+  std::string manifest;                // the manifest it was described by; empty for LoadLibrary
   std::vector<std::string> keys;       // what it registered, sorted
   const Registry* registry = nullptr;  // where it was loaded into (not owned)
 };
@@ -78,8 +88,20 @@ class Loader {
   // On failure the registry is unchanged.
   util::Status LoadLibrary(const std::string& path, Registry& registry);
 
-  // Loads every plugin library in `folders` (see the search rules above; files in a folder
-  // are loaded in file-name order). An empty entry and an absolute folder that does not exist
+  // Describes one library by the manifest beside it (ManifestPathFor) without opening it: its
+  // plugins are registered with lazy factories (see the file comment). `verify` (LoadFolders:
+  // unless untrusted plugins are allowed) checks the manifest file's trust, and at the first
+  // Create the library's trust, its hash and its schemas. Failures, "plugin library '<path>':
+  // <cause>": kNotFound (no library, no manifest), kParseError (a manifest that does not parse,
+  // naming the field), kFailedPrecondition (an untrusted manifest; a manifest of another file),
+  // kAbiMismatch (the manifest's ABI record), kAlreadyExists (a duplicate key). At the first
+  // Create (the factory's Status): kFailedPrecondition "does not match its manifest '<m>': the
+  // file's sha256 is X, the manifest says Y" (also for other keys or params), or any failure of
+  // LoadLibrary. On failure the registry is unchanged.
+  util::Status DescribeLibrary(const std::string& path, Registry& registry, bool verify = true);
+
+  // Describes every plugin library in `folders` (see the search rules above; files in a folder
+  // are described in file-name order). An empty entry and an absolute folder that does not exist
   // are skipped. A relative entry and an untrusted folder or library file are refused (see
   // CheckPluginPathTrusted; nothing of them is loaded) unless untrusted plugins are allowed.
   // Every failure (a library, a refused entry or file, or a folder that cannot be read) is
@@ -94,9 +116,17 @@ class Loader {
   void set_options(const LoaderOptions& options) { options_ = options; }
 
  private:
+  // The canonical path of `path`, or "" when this Loader already put that file into `registry`.
+  // kNotFound / kIoError "plugin library '<path>': ...".
+  util::Result<std::string> RealPathIfNew(const std::string& path, const Registry& registry) const;
+
   LoaderOptions options_;
   std::vector<LoadedLibrary> libraries_;
 };
+
+// Opens the library at `path` (LoadLibrary) and describes what it registered: the manifest
+// posevote_plugin_manifest writes beside a library at build time.
+util::Result<Manifest> MakeManifest(const std::string& path);
 
 // The search path: `config_plugin_path`, then POSEVOTE_PLUGIN_PATH (empty entries ignored; a
 // relative entry is kept as written, and LoadFolders refuses it),

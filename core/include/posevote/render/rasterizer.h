@@ -1,6 +1,6 @@
 // A z-buffer triangle rasteriser on the CPU: depth, object-id labels and a flat-shaded RGB image
 // of triangle meshes seen by a pinhole camera. It is the renderer behind synthetic scenes and
-// behind the model renderings VSD needs (metrics_and_bop.md §2, "A renderer is mandatory").
+// behind the model renderings VSD needs (docs/references.md §8.2, "A renderer is mandatory").
 //
 // Conventions:
 //   - Mesh vertices are in the object frame (metres) and posed by cam_from_obj, so
@@ -10,7 +10,7 @@
 //     convention (its renderers put pixel centres there), so the ray of pixel (col, row) is
 //     K⁻¹·(col + 0.5, row + 0.5, 1). A pixel is covered when that point is inside the projected
 //     triangle. NOTE: geometry/depth.h back-projects with the reference code's convention (pixel
-//     (col, row) ↔ (col, row), no half pixel, anchors §6 item 3). A rendered depth pixel therefore
+//     (col, row) ↔ (col, row), no half pixel, docs/references.md §6 item 3). A rendered depth pixel therefore
 //     back-projects half a pixel off the surface point it shows: 0.5·Z/f in x and y, about
 //     0.47 mm at Z = 1 m with YCB-Video's f ≈ 1067 px. That mismatch is real (it is the one
 //     between the reference data loaders and a BOP-convention renderer) and is kept.

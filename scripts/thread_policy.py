@@ -1,0 +1,130 @@
+#!/usr/bin/python3
+"""The thread-policy table of docs/benchmarks.md ("Thread policy"), in one run.
+
+Runs build/bin/network_benchmark's forwards once per candidate policy, each in its own process
+(libgomp reads OMP_WAIT_POLICY only when it is loaded, so a policy is an environment set before
+the program starts), on the machine as it is ("quiet") and beside a CPU-bound process that this
+script starts itself ("loaded"). A policy is
+
+  torch   POSEVOTE_TORCH_THREADS: torch's intra-op threads (nn::ConfigureTorchRuntime)
+  blas    POSEVOTE_THREADS: OpenBLAS threads
+  wait    OMP_WAIT_POLICY: passive, active, or unset (libgomp's default: spin, then sleep)
+
+Every forward is timed --repetitions times (after the benchmark's own warm-up forward); the table
+holds the best and the median wall time per forward in ms. The raw results, the load average
+before and after, and `posevote doctor`'s report go to --out (JSON).
+
+  /usr/bin/python3 scripts/thread_policy.py --out benchmarks/results/thread_policy.json
+  /usr/bin/python3 scripts/thread_policy.py --forwards tiny,ffb6d_tiny,ffb6d_full --repetitions 3
+
+Exit status: 0 done, 1 a benchmark run failed, 2 bad arguments.
+"""
+import argparse
+import datetime
+import itertools
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+
+TODAY = {"torch": "1", "blas": "all", "wait": "unset"}  # nn::ConfigureTorchRuntime's default
+
+
+def parse_args():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--benchmark", default="build/bin/network_benchmark")
+    p.add_argument("--posevote", default="build/bin/posevote", help="for the doctor report")
+    p.add_argument("--forwards", default="tiny,ffb6d_tiny,pvn3d_tiny",
+                   help="BM_Forward captures (network_benchmark --benchmark_list_tests), comma-separated")
+    p.add_argument("--torch", default="1,2", help="torch intra-op thread counts")
+    p.add_argument("--blas", default="1,2", help="OpenBLAS thread counts")
+    p.add_argument("--wait", default="unset,passive,active", help="OMP_WAIT_POLICY values (unset = not set)")
+    p.add_argument("--loads", default="quiet,loaded", help="quiet, loaded (one competing CPU-bound process) or both")
+    p.add_argument("--repetitions", type=int, default=3)
+    p.add_argument("--out", default="", help="JSON file for the raw results")
+    a = p.parse_args()
+    for name in ("forwards", "torch", "blas", "wait", "loads"):
+        setattr(a, name, [v for v in getattr(a, name).split(",") if v])
+    bad = [v for v in a.loads if v not in ("quiet", "loaded")] + [v for v in a.wait if v not in ("unset", "passive", "active")]
+    if bad or a.repetitions < 1 or not os.access(a.benchmark, os.X_OK):
+        p.error("bad --loads/--wait value %s, --repetitions < 1, or %s is not an executable (build it: "
+                "ninja -C build network_benchmark)" % (bad, a.benchmark))
+    return a
+
+
+def run_policy(args, policy):
+    env = dict(os.environ)
+    env.pop("OMP_WAIT_POLICY", None)
+    env["POSEVOTE_TORCH_THREADS"] = policy["torch"]
+    env["POSEVOTE_THREADS"] = policy["blas"]
+    if policy["wait"] != "unset":
+        env["OMP_WAIT_POLICY"] = policy["wait"].upper()
+    flt = "^BM_Forward/(%s)/" % "|".join(args.forwards)
+    with tempfile.NamedTemporaryFile(suffix=".json") as out:
+        cmd = [args.benchmark, "--benchmark_filter=" + flt, "--benchmark_repetitions=%d" % args.repetitions,
+               "--benchmark_out=" + out.name, "--benchmark_out_format=json"]
+        r = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if r.returncode != 0:
+            sys.exit("thread_policy: %s failed (status %d) for %s:\n%s" % (" ".join(cmd), r.returncode, policy, r.stderr))
+        data = json.load(open(out.name))
+    times = {}
+    for b in data["benchmarks"]:
+        if b.get("run_type") != "iteration":
+            continue
+        name = b["run_name"].split("/")[1]  # BM_Forward/<capture>/min_time:2.000
+        times.setdefault(name, []).append(b["real_time"])  # ms (the benchmarks' unit)
+    return {name: {"best_ms": min(t), "median_ms": statistics.median(t), "runs_ms": t} for name, t in times.items()}
+
+
+def main():
+    args = parse_args()
+    policies = [{"torch": t, "blas": b, "wait": w} for t, b, w in itertools.product(args.torch, args.blas, args.wait)]
+    cores = str(os.cpu_count())
+    today = dict(TODAY, blas=cores)
+    if today not in policies:
+        policies.insert(0, today)
+    doctor = subprocess.run([args.posevote, "doctor"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True).stdout \
+        if os.access(args.posevote, os.X_OK) else ""
+    report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+              "loadavg_before": os.getloadavg(), "doctor": doctor, "repetitions": args.repetitions, "results": []}
+    for load in args.loads:
+        competitor = None
+        if load == "loaded":  # one core kept busy for the whole pass
+            competitor = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        try:
+            for policy in policies:
+                print("%s torch %s blas %s wait %s ..." % (load, policy["torch"], policy["blas"], policy["wait"]),
+                      file=sys.stderr, flush=True)
+                report["results"].append({"load": load, "policy": policy, "forwards": run_policy(args, policy)})
+        finally:
+            if competitor is not None:
+                competitor.kill()
+                competitor.wait()
+    report["loadavg_after"] = os.getloadavg()
+
+    # The table: one row per policy, best / median ms per forward and load.
+    cols = [(load, f) for load in args.loads for f in args.forwards]
+    print("| torch | blas | wait | " + " | ".join("%s %s" % (f, load) for load, f in cols) + " |")
+    print("|---|---|---|" + "---|" * len(cols))
+    for policy in policies:
+        cells = []
+        for load, f in cols:
+            row = next(r for r in report["results"] if r["load"] == load and r["policy"] == policy)
+            t = row["forwards"].get(f)
+            cells.append("%.1f / %.1f" % (t["best_ms"], t["median_ms"]) if t else "-")
+        mark = " (today)" if policy == today else ""
+        print("| %s | %s | %s%s | %s |" % (policy["torch"], policy["blas"], policy["wait"], mark, " | ".join(cells)))
+    print("(best / median of %d forwards, ms; load average %.2f before, %.2f after)" %
+          (args.repetitions, report["loadavg_before"][0], report["loadavg_after"][0]))
+    if args.out:
+        tmp = args.out + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(report, f, indent=1)
+        os.replace(tmp, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
