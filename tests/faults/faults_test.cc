@@ -342,6 +342,9 @@ TEST(Faults, FileSizeLimitIsAWriteErrorNamingTheFile) {
 // The unchanged copy is scored under the same limit first (this eval starts at 500 MiB under
 // `ulimit -v` and fails to map its libraries at 300 MiB), so the limit leaves room for the work.
 TEST(Faults, MemoryLimitIsAnErrorNamingTheFile) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "a sanitizer reserves terabytes of shadow address space: no RLIMIT_AS run can start";
+#endif
   constexpr rlim_t kAddressSpace = rlim_t{768} << 20;
   Limits limits;
   limits.address_space = kAddressSpace;
