@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "learned/register.h"
+#include "posevote/nn/batch_norm_layers.h"
 #include "posevote/nn/input.h"
 #include "posevote/nn/runtime.h"
 
@@ -25,25 +26,12 @@ bool HeadFlag(const config::ComponentConfig& head, const char* key) {
 // so torch's forward takes the batch-statistics branch, and the layer's running_mean / running_var
 // members are cleared, so there is nothing to update (the registered buffers keep the saved
 // values). Several threads may then run the forward at once, as in eval mode. The layer count.
-template <typename Impl>
-bool UseInputStatistics(torch::nn::Module& m) {
-  auto* bn = m.as<Impl>();
-  if (bn == nullptr) return false;
-  bn->options.track_running_stats(false);
-  bn->running_mean = at::Tensor();
-  bn->running_var = at::Tensor();
-  return true;
-}
-
 int UseInputBatchNormStatistics(torch::nn::Module& root) {
-  int layers = 0;
-  for (const auto& m : root.modules(/*include_self=*/true)) {
-    if (UseInputStatistics<torch::nn::BatchNorm1dImpl>(*m) || UseInputStatistics<torch::nn::BatchNorm2dImpl>(*m) ||
-        UseInputStatistics<torch::nn::BatchNorm3dImpl>(*m)) {
-      ++layers;
-    }
-  }
-  return layers;
+  return nn::ForEachBatchNorm(root, [](auto& bn) {
+    bn.options.track_running_stats(false);
+    bn.running_mean = at::Tensor();
+    bn.running_var = at::Tensor();
+  });
 }
 }  // namespace
 

@@ -1,5 +1,7 @@
 #include "posevote/nn/trainer.h"
 
+#include "posevote/nn/batch_norm_layers.h"
+
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -118,21 +120,6 @@ util::Result<Batch> MakeBatch(const std::vector<Sample>& samples, int num_keypoi
   return Batch{std::move(input).value(), {labels, offsets}};
 }
 
-// If `m` is an `Impl` BatchNorm layer: resets its statistics, switches it to a cumulative average
-// and adds to `restore` what puts its momentum back. False for any other module.
-template <typename Impl>
-bool CollectBatchNorm(torch::nn::Module& m, std::vector<std::function<void()>>& restore) {
-  auto* bn = m.as<Impl>();
-  if (bn == nullptr) return false;
-  if (bn->options.track_running_stats()) {
-    const auto momentum = bn->options.momentum();
-    restore.push_back([bn, momentum] { bn->options.momentum(momentum); });
-    bn->reset_running_stats();
-    bn->options.momentum(c10::nullopt);  // cumulative average: factor 1 / num_batches_tracked
-  }
-  return true;
-}
-
 // Prepares the batches of one epoch in background threads; Next() hands them out in order.
 class EpochLoader {
  public:
@@ -233,12 +220,16 @@ util::Status RecalibrateBatchNorm(const TrainableModel& model, const TrainingSet
                                  std::to_string(batches) + " and " + std::to_string(batch_size));
   }
   if (data.size() == 0) return util::InvalidArgument("BatchNorm recalibration needs at least one frame");
+  // Every layer's statistics reset and switched to a cumulative average; `restore` puts each
+  // layer's momentum back.
   std::vector<std::function<void()>> restore;
-  for (const auto& child : model.module->modules(/*include_self=*/true)) {
-    if (CollectBatchNorm<torch::nn::BatchNorm1dImpl>(*child, restore)) continue;
-    if (CollectBatchNorm<torch::nn::BatchNorm2dImpl>(*child, restore)) continue;
-    CollectBatchNorm<torch::nn::BatchNorm3dImpl>(*child, restore);
-  }
+  ForEachBatchNorm(*model.module, [&restore](auto& bn) {
+    if (!bn.options.track_running_stats()) return;
+    const auto momentum = bn.options.momentum();
+    restore.push_back([&bn, momentum] { bn.options.momentum(momentum); });
+    bn.reset_running_stats();
+    bn.options.momentum(c10::nullopt);  // cumulative average: factor 1 / num_batches_tracked
+  });
   const std::size_t total = static_cast<std::size_t>(batches) * static_cast<std::size_t>(batch_size);
   const auto forward_passes = [&]() -> util::Status {
     torch::NoGradGuard no_grad;
