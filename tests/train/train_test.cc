@@ -178,6 +178,48 @@ TEST(TargetsTest, CanonicalSymmetriesGiveEquivalentPosesTheSameTargets) {
   EXPECT_EQ(CanonicalSymmetricPose(p, {}).rotation, p.rotation);
 }
 
+// Two copies of one object 0.1 m apart; a point of copy A lies nearer copy B's center. The
+// instance mask gives it A's targets; without a mask, the nearest center (B) is the rule.
+TEST(TargetsTest, SeveralInstancesTakeTheirOwnInstanceFromTheMask) {
+  pipeline::ObjectModel model;
+  model.obj_id = 4;
+  model.name = "obj_000004";
+  model.keypoints.resize(2, 3);
+  model.keypoints << 0.02, 0.0, 0.0, 0.0, 0.03, 0.0;
+  model.center = Eigen::Vector3d(0.0, 0.0, 0.01);
+  const pipeline::ObjectSet objects{{4, model}};
+  pipeline::Frame frame;
+  frame.frame_id = "000000/000000";
+  geometry::Rigid3d a, b;
+  a.translation = Eigen::Vector3d(0.0, 0.0, 0.5);
+  b.rotation = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  b.translation = Eigen::Vector3d(0.1, 0.0, 0.5);
+  frame.ground_truth = {{4, a}, {4, b}};
+  pipeline::Observation obs;
+  obs.points.resize(3, 3);
+  obs.points << 0.07f, 0.0f, 0.51f,  // copy A's (mask 1), nearer B's center (0.1, 0, 0.51)
+      0.09f, 0.01f, 0.5f,            // copy B's (mask 2)
+      0.0f, 0.0f, 0.3f;              // background
+  obs.gt_labels = {4, 4, 0};
+  obs.gt_instances = {1, 2, 0};
+  const auto expect_targets_of = [&](const PointTargets& t, int i, const geometry::Rigid3d& pose) {
+    const Points3d fields = model.FieldPoints(true);
+    for (int f = 0; f < 3; ++f) {
+      const Eigen::Vector3d posed = pose.rotation * fields.row(f).transpose() + pose.translation;
+      const Eigen::Vector3d want = obs.points.row(i).cast<double>().transpose() - posed;
+      EXPECT_LT((t.offsets[f].row(i).cast<double>().transpose() - want).norm(), 1e-6) << "point " << i << " field " << f;
+    }
+  };
+  const PointTargets masked = ComputePointTargets(frame, obs, objects, 2).value();
+  expect_targets_of(masked, 0, a);
+  expect_targets_of(masked, 1, b);
+  EXPECT_EQ(masked.offsets[0].row(2).norm(), 0.0f);
+  obs.gt_instances.clear();
+  const PointTargets nearest = ComputePointTargets(frame, obs, objects, 2).value();
+  expect_targets_of(nearest, 0, b);
+  expect_targets_of(nearest, 1, b);
+}
+
 TEST(TargetsTest, MissingLabelMapIsAnError) {
   const TrainingSet set = SmallSet(1);
   pipeline::Frame frame = set.LoadFrame(0).value();

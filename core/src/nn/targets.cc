@@ -41,11 +41,10 @@ util::Result<PointTargets> ComputePointTargets(const pipeline::Frame& frame, con
   t.labels = observation.gt_labels;
   t.offsets.assign(num_keypoints + 1, Points3f::Zero(n, 3));
 
-  // Posed fields (K keypoints + center) of every ground-truth instance, by object id.
-  struct Instance {
-    Points3d fields;  // (K + 1) × 3, camera frame
-  };
-  std::map<int, std::vector<Instance>> instances;
+  // Posed fields (K keypoints + center) of every ground-truth instance, in ground_truth order,
+  // and each object's instances by id.
+  std::vector<Points3d> fields;  // (K + 1) × 3 each, camera frame
+  std::map<int, std::vector<int>> instances_of;
   for (const pipeline::ObjectGroundTruth& gt : frame.ground_truth) {
     auto it = objects.find(gt.obj_id);
     if (it == objects.end()) {
@@ -60,27 +59,35 @@ util::Result<PointTargets> ComputePointTargets(const pipeline::Frame& frame, con
     }
     const geometry::Rigid3d pose =
         canonical_symmetries ? CanonicalSymmetricPose(gt.cam_from_obj, model.symmetries) : gt.cam_from_obj;
-    instances[gt.obj_id].push_back({pose.Apply(model.FieldPoints(true))});
+    instances_of[gt.obj_id].push_back(static_cast<int>(fields.size()));
+    fields.push_back(pose.Apply(model.FieldPoints(true)));
   }
+  const bool has_instances = static_cast<int>(observation.gt_instances.size()) == n;
   for (int i = 0; i < n; ++i) {
     const int label = t.labels[i];
     if (label <= 0) continue;
-    auto it = instances.find(label);
-    if (it == instances.end()) {
+    auto it = instances_of.find(label);
+    if (it == instances_of.end()) {
       return util::InvalidArgument("frame " + frame.frame_id + ": label " + std::to_string(label) +
                                    " in the masks has no ground-truth pose");
     }
     const Eigen::Vector3d p = observation.points.row(i).cast<double>().transpose();
-    const Instance* best = &it->second.front();
-    if (it->second.size() > 1) {
-      double best_d = 1e300;
-      for (const Instance& inst : it->second) {
-        const double d = (inst.fields.row(num_keypoints).transpose() - p).squaredNorm();
-        if (d < best_d) best_d = d, best = &inst;
+    // The point's own instance from the instance mask (1 + its index in ground_truth) when it
+    // names an instance of the labelled object; else the instance whose center is nearest.
+    int best = it->second.front();
+    const int mask_instance = has_instances ? observation.gt_instances[i] - 1 : -1;
+    if (mask_instance >= 0 && mask_instance < static_cast<int>(frame.ground_truth.size()) &&
+        frame.ground_truth[mask_instance].obj_id == label) {
+      best = mask_instance;
+    } else if (it->second.size() > 1) {
+      double best_d = std::numeric_limits<double>::infinity();
+      for (const int g : it->second) {
+        const double d = (fields[g].row(num_keypoints).transpose() - p).squaredNorm();
+        if (d < best_d) best_d = d, best = g;
       }
     }
     for (int f = 0; f <= num_keypoints; ++f) {
-      t.offsets[f].row(i) = (p - best->fields.row(f).transpose()).cast<float>().transpose();
+      t.offsets[f].row(i) = (p - fields[best].row(f).transpose()).cast<float>().transpose();
     }
   }
   return t;

@@ -139,7 +139,11 @@ class EpochLoader {
   util::Result<Batch> Next() {
     std::unique_lock<std::mutex> lock(mu_);
     const std::size_t want = consumed_;
-    cv_.wait(lock, [&] { return ready_.count(want) > 0; });
+    cv_.wait(lock, [&] { return ready_.count(want) > 0 || loader_failed_; });
+    if (ready_.count(want) == 0) {
+      return util::ResourceExhausted("training batch " + std::to_string(want) +
+                                     ": out of memory in a loader thread (preparing or queueing a batch)");
+    }
     util::Result<Batch> out = std::move(ready_.at(want));
     ready_.erase(want);
     ++consumed_;
@@ -157,12 +161,28 @@ class EpochLoader {
         if (stop_ || next_ >= num_batches_) return;
         index = next_++;
       }
-      util::Result<Batch> batch = job_(index);
-      {
+      // Nothing escapes a loader thread (an exception would end the process): a failure becomes
+      // the batch's error, and running out of memory even for that sets loader_failed_, which
+      // Next() reports.
+      try {
+        util::Result<Batch> batch = RunJob(index);
         std::lock_guard<std::mutex> lock(mu_);
         ready_.emplace(index, std::move(batch));
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu_);
+        loader_failed_ = true;
       }
       cv_.notify_all();
+    }
+  }
+  util::Result<Batch> RunJob(std::size_t index) {
+    try {
+      return job_(index);
+    } catch (const std::bad_alloc&) {
+      return util::ResourceExhausted("training batch " + std::to_string(index) +
+                                     ": out of memory while a loader thread prepared it");
+    } catch (const std::exception& e) {
+      return util::Internal("training batch " + std::to_string(index) + ": " + e.what());
     }
   }
   std::size_t num_batches_, prefetch_;
@@ -172,6 +192,7 @@ class EpochLoader {
   std::map<std::size_t, util::Result<Batch>> ready_;
   std::size_t next_ = 0, consumed_ = 0;
   bool stop_ = false;
+  bool loader_failed_ = false;
   std::vector<std::thread> workers_;
 };
 

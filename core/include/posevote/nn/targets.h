@@ -6,8 +6,10 @@
 //   offset_f = p − (R·kp_f + t) for keypoint f of that object's model (f < K), and
 //              p − (R·center + t) for the center (f = K), metres, camera frame; 0 on background
 //              points (the loss only reads foreground points).
-// With several instances of one object in a frame, the label map cannot tell them apart: a
-// point takes the pose of the instance whose posed center is nearest to it.
+// With several instances of one object in a frame, a point takes the pose of its own instance
+// from the instance mask (Observation::gt_instances, built from the visible masks); a point
+// without one (a frame with no instance map, or an instance of another object where two masks
+// overlap) takes the instance whose posed center is nearest to it.
 //
 // Augmentation (the reference's synthetic-frame augmentation, docs/references.md §3.10, reduced to what a
 // frame with masks allows): colour jitter (brightness, contrast, saturation, hue), a random
