@@ -1,24 +1,14 @@
 #include "cli_util.h"
 
+#include <algorithm>
 #include <iostream>
 
-#ifdef POSEVOTE_WITH_TORCH
-#include "posevote/nn/network.h"
-#endif
+#include "torch_commands.h"
 
 namespace posevote::apps {
 
 PluginContext& Plugins() {
-  static PluginContext* context = [] {
-    auto* c = new PluginContext();  // never destroyed: plugins outlive main
-#ifdef POSEVOTE_WITH_TORCH
-    // predictor/learned creates its components from nn::ComponentRegistry(); plugin factories get
-    // no registry, so point it at this one, which LoadPipelineConfig also fills from the config's
-    // plugin_path.
-    nn::SetComponentRegistry(&c->registry);
-#endif
-    return c;
-  }();
+  static PluginContext* context = new PluginContext();  // never destroyed: plugins outlive main
   return *context;
 }
 
@@ -46,12 +36,32 @@ std::optional<pipeline::LoadedConfig> LoadConfigOrReport(const std::string& path
   return loaded;
 }
 
+std::unique_ptr<pipeline::Pipeline> ComposePipeline(const pipeline::PipelineOptions& options,
+                                                    util::Diagnostics& diagnostics) {
+  PluginContext& ctx = Plugins();
+#ifdef POSEVOTE_WITH_TORCH
+  const plugin::PluginInfo* predictor = ctx.registry.Find(options.predictor.type);
+  const auto takes_components = [](const config::ParamSpec& spec) {
+    return spec.type == config::ParamType::kComponent || spec.type == config::ParamType::kComponentList;
+  };
+  if (predictor != nullptr && std::any_of(predictor->schema->specs().begin(), predictor->schema->specs().end(),
+                                          takes_components)) {
+    std::string error;
+    if (LoadTorchCommands(&error) == nullptr) {
+      std::cerr << "warning: " << error << "; " << options.predictor.type
+                << " takes its components from the default plugin search path\n";
+    }
+  }
+#endif
+  return pipeline::Pipeline::Compose(options, ctx.registry, diagnostics);
+}
+
 std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& path,
                                                             const std::vector<std::string>& overrides) {
   auto loaded = LoadConfigOrReport(path, overrides);
   if (!loaded) return nullptr;
   util::Diagnostics diagnostics;
-  auto composed = pipeline::Pipeline::Compose(loaded->options, Plugins().registry, diagnostics);
+  auto composed = ComposePipeline(loaded->options, diagnostics);
   PrintDiagnostics(diagnostics, std::cerr);
   return composed;
 }
@@ -87,6 +97,14 @@ std::optional<io::CheckedModel> ReadCheckedModelOrReport(const std::string& path
     return std::nullopt;
   }
   return std::move(model).value();
+}
+
+void PrintModelWarnings(const std::vector<io::ModelReport>& reports) {
+  for (const io::ModelReport& report : reports) {
+    for (const std::string& warning : report.warnings) {
+      std::cerr << "warning: " << report.file << ": " << warning << "\n";
+    }
+  }
 }
 
 }  // namespace posevote::apps

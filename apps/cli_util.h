@@ -23,7 +23,8 @@ inline constexpr int kExitFailure = 1;
 inline constexpr int kExitUsage = 2;
 
 // The process-wide plugin state: libraries stay loaded for the life of the process. With torch,
-// its registry is also nn::ComponentRegistry() (set on first use), so predictor/learned finds
+// its registry is also nn::ComponentRegistry() once the torch commands library is loaded
+// (torch_commands.h; ComposePipeline loads it for predictor/learned), so predictor/learned finds
 // the components of the config's plugin_path.
 struct PluginContext {
   plugin::Loader loader;
@@ -39,8 +40,14 @@ bool LoadDefaultPlugins(const std::vector<std::string>& extra_folders = {});
 std::optional<pipeline::LoadedConfig> LoadConfigOrReport(const std::string& path,
                                                          const std::vector<std::string>& overrides);
 
-// LoadConfigOrReport, then Pipeline::Compose with the process's registry; nullptr (diagnostics
-// printed) when either fails.
+// Pipeline::Compose with the process's registry. A predictor with component params
+// (predictor/learned: backbones, fusion blocks, head) creates them from nn::ComponentRegistry();
+// in torch builds the torch commands library is loaded first, which points that at this registry
+// (torch is loaded by the predictor then anyway). Every command composes through this.
+std::unique_ptr<pipeline::Pipeline> ComposePipeline(const pipeline::PipelineOptions& options,
+                                                    util::Diagnostics& diagnostics);
+
+// LoadConfigOrReport, then ComposePipeline; nullptr (diagnostics printed) when either fails.
 std::unique_ptr<pipeline::Pipeline> ComposePipelineOrReport(const std::string& path,
                                                             const std::vector<std::string>& overrides);
 
@@ -54,5 +61,9 @@ void AddModelCheckOptions(CLI::App* cmd, io::ModelCheckOptions* options, bool ce
 // printed to stderr, `*exit_code` set to 1) when the model cannot be read or is refused.
 std::optional<io::CheckedModel> ReadCheckedModelOrReport(const std::string& path, const io::ModelCheckOptions& options,
                                                          int* exit_code);
+
+// The warnings of the model checks of a dataset's models (io::ReadDatasetModel), one line each
+// ("warning: FILE: ...") to stderr, before the first frame.
+void PrintModelWarnings(const std::vector<io::ModelReport>& reports);
 
 }  // namespace posevote::apps

@@ -7,6 +7,7 @@
 #include "commands.h"
 #include "posevote/config/node.h"
 #include "posevote/pipeline/pipeline.h"
+#include "posevote/util/strings.h"
 
 namespace posevote::apps {
 
@@ -25,16 +26,25 @@ void AddConfigArgs(CLI::App* cmd, ConfigArgs& args) {
       ->allow_extra_args(false);
 }
 
-// Validates the config against the plugins' manifests (no plugin library is opened); with
-// `compose`, also composes the pipeline, which opens the libraries of its stages (after checking
-// them against their manifests) and checks that each stage feeds the next.
-std::optional<pipeline::LoadedConfig> LoadAndCompose(const ConfigArgs& args) {
+// Validates the config against the plugins' manifests (no plugin library is opened). With
+// `unchecked` (check-config), also checks from the capabilities the manifests record that each
+// stage feeds the next (pipeline::CheckStages), and returns in it the stages whose manifest
+// records none. With `compose`, composes the pipeline instead: opens the libraries of its stages
+// (after checking them against their manifests), creates the stages, checks that each instance
+// reports the capabilities its manifest declares, and makes the same fit checks on the instances.
+std::optional<pipeline::LoadedConfig> LoadAndCompose(const ConfigArgs& args, std::vector<std::string>* unchecked) {
   auto loaded = LoadConfigOrReport(args.file, args.overrides);
-  if (!loaded || !args.compose) return loaded;
+  if (!loaded || (!args.compose && unchecked == nullptr)) return loaded;
   util::Diagnostics diagnostics;
-  auto composed = pipeline::Pipeline::Compose(loaded->options, Plugins().registry, diagnostics);
+  bool fits = true;
+  if (args.compose) {
+    fits = ComposePipeline(loaded->options, diagnostics) != nullptr;
+  } else {
+    *unchecked = pipeline::CheckStages(loaded->options, Plugins().registry, diagnostics);
+    fits = !diagnostics.has_errors();
+  }
   PrintDiagnostics(diagnostics, std::cerr);
-  if (composed == nullptr) return std::nullopt;
+  if (!fits) return std::nullopt;
   return loaded;
 }
 
@@ -45,18 +55,28 @@ void AddConfigCommands(CLI::App& app, int* exit_code) {
   CLI::App* check = app.add_subcommand("check-config", "validate a pipeline config without running it");
   AddConfigArgs(check, *check_args);
   check->add_flag("--compose", check_args->compose,
-                  "also compose the pipeline: opens the stages' plugin libraries (this runs their code) and "
-                  "checks that each stage provides what the next needs");
+                  "also compose the pipeline: opens the stages' plugin libraries (this runs their code), "
+                  "creates the stages and checks them against their manifests' capabilities");
   check->callback([check_args, exit_code] {
-    auto loaded = LoadAndCompose(*check_args);
+    std::vector<std::string> unchecked;
+    auto loaded = LoadAndCompose(*check_args, &unchecked);
     if (!loaded) {
       *exit_code = kExitUsage;
       return;
     }
     std::cout << check_args->file << ": ok (predictor " << loaded->options.predictor.type << ", voter "
               << loaded->options.voter.type << ", solver " << loaded->options.solver.type
-              << (loaded->options.refiner.type.empty() ? "" : ", refiner " + loaded->options.refiner.type) << ")"
-              << (check_args->compose ? "" : "; stages not composed (--compose checks that they fit)") << "\n";
+              << (loaded->options.refiner.type.empty() ? "" : ", refiner " + loaded->options.refiner.type) << ")";
+    if (check_args->compose) {
+      std::cout << "; stages composed\n";
+    } else if (unchecked.empty()) {
+      std::cout << "; the stages fit (checked from their manifests; --compose also creates them)\n";
+    } else {
+      std::cout << "; not checked whether these stages fit the others, their manifests record no capabilities "
+                   "(written by an older posevote_plugin_manifest, or the plugin declares none; rebuild the plugin, "
+                   "or run check-config --compose): "
+                << util::Join(unchecked, "; ") << "\n";
+    }
     *exit_code = kExitOk;
   });
 
@@ -64,7 +84,7 @@ void AddConfigCommands(CLI::App& app, int* exit_code) {
   CLI::App* dump = app.add_subcommand("dump-config", "print the fully resolved config, every default filled in");
   AddConfigArgs(dump, *dump_args);
   dump->callback([dump_args, exit_code] {
-    auto loaded = LoadAndCompose(*dump_args);
+    auto loaded = LoadAndCompose(*dump_args, nullptr);
     if (!loaded) {
       *exit_code = kExitUsage;
       return;

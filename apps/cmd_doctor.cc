@@ -11,9 +11,7 @@
 
 #include "cli_util.h"
 #include "commands.h"
-#ifdef POSEVOTE_WITH_TORCH
-#include "posevote/nn/runtime.h"
-#endif
+#include "torch_commands.h"
 
 namespace posevote::apps {
 
@@ -53,16 +51,24 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
     };
     out["hardware_threads"] = std::thread::hardware_concurrency();
 #ifdef POSEVOTE_WITH_TORCH
-    const nn::TorchRuntimeInfo info = nn::QueryTorchRuntime();
-    out["versions"]["torch"] = info.torch_version;
-    out["blas"] = {{"library", info.blas_library}, {"config", info.blas_config}, {"threads", info.blas_threads}};
-    out["threads"] = {{"torch_intraop", info.torch_intraop_threads},
-                      {"torch_interop", info.torch_interop_threads},
-                      {"openmp_max", info.omp_max_threads},
-                      {"blas", info.blas_threads},
-                      {"omp_wait_policy", WaitPolicy()}};
-    out["cuda"] = info.cuda_available;
-    out["matmul"] = {{"n", args->matmul_n}, {"gflops", nn::MeasureMatmulGflops(args->matmul_n)}};
+    // torch's half comes from libposevote_cli_torch.so (torch_commands.h), loaded only here.
+    std::string torch_error;
+    const TorchCommands* torch = LoadTorchCommands(&torch_error);
+    nn::TorchRuntimeInfo info;
+    if (torch == nullptr) {
+      out["versions"]["torch"] = "not loaded: " + torch_error;
+    } else {
+      info = torch->query_runtime();
+      out["versions"]["torch"] = info.torch_version;
+      out["blas"] = {{"library", info.blas_library}, {"config", info.blas_config}, {"threads", info.blas_threads}};
+      out["threads"] = {{"torch_intraop", info.torch_intraop_threads},
+                        {"torch_interop", info.torch_interop_threads},
+                        {"openmp_max", info.omp_max_threads},
+                        {"blas", info.blas_threads},
+                        {"omp_wait_policy", WaitPolicy()}};
+      out["cuda"] = info.cuda_available;
+      out["matmul"] = {{"n", args->matmul_n}, {"gflops", torch->measure_matmul_gflops(args->matmul_n)}};
+    }
 #else
     out["versions"]["torch"] = "not built (POSEVOTE_WITH_TORCH=OFF)";
 #endif
@@ -75,18 +81,26 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
       }
       std::cout << "\nhardware threads  " << out["hardware_threads"] << "\n";
 #ifdef POSEVOTE_WITH_TORCH
-      std::cout << "\nBLAS (torch matmul)\n  library  " << info.blas_library << "\n";
-      if (!info.blas_config.empty()) std::cout << "  config   " << info.blas_config << "\n";
-      std::cout << "\nthreads\n  torch intra-op  " << info.torch_intraop_threads << "\n  torch inter-op  "
-                << info.torch_interop_threads << "\n  OpenMP max      " << info.omp_max_threads << "\n  OpenBLAS        "
-                << info.blas_threads << "\n  OpenMP wait     " << WaitPolicy()
-                << "\n  (POSEVOTE_THREADS sets OpenBLAS's, POSEVOTE_TORCH_THREADS torch's; docs/benchmarks.md, \"Thread policy\")"
-                << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
-      std::cout << "\nmatmul " << args->matmul_n << "x" << args->matmul_n << " float32  " << std::fixed
-                << std::setprecision(1) << out["matmul"]["gflops"].get<double>() << " GFLOP/s\n";
+      if (torch != nullptr) {
+        std::cout << "\nBLAS (torch matmul)\n  library  " << info.blas_library << "\n";
+        if (!info.blas_config.empty()) std::cout << "  config   " << info.blas_config << "\n";
+        std::cout << "\nthreads\n  torch intra-op  " << info.torch_intraop_threads << "\n  torch inter-op  "
+                  << info.torch_interop_threads << "\n  OpenMP max      " << info.omp_max_threads << "\n  OpenBLAS        "
+                  << info.blas_threads << "\n  OpenMP wait     " << WaitPolicy()
+                  << "\n  (POSEVOTE_THREADS sets OpenBLAS's, POSEVOTE_TORCH_THREADS torch's; docs/benchmarks.md, \"Thread policy\")"
+                  << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
+        std::cout << "\nmatmul " << args->matmul_n << "x" << args->matmul_n << " float32  " << std::fixed
+                  << std::setprecision(1) << out["matmul"]["gflops"].get<double>() << " GFLOP/s\n";
+      }
 #endif
     }
     *exit_code = kExitOk;
+#ifdef POSEVOTE_WITH_TORCH
+    if (torch == nullptr) {
+      std::cerr << "error: doctor: " << torch_error << "\n";
+      *exit_code = kExitUsage;
+    }
+#endif
   });
 }
 

@@ -22,6 +22,7 @@
 #include <iostream>
 #include <sstream>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <string>
@@ -31,6 +32,7 @@
 #include "commands.h"
 #include "experiment.h"
 #include "overlay.h"
+#include "torch_commands.h"
 #include "posevote/eval/evaluation.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/bop_presets.h"
@@ -298,15 +300,38 @@ std::string ScoringModelsDir(const SplitEvalArgs& args) {
                                                                                                            : "models";
 }
 
-util::Result<io::BopDataset> OpenScoringDataset(const SplitEvalArgs& args, const std::string& models_dir) {
+// The dataset the scores are computed on (its models from ScoringModelsDir, set in *models_dir),
+// every model it lists read and checked once (io::ReadDatasetModel, via LoadCheckedModel: the
+// scorer later gets the same models), the checks' warnings printed: all before the first frame.
+// nullopt, the error printed, when the dataset cannot be opened or a model is unreadable or
+// refused (exit 1, bad data).
+std::optional<io::BopDataset> OpenScoringDatasetOrReport(const SplitEvalArgs& args, std::string* models_dir) {
+  *models_dir = ScoringModelsDir(args);
   io::BopDatasetOptions options;
   options.split = args.split;
   options.camera_file = args.camera_file;
-  options.models_dir = models_dir;
-  return io::BopDataset::Open(args.dataset, options);
+  options.models_dir = *models_dir;
+  util::Result<io::BopDataset> dataset = io::BopDataset::Open(args.dataset, options);
+  if (!dataset.ok()) {
+    std::cerr << "error: " << dataset.status().message() << "\n";
+    return std::nullopt;
+  }
+  std::vector<io::ModelReport> reports;
+  for (const auto& [obj_id, info] : dataset->model_infos()) {
+    util::Result<io::CheckedModel> model = dataset->LoadCheckedModel(obj_id);
+    if (!model.ok()) {
+      std::cerr << "error: " << model.status().message() << "\n";
+      return std::nullopt;
+    }
+    reports.push_back(model->report);
+  }
+  PrintModelWarnings(reports);
+  return std::move(dataset).value();
 }
 
-// The frames the run goes over: args.split of args.dataset (at most args.max_frames).
+// The frames the run goes over: args.split of args.dataset (at most args.max_frames), the
+// pipeline's models checked (their warnings printed unless they are the scoring models, whose
+// warnings OpenScoringDatasetOrReport printed).
 util::Result<pipeline::SplitSource> OpenRunSource(const SplitEvalArgs& args) {
   pipeline::SplitSource::Options source_options;
   source_options.split = args.split;
@@ -314,7 +339,9 @@ util::Result<pipeline::SplitSource> OpenRunSource(const SplitEvalArgs& args) {
   source_options.models_dir = args.run_models_dir;
   source_options.num_keypoints = args.keypoints;
   source_options.max_frames = args.max_frames;
-  return pipeline::SplitSource::Open(args.dataset, source_options);
+  util::Result<pipeline::SplitSource> source = pipeline::SplitSource::Open(args.dataset, source_options);
+  if (source.ok() && args.run_models_dir != ScoringModelsDir(args)) PrintModelWarnings(source->model_reports());
+  return source;
 }
 
 // Letters and digits only: bop_toolkit splits a results file name METHOD_DATASET-SPLIT.csv at
@@ -534,12 +561,9 @@ int RunMergedEval(const SplitEvalArgs& args) {
   merged_args.split = first.at("split").get<std::string>();
   merged_args.keypoints = first.at("keypoints").get<int>();
   merged_args.max_frames = first.at("max_frames").get<int>();
-  const std::string models_dir = ScoringModelsDir(merged_args);
-  auto dataset = OpenScoringDataset(merged_args, models_dir);
-  if (!dataset.ok()) {
-    std::cerr << "error: " << dataset.status().message() << "\n";
-    return kExitFailure;
-  }
+  std::string models_dir;
+  const std::optional<io::BopDataset> dataset = OpenScoringDatasetOrReport(merged_args, &models_dir);
+  if (!dataset) return kExitFailure;
   auto source = OpenRunSource(merged_args);
   if (!source.ok()) {
     std::cerr << "error: " << source.status().message() << "\n";
@@ -563,12 +587,9 @@ int RunSplitEval(const SplitEvalArgs& args) {
   if (!args.merge.empty()) return RunMergedEval(args);
   auto composed = ComposeExperiment(FileConfigLoader(args.config, args.overrides), args.compare_voters);
   if (!composed) return kExitUsage;
-  const std::string models_dir = ScoringModelsDir(args);
-  auto dataset = OpenScoringDataset(args, models_dir);
-  if (!dataset.ok()) {
-    std::cerr << "error: " << dataset.status().message() << "\n";
-    return kExitFailure;
-  }
+  std::string models_dir;
+  const std::optional<io::BopDataset> dataset = OpenScoringDatasetOrReport(args, &models_dir);
+  if (!dataset) return kExitFailure;
   CheckPresetImages(args, dataset.value());
   auto source = OpenRunSource(args);
   if (!source.ok()) {
@@ -586,8 +607,15 @@ int RunSplitEval(const SplitEvalArgs& args) {
     std::tie(shard, num_shards) = parsed.value();
   }
 #ifdef POSEVOTE_WITH_TORCH
-  std::unique_ptr<nn::ProcessGroup> group;
-  auto dist = nn::ResolveDistributed(args.dist);
+  // The process group (libposevote_cli_torch.so, torch_commands.h) only when one may be asked for.
+  std::unique_ptr<RankGroup> group;
+  const TorchCommands* torch = nullptr;
+  if (MayJoinProcessGroup(args.dist)) {
+    torch = TorchCommandsOrReport("eval");
+    if (torch == nullptr) return kExitUsage;
+  }
+  util::Result<std::optional<nn::DistributedOptions>> dist = std::optional<nn::DistributedOptions>();  // alone
+  if (torch != nullptr) dist = torch->resolve_distributed(args.dist);
   if (!dist.ok()) {
     std::cerr << "error: " << dist.status().message() << "\n";
     return kExitUsage;
@@ -597,7 +625,7 @@ int RunSplitEval(const SplitEvalArgs& args) {
       std::cerr << "error: eval: --shard runs one shard alone; in a process group each rank runs its own\n";
       return kExitUsage;
     }
-    auto joined = nn::ProcessGroup::Create(*dist.value());
+    auto joined = torch->join_group(*dist.value());
     if (!joined.ok()) {
       std::cerr << "error: " << joined.status().message() << "\n";
       return kExitFailure;
@@ -762,12 +790,9 @@ int RunEval(const EvalArgs& args) {
     return kExitUsage;
   }
   if (!args.config.empty()) return RunSplitEval(args);
-  const std::string models_dir = ScoringModelsDir(args);
-  auto dataset = OpenScoringDataset(args, models_dir);
-  if (!dataset.ok()) {
-    std::cerr << "error: " << dataset.status().message() << "\n";
-    return kExitFailure;
-  }
+  std::string models_dir;
+  const std::optional<io::BopDataset> dataset = OpenScoringDatasetOrReport(args, &models_dir);
+  if (!dataset) return kExitFailure;
   CheckPresetImages(args, dataset.value());
   auto results = io::ReadBopResults(args.results);
   if (!results.ok()) {

@@ -147,11 +147,13 @@ int RunFrame(const RunArgs& args) {
     return kExitFailure;
   }
   const std::string objects_dir = !args.objects.empty() ? args.objects : (fs::path(args.camera).parent_path() / "models").string();
-  auto objects = pipeline::LoadObjectModels(objects_dir, args.keypoints);
+  std::vector<io::ModelReport> model_reports;
+  auto objects = pipeline::LoadObjectModels(objects_dir, args.keypoints, &model_reports);
   if (!objects.ok()) {
     std::cerr << "error: --objects: " << objects.status().message() << "\n";
     return kExitFailure;
   }
+  PrintModelWarnings(model_reports);
   if (const std::string warning = pipeline::UnknownObjectsWarning(pipeline->options(), objects.value()); !warning.empty()) {
     std::cerr << "warning: " << warning << "\n";
   }

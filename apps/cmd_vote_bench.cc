@@ -117,6 +117,7 @@ int RunVoteBench(const VoteBenchArgs& args) {
       return kExitFailure;
     }
     source = std::move(opened).value();
+    PrintModelWarnings(source->model_reports());
     objects = source->objects();
     num_frames = static_cast<int>(source->size());
     for (const int id : args.objects) {

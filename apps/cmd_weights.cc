@@ -9,9 +9,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "posevote/io/torch_file.h"
-#ifdef POSEVOTE_WITH_TORCH
-#include "posevote/nn/network.h"
-#endif
+#include "torch_commands.h"
 
 namespace posevote::apps {
 
@@ -20,12 +18,7 @@ namespace {
 struct WeightsArgs {
   std::string file;
   int max_items = 50;
-  std::string config;
-  std::string reference;
-  std::string out;
-  std::vector<std::string> overrides;
-  bool allow_partial = false;
-  bool verbose = false;
+  WeightsImportArgs import;  // run by libposevote_cli_torch.so (torch_commands.h)
 };
 
 // The tree as torch.load would show it, one value a line; the top level and the state_dict are
@@ -88,48 +81,6 @@ int RunInspect(const WeightsArgs& args) {
   return kExitOk;
 }
 
-#ifdef POSEVOTE_WITH_TORCH
-int RunImport(const WeightsArgs& args) {
-  auto loaded = LoadConfigOrReport(args.config, args.overrides);
-  if (!loaded) return kExitUsage;
-  const pipeline::PipelineOptions& options = loaded->options;
-  if (options.predictor.type != "predictor/learned") {
-    std::cerr << "error: " << args.config << ": predictor.type: weights import needs predictor/learned, got '"
-              << options.predictor.type << "'\n";
-    return kExitUsage;
-  }
-  PluginContext& ctx = Plugins();
-  nn::SetComponentRegistry(&ctx.registry);
-  auto net_config = nn::NetworkConfigFromParams(options.predictor.params);
-  if (!net_config.ok()) {
-    std::cerr << "error: " << args.config << ": predictor.params: " << net_config.status().message() << "\n";
-    return kExitUsage;
-  }
-  auto network = nn::Network::Create(net_config.value(), ctx.registry);
-  if (!network.ok()) {
-    std::cerr << "error: " << args.config << ": predictor: " << network.status().message() << "\n";
-    return kExitUsage;
-  }
-  auto report = (*network)->ImportReferenceStateDict(args.reference, args.allow_partial);
-  if (!report.ok()) {
-    std::cerr << "error: " << report.status().message() << "\n";
-    return kExitFailure;
-  }
-  if (args.verbose) {
-    for (const std::string& n : report->loaded) std::cout << "loaded: " << n << "\n";
-  }
-  for (const std::string& n : report->skipped) std::cout << "skipped: " << n << "\n";
-  std::cout << report->Summary() << "\n";
-  if (util::Status s = (*network)->Save(args.out); !s.ok()) {
-    std::cerr << "error: " << s.message() << "\n";
-    return kExitFailure;
-  }
-  std::cout << "wrote " << args.out << (report->complete() ? "" : " (partial import: untrained tensors remain)")
-            << "; use it with predictor.params.weights=" << args.out << " (weights_format: posevote)\n";
-  return kExitOk;
-}
-#endif
-
 }  // namespace
 
 void AddWeightsCommand(CLI::App& app, int* exit_code) {
@@ -146,14 +97,17 @@ void AddWeightsCommand(CLI::App& app, int* exit_code) {
 #ifdef POSEVOTE_WITH_TORCH
   CLI::App* import = weights->add_subcommand(
       "import", "convert a DFTr / FFB6D / PVN3D checkpoint into a posevote checkpoint for a config's network");
-  import->add_option("--config", args->config, "pipeline config whose predictor/learned network receives it")->required();
-  import->add_option("--reference", args->reference, "the reference checkpoint (torch.save: training checkpoint or state_dict)")
+  import->add_option("--config", args->import.config, "pipeline config whose predictor/learned network receives it")->required();
+  import->add_option("--reference", args->import.reference, "the reference checkpoint (torch.save: training checkpoint or state_dict)")
       ->required();
-  import->add_option("--out", args->out, "the posevote checkpoint to write")->required();
-  import->add_option("--set", args->overrides, "override a config value (repeatable)")->take_all();
-  import->add_flag("--allow-partial", args->allow_partial, "write even when tensors are missing or unmatched (exit 0)");
-  import->add_flag("--verbose", args->verbose, "list every tensor loaded");
-  import->callback([args, exit_code] { *exit_code = RunImport(*args); });
+  import->add_option("--out", args->import.out, "the posevote checkpoint to write")->required();
+  import->add_option("--set", args->import.overrides, "override a config value (repeatable)")->take_all();
+  import->add_flag("--allow-partial", args->import.allow_partial, "write even when tensors are missing or unmatched (exit 0)");
+  import->add_flag("--verbose", args->import.verbose, "list every tensor loaded");
+  import->callback([args, exit_code] {
+    const TorchCommands* torch = TorchCommandsOrReport("weights import");
+    *exit_code = torch == nullptr ? kExitUsage : torch->weights_import(args->import);
+  });
 #endif
 }
 

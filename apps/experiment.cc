@@ -57,7 +57,7 @@ std::optional<ComposedExperiment> ComposeExperiment(const ConfigLoader& load, co
   PluginContext& ctx = Plugins();
   util::Diagnostics diagnostics;
   ComposedExperiment out;
-  out.pipeline = pipeline::Pipeline::Compose(loaded->options, ctx.registry, diagnostics);
+  out.pipeline = ComposePipeline(loaded->options, diagnostics);
   PrintDiagnostics(diagnostics, std::cerr);
   if (out.pipeline == nullptr) return std::nullopt;
   for (const std::string& key : compare_keys) {
@@ -343,7 +343,7 @@ std::vector<std::pair<std::string, int>> CountsFromJson(const nlohmann::json& j)
 // Counts added up over runs, most common first (stable: first seen first among equal counts).
 void AddCounts(std::vector<std::pair<std::string, int>>& into, const std::vector<std::pair<std::string, int>>& more) {
   for (const auto& [reason, n] : more) {
-    auto it = std::find_if(into.begin(), into.end(), [&](const auto& c) { return c.first == reason; });
+    auto it = std::find_if(into.begin(), into.end(), [&r = reason](const auto& c) { return c.first == r; });
     if (it == into.end()) {
       into.emplace_back(reason, n);
     } else {

@@ -9,17 +9,12 @@
 #include "commands.h"
 #include "cli_util.h"
 #include "posevote/util/interrupt.h"
-#ifdef POSEVOTE_WITH_TORCH
-#include "posevote/nn/runtime.h"
-#endif
 
 int main(int argc, char** argv) {
   // SIGINT/SIGTERM: a message, temporaries removed, 130/143; SIGXFSZ: a write error (util/interrupt.h).
   posevote::util::InstallInterruptHandlers("posevote");
-#ifdef POSEVOTE_WITH_TORCH
-  // torch defaults to half the hardware threads here (1 of 2); use them all (docs/blas.md).
-  posevote::nn::ConfigureTorchRuntime();
-#endif
+  // No torch here: the commands that need it open libposevote_cli_torch.so, which configures
+  // torch's threads as it loads (torch_commands.h; docs/blas.md).
   CLI::App app{"posevote: keypoint-voting 6D object pose estimation (DFTr, FFB6D, PVN3D) from RGB-D frames"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("posevote ") + POSEVOTE_VERSION);

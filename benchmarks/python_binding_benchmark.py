@@ -6,8 +6,9 @@
    the same votes: this script writes them to an .npz that voting_benchmark's BM_VoterFile reads
    (POSEVOTE_VOTES_NPZ), top-80 and all votes (benchmarks/voting_benchmark.cc, run as a
    subprocess, alternating with the Python timings over two rounds, the best of each side kept,
-   so both are measured at the same machine load). BM_Voter's own synthetic votes of the same
-   sizes are listed beside them.
+   so both are measured at the same machine load), in wall time and in CPU time (the process's
+   time on a core: what a loaded machine disturbs least). BM_Voter's own synthetic votes of the
+   same sizes are listed beside them. Then the same ratio inside this process, call by call.
 2. posevote.compat's MeanShift (FFB6D blurring) and WVWV (DFTr linear_decode_point) against
    straightforward torch / numpy implementations of the same definitions, in this process.
 
@@ -44,25 +45,32 @@ def votes(m, fields=9, seed=7):
     return pts.astype(np.float32), (d * norm).astype(np.float32), conf.astype(np.float32)
 
 
-def best_time(fn, min_time=0.5, repetitions=3):
-    """Mean seconds per call over ≥ min_time, best of `repetitions`."""
+def best_times(fn, min_time=0.5, repetitions=3):
+    """(wall, CPU) mean seconds per call over ≥ min_time of wall time, each the best of
+    `repetitions` (CPU: this process's time on a core, which a loaded machine disturbs less)."""
     fn()
-    best = float("inf")
+    best_wall, best_cpu = float("inf"), float("inf")
     for _ in range(repetitions):
-        n, start = 0, time.perf_counter()
+        n, start, start_cpu = 0, time.perf_counter(), time.process_time()
         while True:
             fn()
             n += 1
             elapsed = time.perf_counter() - start
             if elapsed >= min_time:
                 break
-        best = min(best, elapsed / n)
-    return best
+        best_wall = min(best_wall, elapsed / n)
+        best_cpu = min(best_cpu, (time.process_time() - start_cpu) / n)
+    return best_wall, best_cpu
+
+
+def best_time(fn, min_time=0.5, repetitions=3):
+    """Mean wall seconds per call over ≥ min_time, best of `repetitions`."""
+    return best_times(fn, min_time, repetitions)[0]
 
 
 def cpp_voting(build_dir, votes_npz):
     """Seconds per call of voting_benchmark's wvwv rows, the best of 10 repetitions of ≥ 0.05 s (as
-    the Python side is timed): {("file" | "synthetic", "top80" | "all"): s}."""
+    the Python side is timed): {("file" | "synthetic", "top80" | "all", "wall" | "cpu"): s}."""
     exe = os.path.join(build_dir, "bin", "voting_benchmark")
     out = subprocess.run([exe, "--benchmark_filter=(BM_VoterFile/wvwv_(top80|all)$)|"
                           "(BM_Voter/wvwv_(top80|all)/M:2000/simd:(-1|2)$)",
@@ -74,8 +82,9 @@ def cpp_voting(build_dir, votes_npz):
         if b.get("run_type") == "iteration":
             scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3}[b["time_unit"]]
             source = "file" if b["name"].startswith("BM_VoterFile/") else "synthetic"
-            key = (source, "top80" if "top80" in b["name"] else "all")
-            result[key] = min(result.get(key, float("inf")), b["real_time"] * scale)
+            for clock, field in (("wall", "real_time"), ("cpu", "cpu_time")):
+                key = (source, "top80" if "top80" in b["name"] else "all", clock)
+                result[key] = min(result.get(key, float("inf")), b[field] * scale)
     return result
 
 
@@ -121,19 +130,21 @@ def main():
             for key, t in cpp_voting(build_dir, votes_npz).items():
                 cpp[key] = min(cpp.get(key, float("inf")), t)
             for name, params in (("top80", {}), ("all", {"top_k": 0})):
-                t = best_time(lambda: posevote.vote("voter/wvwv", pts, off, conf, **params), 0.05, 10)
-                py[name] = min(py.get(name, float("inf")), t)
-    print(f"{'what':44s} {'python':>10s} {'C++ same votes':>15s} {'ratio':>6s} {'C++ BM_Voter':>13s}")
+                times = best_times(lambda: posevote.vote("voter/wvwv", pts, off, conf, **params), 0.05, 10)
+                for clock, t in zip(("wall", "cpu"), times):
+                    py[(name, clock)] = min(py.get((name, clock), float("inf")), t)
+    print(f"{'what':44s} {'clock':>5s} {'python':>10s} {'C++ same votes':>15s} {'ratio':>6s} {'C++ BM_Voter':>13s}")
     for name in ("top80", "all"):
-        c = cpp[("file", name)]
-        print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {py[name] * 1e6:8.1f}µs {c * 1e6:13.1f}µs "
-              f"{py[name] / c:6.2f} {cpp[('synthetic', name)] * 1e6:11.1f}µs")
+        for clock in ("wall", "cpu"):
+            p, c = py[(name, clock)], cpp[("file", name, clock)]
+            print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {clock:>5s} {p * 1e6:8.1f}µs "
+                  f"{c * 1e6:13.1f}µs {p / c:6.2f} {cpp[('synthetic', name, clock)] * 1e6:11.1f}µs")
     # The same ratio inside this process, call by call: posevote.vote's wall time against the C++
     # voter's own time on the same VoteInput (Pipeline.estimate's "vote" stage: util::Stopwatch
     # around Voter::Vote), the minimum of 4 000 alternating calls each, which a loaded machine
     # disturbs far less than means over time.
     objects = posevote.ObjectSet.synthetic(1)
-    print(f"{'in process, min of 4000 calls':44s} {'python':>10s} {'C++ voter':>15s} {'ratio':>6s}")
+    print(f"{'in process, min of 4000 calls':44s} {'wall':>5s} {'python':>10s} {'C++ voter':>15s} {'ratio':>6s}")
     for name, top_k in (("top80", 80), ("all", 0)):
         params = {} if top_k == 80 else {"top_k": 0}
         pipe = posevote.Pipeline.from_string(
@@ -145,8 +156,8 @@ def main():
             posevote.vote("voter/wvwv", pts, off, conf, **params)
             t_py = min(t_py, time.perf_counter() - start)
             t_cpp = min(t_cpp, pipe.estimate(pts, off, conf, 1, objects).timings["vote"] * 1e-3)
-        print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {t_py * 1e6:8.1f}µs {t_cpp * 1e6:13.1f}µs "
-              f"{t_py / t_cpp:6.2f}")
+        print(f"{'posevote.vote(voter/wvwv, ' + name + ') M=2000':44s} {'':5s} {t_py * 1e6:8.1f}µs "
+              f"{t_cpp * 1e6:13.1f}µs {t_py / t_cpp:6.2f}")
 
     print()
     a = votes(2000, fields=1)

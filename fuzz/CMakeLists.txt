@@ -12,7 +12,7 @@ set(POSEVOTE_FUZZ_PLUGINS ${POSEVOTE_FUZZ_PLUGINS} PARENT_SCOPE)
 if(POSEVOTE_FUZZ)
   # One target per entry: fuzz_<name>, run by scripts/fuzz.sh on fuzz/corpus/<name>.
   set(POSEVOTE_FUZZ_TARGETS yaml config bop_camera bop_scene_camera bop_scene_gt bop_scene_gt_info
-    bop_models_info bop_targets ply results keypoints_json keypoints_text plugin_search_path torch_file)
+    bop_models_info bop_targets ply results keypoints_json keypoints_text plugin_search_path torch_file npz)
   foreach(name ${POSEVOTE_FUZZ_TARGETS})
     add_executable(fuzz_${name} target.cc)
     posevote_warnings(fuzz_${name})

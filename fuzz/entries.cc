@@ -17,6 +17,7 @@
 #include "posevote/config/node.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/keypoints.h"
+#include "posevote/io/npy.h"
 #include "posevote/io/ply.h"
 #include "posevote/io/results.h"
 #include "posevote/io/torch_file.h"
@@ -100,8 +101,14 @@ util::Status RunConfig(std::string_view data) {
   const std::optional<pipeline::LoadedConfig> loaded =
       pipeline::LoadPipelineConfigTree(std::move(*root), "", overrides, plugins.loader, plugins.registry, diagnostics);
   if (!loaded) return Failed(diagnostics);
+  // check-config's fit check from the manifests must not pass what composing refuses, nor
+  // refuse what composing passes.
+  util::Diagnostics declared;
+  (void)pipeline::CheckStages(loaded->options, plugins.registry, declared);
   const std::unique_ptr<pipeline::Pipeline> composed =
       pipeline::Pipeline::Compose(loaded->options, plugins.registry, diagnostics);
+  PV_CHECK_MSG(composed == nullptr || !declared.has_errors(),
+               "CheckStages refused a pipeline that composes:\n" << declared.ToString());
   if (composed == nullptr) return Failed(diagnostics);
   // dump-config's output is a config too: it must load again.
   const std::string dumped = config::EmitYaml(loaded->resolved);
@@ -343,7 +350,43 @@ util::Status RunTorchFile(std::string_view data) {
   return util::Status();
 }
 
-constexpr std::array<Entry, 14> kEntries = {{
+// An .npy (bytes starting with numpy's magic) or an .npz (numpy.savez, savez_compressed) with a
+// small inflation budget, so that a member's claimed size cannot make the fuzzer spend its
+// memory: every array read must hold exactly numel × the element size bytes, and its last
+// element is read back.
+util::Status RunNpz(std::string_view data) {
+  const auto check = [](const io::NpyArray& a) {
+    std::int64_t numel = 1;
+    for (const std::int64_t d : a.shape) {
+      PV_CHECK(d >= 0);
+      numel *= d;
+    }
+    PV_CHECK(numel == a.numel());
+    PV_CHECK(a.data.size() == static_cast<std::size_t>(numel) * static_cast<std::size_t>(io::NpyDTypeSize(a.dtype)));
+    if (numel == 0) return;
+    // Touch the last element: ASan finds a wrong bound here.
+    volatile double last = a.is_float() ? a.Real(numel - 1) : static_cast<double>(a.Integer(numel - 1));
+    (void)last;
+  };
+  constexpr std::string_view kMagic = "\x93NUMPY";
+  if (data.starts_with(kMagic)) {
+    auto array = io::ParseNpy(reinterpret_cast<const std::uint8_t*>(data.data()), data.size(), "fuzz.npy");
+    if (!array.ok()) return array.status();
+    check(*array);
+    return util::Status::Ok();
+  }
+  io::NpyReadLimits limits;
+  limits.max_inflated_bytes = std::uint64_t{64} << 20;
+  auto npz = io::ParseNpz(std::vector<std::uint8_t>(data.begin(), data.end()), "fuzz.npz", limits);
+  if (!npz.ok()) return npz.status();
+  for (const auto& [name, array] : npz->arrays) {
+    PV_CHECK(npz->Find(name) != nullptr);
+    check(array);
+  }
+  return util::Status::Ok();
+}
+
+constexpr std::array<Entry, 15> kEntries = {{
     {"yaml", "YAML text (ParseYamlString, EmitYaml round trip)", RunYaml},
     {"config", "pipeline config YAML, then --set override lines", RunConfig},
     {"bop_camera", "camera.json", RunBopCamera},
@@ -359,6 +402,7 @@ constexpr std::array<Entry, 14> kEntries = {{
     {"keypoints_text", "reference keypoints text (x y z rows)", RunKeypointsText},
     {"plugin_search_path", "POSEVOTE_PLUGIN_PATH value, then config plugin_path lines", RunPluginSearchPath},
     {"torch_file", "a torch.save checkpoint (zip or legacy format)", RunTorchFile},
+    {"npz", "a numpy .npy or .npz file (numpy.save, savez, savez_compressed)", RunNpz},
 }};
 
 }  // namespace

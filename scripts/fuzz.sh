@@ -24,7 +24,7 @@ fi
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   targets=(yaml config bop_camera bop_scene_camera bop_scene_gt bop_scene_gt_info bop_models_info bop_targets
-           ply results keypoints_json keypoints_text plugin_search_path torch_file)
+           ply results keypoints_json keypoints_text plugin_search_path torch_file npz)
 fi
 # Only the targets asked for (config and plugin_search_path also build the plugins).
 nice -n "$nice_level" cmake --build "$build_dir" --parallel "$(nproc)" --target "${targets[@]/#/fuzz_}" || exit 2

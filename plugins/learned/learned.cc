@@ -190,6 +190,12 @@ plugin::PluginInfo LearnedPredictorPluginInfo() {
   info.description =
       "the DFTr-style network (backbones, fusion blocks at named stages, final fusion, head) in LibTorch";
   info.schema = schema.shared_schema();
+  // As Provides() and Requires(): a head flag counts unless it is false (HeadFlag).
+  namespace cap = plugin::capability;
+  info.capabilities = plugin::Capabilities::Of({}, {cap::kLabels, cap::kOffsets, cap::kOffsetMagnitude});
+  info.capabilities.ProvidesUnless("head.params.confidence", "false", {cap::kConfidence})
+      .ProvidesUnless("head.params.center", "false", {cap::kCenter})
+      .RequiresIf("fusion.type", "fusion/ffb6d", {"preprocess.pyramid.fusion_indices"});
   info.factory = [schema](const config::ConfigNode& params) -> util::Result<std::unique_ptr<plugin::Plugin>> {
     auto created = LearnedPredictor::Create(schema.Read(params));
     if (!created.ok()) return created.status();

@@ -105,7 +105,7 @@ util::Result<SurfaceData> PrepareSurface(const pipeline::RefineInput& input, con
     return util::FailedPrecondition("point_to_plane needs RefineInput::votes (observed points)");
   if (input.model == nullptr)
     return util::FailedPrecondition("point_to_plane needs RefineInput::model (model surface)");
-  const Points3f& points = input.votes->points;
+  const Eigen::Map<const Points3f> points = input.votes->PointsMatrix();
   if (!points.allFinite()) return util::InvalidArgument("observed object points are not all finite");
   SurfaceData surface;
   auto normals = ModelNormals(*input.model, options.normal_neighbours);

@@ -10,7 +10,7 @@
 //                   isotropic equal covariances give r_f = R a_f + t − b_f exactly; without
 //                   covariances W_f = I, s = 1.
 //   point-to-plane  r_j = (R n_k) · (p_j − (R v_k + t)) for observed object points p_j
-//                   (RefineInput::votes->points, camera frame, at most max_points spread
+//                   (RefineInput::votes->PointsMatrix(), camera frame, at most max_points spread
 //                   evenly) and the model vertex v_k nearest to R⁻¹(p_j − t), with unit normal
 //                   n_k (object frame; ModelNormals). Pairs farther apart than
 //                   max_correspondence_m are dropped; the pairs are found again (kd-tree over

@@ -226,7 +226,7 @@ util::Result<pipeline::RefineResult> IcpRefiner::Refine(const pipeline::RefineIn
   PV_RETURN_IF_ERROR(CheckPose(input.cam_from_obj, "initial pose"));
   if (input.votes == nullptr) return util::FailedPrecondition("ICP needs RefineInput::votes (observed points)");
   if (input.model == nullptr) return util::FailedPrecondition("ICP needs RefineInput::model (model vertices)");
-  const Points3f& observed = input.votes->points;
+  const Eigen::Map<const Points3f> observed = input.votes->PointsMatrix();
   const Points3f& vertices = input.model->vertices;
   if (!observed.allFinite()) return util::InvalidArgument("observed object points are not all finite");
   if (!vertices.allFinite()) return util::InvalidArgument("model vertices are not all finite");

@@ -3,7 +3,7 @@
 // segmented cloud; docs/references.md §6 item 12).
 //
 // Source = the model vertices (object frame, at most max_points spread evenly) posed by the
-// initial cam_from_obj; target = the observed object points RefineInput::votes->points
+// initial cam_from_obj; target = the observed object points RefineInput::votes->PointsMatrix()
 // (camera frame, at most max_points spread evenly). ICP finds the correction T (camera frame)
 // with T · source ≈ target and returns T · cam_from_obj.
 //   point_to_point  pcl::IterativeClosestPoint (SVD step)

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "posevote/geometry/mesh.h"
 #include "solvers/nearest.h"
 
 namespace posevote::solvers {
@@ -23,25 +24,6 @@ void NormaliseRows(Points3f& normals) {
   }
 }
 }  // namespace
-
-util::Result<Points3f> VertexNormalsFromFaces(const Points3f& vertices, const Faces& faces) {
-  const auto num_vertices = static_cast<int>(vertices.rows());
-  Points3f normals = Points3f::Zero(vertices.rows(), 3);
-  for (Eigen::Index f = 0; f < faces.rows(); ++f) {
-    const int i0 = faces(f, 0), i1 = faces(f, 1), i2 = faces(f, 2);
-    if (i0 < 0 || i1 < 0 || i2 < 0 || i0 >= num_vertices || i1 >= num_vertices || i2 >= num_vertices) {
-      return util::InvalidArgument("face " + std::to_string(f) + " has a vertex index outside [0, " +
-                                   std::to_string(num_vertices) + ")");
-    }
-    const Eigen::Vector3f v0 = vertices.row(i0).transpose();
-    const Eigen::Vector3f normal = (vertices.row(i1).transpose() - v0).cross(vertices.row(i2).transpose() - v0);
-    normals.row(i0) += normal.transpose();
-    normals.row(i1) += normal.transpose();
-    normals.row(i2) += normal.transpose();
-  }
-  NormaliseRows(normals);
-  return normals;
-}
 
 Points3f EstimateNormals(const Points3f& points, int neighbours) {
   std::vector<int> finite_rows;
@@ -92,7 +74,13 @@ util::Result<Points3f> ModelNormals(const pipeline::ObjectModel& model, int neig
     NormaliseRows(normals);
     return normals;
   }
-  if (model.faces.rows() > 0) return VertexNormalsFromFaces(model.vertices, model.faces);
+  if (model.faces.rows() > 0) {
+    const geometry::TriangleMesh mesh{model.vertices, model.faces};
+    if (util::Status valid = geometry::ValidateMesh(mesh); !valid.ok()) {
+      return util::InvalidArgument("object model " + std::to_string(model.obj_id) + ": " + valid.message());
+    }
+    return geometry::VertexNormals(mesh);
+  }
   return EstimateNormals(model.vertices, neighbours);
 }
 

@@ -12,12 +12,6 @@
 
 namespace posevote::solvers {
 
-using Faces = Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor>;
-
-// Per vertex the normalised sum of the (area-weighted) normals (v1 − v0) × (v2 − v0) of the
-// triangles that use it. O(V + F). kInvalidArgument for a face index outside [0, V).
-util::Result<Points3f> VertexNormalsFromFaces(const Points3f& vertices, const Faces& faces);
-
 // Per point the normal of the least-squares plane through its `neighbours` nearest points
 // (itself included): the eigenvector of the smallest eigenvalue of their covariance, as PCL's
 // NormalEstimation computes it. The k-NN search uses NearestPointIndex (nanoflann): Debian's
@@ -28,9 +22,9 @@ util::Result<Points3f> VertexNormalsFromFaces(const Points3f& vertices, const Fa
 Points3f EstimateNormals(const Points3f& points, int neighbours);
 
 // The vertex normals a refiner uses for `model`: model.normals when it has one row per
-// vertex, else VertexNormalsFromFaces when the model has faces, else EstimateNormals over
-// the vertices. The result has one row per vertex, normalised (rows that cannot be
-// normalised are zero). kInvalidArgument for a model without vertices, non-finite vertices
+// vertex, else the area-weighted normals of its faces (geometry::VertexNormals) when it has
+// faces, else EstimateNormals over the vertices. The result has one row per vertex,
+// normalised (rows that cannot be normalised are zero). kInvalidArgument for a model without vertices, non-finite vertices
 // or normals, or bad faces.
 util::Result<Points3f> ModelNormals(const pipeline::ObjectModel& model, int neighbours);
 

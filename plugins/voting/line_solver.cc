@@ -590,18 +590,18 @@ LineSolution VoteLines(const LineField& field, const int* indices, int n, const 
   return solution;
 }
 
-std::vector<LineSolution> VoteAllLines(const Points3f& points, const std::vector<Points3f>& offsets,
-                                       const std::vector<Eigen::VectorXf>& weights, const Eigen::Vector3d& origin,
+std::vector<LineSolution> VoteAllLines(const pipeline::VoteInput& input, const Eigen::Vector3d& origin,
                                        const RobustSettings& robust) {
-  const int num_fields = static_cast<int>(offsets.size());
-  const int num_points = static_cast<int>(points.rows());
+  const int num_fields = input.num_fields();
+  const int num_points = input.num_points();
+  const float* points = input.points_data();
   const double o[3] = {origin(0), origin(1), origin(2)};
   std::vector<LineSweep> sweeps(num_fields);
   for (int f = 0; f < num_fields; ++f) {
-    sweeps[f].offsets = offsets[f].data();
-    sweeps[f].weights = weights.empty() ? nullptr : weights[f].data();
+    sweeps[f].offsets = input.field_offsets(f);
+    sweeps[f].weights = input.field_weights(f);
   }
-  SweepLines(points.data(), num_points, o, sweeps);
+  SweepLines(points, num_points, o, sweeps);
   std::vector<LineSolution> solutions(num_fields);
   bool moving = false;
   for (int f = 0; f < num_fields; ++f) {
@@ -615,7 +615,7 @@ std::vector<LineSolution> VoteAllLines(const Points3f& points, const std::vector
     for (int f = 0; f < num_fields; ++f) {
       for (int d = 0; d < 3; ++d) sweeps[f].reweighting.estimate[d] = solutions[f].centred(d);
     }
-    SweepLines(points.data(), num_points, o, sweeps);
+    SweepLines(points, num_points, o, sweeps);
     moving = false;
     for (int f = 0; f < num_fields; ++f) {
       if (!sweeps[f].active) continue;
@@ -629,7 +629,7 @@ std::vector<LineSolution> VoteAllLines(const Points3f& points, const std::vector
   if (robust.loss != RobustLoss::kNone) {
     for (int f = 0; f < num_fields; ++f) {
       if (solutions[f].count < 2) continue;
-      const LineField field = MakeLineField(points.data(), sweeps[f].offsets, sweeps[f].weights, origin);
+      const LineField field = MakeLineField(points, sweeps[f].offsets, sweeps[f].weights, origin);
       solutions[f].inliers = CountLineInliers(field, nullptr, num_points, solutions[f].centred, robust.scale_m);
     }
   }

@@ -123,10 +123,9 @@ inline constexpr double kIrlsStepTolerance_m = 1e-7;
 // final weights.
 LineSolution VoteLines(const LineField& field, const int* indices, int n, const RobustSettings& robust);
 
-// The same for all votes of every field, each pass a SweepLines over the fields still moving.
-// `offsets` and `weights` (empty or one per field) are the VoteInput's.
-std::vector<LineSolution> VoteAllLines(const Points3f& points, const std::vector<Points3f>& offsets,
-                                       const std::vector<Eigen::VectorXf>& weights, const Eigen::Vector3d& origin,
+// The same for all votes of every field of `input` (checked by CheckVoteInput), each pass a
+// SweepLines over the fields still moving.
+std::vector<LineSolution> VoteAllLines(const pipeline::VoteInput& input, const Eigen::Vector3d& origin,
                                        const RobustSettings& robust);
 
 // Writes `solution` into row `field` of `keypoints` (made by MakeKeypoints with covariances and

@@ -163,9 +163,9 @@ FieldMode ShiftField(const pipeline::VoteInput& input, int f, const FieldSetting
   const double scale = kGaussianScale / settings.bandwidth_m;  // metres → kernel units
   const double h_scaled2 = kGaussianScale * kGaussianScale;    // h² in kernel units
   const double stop2 = (kStopFraction * kGaussianScale) * (kStopFraction * kGaussianScale);
-  const float* points = input.points.data();
-  const float* offsets = input.offsets[f].data();
-  const float* weights = FieldWeights(input, f);
+  const float* points = input.points_data();
+  const float* offsets = input.field_offsets(f);
+  const float* weights = input.field_weights(f);
   int n = 0;
   double centroid[3] = {0, 0, 0};
   for (int i = 0; i < num_points; ++i) {

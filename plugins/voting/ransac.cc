@@ -126,15 +126,15 @@ util::Result<pipeline::Keypoints> RansacVoter::Vote(const pipeline::VoteInput& i
   const int num_fields = input.num_fields();
   pipeline::Keypoints keypoints = MakeKeypoints(num_fields, /*with_covariance=*/true, /*with_condition=*/true);
   std::vector<bool> voted(num_fields, false);
-  const Eigen::Vector3d origin = FiniteCentroid(input.points.data(), num_points);
-  const float* points = input.points.data();
+  const Eigen::Vector3d origin = FiniteCentroid(input.points_data(), num_points);
+  const float* points = input.points_data();
   Lines lines(num_points);
   std::vector<int> inliers(num_points);
   const RobustSettings plain;
   const double cos_min2 = options_.inlier_cos * options_.inlier_cos;
 
   for (int f = 0; f < num_fields; ++f) {
-    const LineField field = MakeLineField(points, input.offsets[f].data(), FieldWeights(input, f), origin);
+    const LineField field = MakeLineField(points, input.field_offsets(f), input.field_weights(f), origin);
     lines.n = 0;
     for (int i = 0; i < num_points; ++i) {
       if (!IsUsableVote(points, field.offsets, field.weights, i, /*need_direction=*/true)) continue;

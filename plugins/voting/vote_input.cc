@@ -9,32 +9,38 @@ util::Status CheckVoteInput(const pipeline::VoteInput& input, std::string_view v
   const int num_points = input.num_points();
   const int num_fields = input.num_fields();
   if (num_fields == 0) return util::InvalidArgument(who + "no offset fields to vote");
+  const pipeline::VoteView& view = input.view;
+  const bool is_view = input.is_view();
+  if (is_view && (input.points.size() > 0 || !input.offsets.empty() || !input.weights.empty())) {
+    return util::InvalidArgument(who + "both owned votes and a view of votes");
+  }
+  if (is_view && view.points.size() % 3 != 0) {
+    return util::InvalidArgument(who + "the viewed points have " + std::to_string(view.points.size()) +
+                                 " floats, not 3 per point");
+  }
   for (int f = 0; f < num_fields; ++f) {
-    if (input.offsets[f].rows() != num_points) {
-      return util::InvalidArgument(who + "offsets[" + std::to_string(f) + "] has " +
-                                   std::to_string(input.offsets[f].rows()) + " rows for " + std::to_string(num_points) +
-                                   " points");
+    const Eigen::Index rows = is_view ? static_cast<Eigen::Index>(view.offsets[f].size() / 3) : input.offsets[f].rows();
+    if (rows != num_points || (is_view && view.offsets[f].size() % 3 != 0)) {
+      return util::InvalidArgument(who + "offsets[" + std::to_string(f) + "] has " + std::to_string(rows) +
+                                   " rows for " + std::to_string(num_points) + " points");
     }
   }
-  if (!input.weights.empty()) {
-    if (static_cast<int>(input.weights.size()) != num_fields) {
-      return util::InvalidArgument(who + std::to_string(input.weights.size()) + " weight vectors for " +
+  const std::size_t num_weights = is_view ? view.weights.size() : input.weights.size();
+  if (num_weights != 0) {
+    if (static_cast<int>(num_weights) != num_fields) {
+      return util::InvalidArgument(who + std::to_string(num_weights) + " weight vectors for " +
                                    std::to_string(num_fields) + " fields");
     }
     for (int f = 0; f < num_fields; ++f) {
-      if (input.weights[f].size() != num_points) {
-        return util::InvalidArgument(who + "weights[" + std::to_string(f) + "] has " +
-                                     std::to_string(input.weights[f].size()) + " entries for " +
-                                     std::to_string(num_points) + " points");
+      const Eigen::Index size = is_view ? static_cast<Eigen::Index>(view.weights[f].size()) : input.weights[f].size();
+      if (size != num_points) {
+        return util::InvalidArgument(who + "weights[" + std::to_string(f) + "] has " + std::to_string(size) +
+                                     " entries for " + std::to_string(num_points) + " points");
       }
     }
   }
   if (num_points == 0) return util::Degenerate(who + "the object has no points");
   return util::Status::Ok();
-}
-
-const float* FieldWeights(const pipeline::VoteInput& input, int field) {
-  return input.weights.empty() ? nullptr : input.weights[field].data();
 }
 
 pipeline::Keypoints MakeKeypoints(int num_fields, bool with_covariance, bool with_condition) {

@@ -33,13 +33,10 @@ inline bool IsUsableVote(const float* points, const float* offsets, const float*
   return IsFiniteValue(all) && c > 0.0f && (direction || !need_direction);
 }
 
-// Shapes and emptiness: kInvalidArgument when there are no fields, an offsets[f] is not M × 3
-// or weights are neither empty nor F vectors of M; kDegenerate when M == 0. `voter` names
-// the plugin in the messages.
+// Shapes and emptiness, of owned votes or a view alike: kInvalidArgument when there are no
+// fields, an offsets[f] is not M × 3, weights are neither empty nor F vectors of M, or a view
+// comes with owned votes; kDegenerate when M == 0. `voter` names the plugin in the messages.
 util::Status CheckVoteInput(const pipeline::VoteInput& input, std::string_view voter);
-
-// The confidences of field f, or nullptr when the input has none (all 1).
-const float* FieldWeights(const pipeline::VoteInput& input, int field);
 
 // F rows of zero positions, all fields OK, 0 inliers, condition +inf (no system yet);
 // covariances and condition sized F

@@ -80,7 +80,7 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
   const int num_fields = input.num_fields();
   pipeline::Keypoints keypoints = MakeKeypoints(num_fields, /*with_covariance=*/true, /*with_condition=*/true);
   std::vector<bool> voted(num_fields, false);
-  const Eigen::Vector3d origin = FiniteCentroid(input.points.data(), num_points);
+  const Eigen::Vector3d origin = FiniteCentroid(input.points_data(), num_points);
   const auto store = [&](const LineSolution& solution, int f) {
     if (solution.count == 0) {
       keypoints.field_status[f] = util::Degenerate(FieldMessage(f, solution.status.message()));
@@ -91,7 +91,7 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
   };
   if (options_.top_k == 0 || num_points <= options_.top_k) {
     const std::vector<LineSolution> solutions =
-        VoteAllLines(input.points, input.offsets, input.weights, origin, robust_);
+        VoteAllLines(input, origin, robust_);
     for (int f = 0; f < num_fields; ++f) store(solutions[f], f);
     return FinishVote(std::move(keypoints), voted, "voter/wvwv", input.obj_id);
   }
@@ -106,7 +106,7 @@ util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& inp
   std::vector<int> chosen(options_.top_k);
   const std::greater<std::uint64_t> more_confident;
   for (int f = 0; f < num_fields; ++f) {
-    const LineField field = MakeLineField(input.points.data(), input.offsets[f].data(), FieldWeights(input, f), origin);
+    const LineField field = MakeLineField(input.points_data(), input.field_offsets(f), input.field_weights(f), origin);
     float bound = 0.0f;
     if (field.weights != nullptr) {
       float sample[kSample];

@@ -1,5 +1,6 @@
 #include "common.h"
 
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <sstream>
@@ -120,7 +121,9 @@ FloatArray::FloatArray(const py::handle& object, std::string name) : name_(std::
     throw py::type_error(name_ + ": expected a float32 or float64 array, got dtype " +
                          py::str(static_cast<py::object>(dtype)).cast<std::string>());
   }
-  if (!dtype.attr("isnative").cast<bool>()) {
+  // numpy.dtype.isnative without a Python call: '=' native, '|' not applicable, or the host's own.
+  const char order = dtype.byteorder();
+  if (order != '=' && order != '|' && order != (std::endian::native == std::endian::little ? '<' : '>')) {
     throw py::type_error(name_ + ": expected native byte order, got dtype " +
                          py::str(static_cast<py::object>(dtype)).cast<std::string>());
   }

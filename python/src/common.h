@@ -4,9 +4,10 @@
 //
 // Conventions of the binding:
 //   - Inputs are numpy arrays (or anything numpy.asarray accepts) of float32 or float64, in any
-//     memory order. posevote's data types own their storage (Eigen matrices inside VoteInput),
-//     so each input is read exactly once, straight into that storage: a memcpy when the array is
-//     float32 and C-contiguous, a strided loop otherwise. No intermediate copy is made.
+//     memory order. Votes that are float32 with packed rows are viewed where they are (VoteArrays);
+//     every other input is read exactly once, straight into the storage of posevote's types (Eigen
+//     matrices): a memcpy when the array is float32 and C-contiguous, a strided loop otherwise. No
+//     intermediate copy is made.
 //   - Shape and dtype problems raise ValueError / TypeError naming the argument and what was
 //     expected; a posevote Status that is not OK raises posevote.Error's subclass of its code
 //     with posevote's message.
@@ -22,6 +23,7 @@
 #include <memory>
 #include <mutex>
 #include <opencv2/core/mat.hpp>
+#include <optional>
 #include <shared_mutex>
 #include <string>
 #include <vector>
@@ -124,6 +126,27 @@ std::vector<double> ToDoubleVector(const py::handle& object, const std::string& 
 geometry::Rigid3d ToRigid(const py::handle& rotation, const py::handle& translation, const std::string& name);
 // fx, fy, cx, cy from a 3×3 intrinsic matrix; width/height as given.
 geometry::CameraIntrinsics ToCamera(const py::handle& k, int width, int height, const std::string& name);
+
+// The votes of one object from numpy: points (M, 3); offsets (F, M, 3) or (M, 3) for one field;
+// confidences (F, M), (F, M, 1), (M,) for one field, or None. Check() reads the shapes and dtypes
+// with the GIL held (it may convert sequences; errors are Python exceptions). Fill() then makes
+// the VoteInput a view of the arrays' memory (pipeline::VoteView, no copy) when every array is
+// float32 with each field's rows packed (C-contiguous, or fields sliced from a larger array), else
+// reads each array once into the VoteInput's own matrices. Fill touches no Python object: call it
+// without the GIL; the VoteArrays must outlive every use of a viewing VoteInput.
+struct VoteArrays {
+  FloatArray points, offsets;
+  std::optional<FloatArray> confidences;
+  py::ssize_t m = 0, fields = 0;
+  bool single = false, flat = false, two = false;
+  bool offsets_have_magnitude = true;
+  int obj_id = 0;
+
+  static VoteArrays Check(const py::handle& points_object, const py::handle& offsets_object,
+                          const py::handle& confidences_object, bool offsets_have_magnitude, int obj_id);
+  bool Viewable() const;
+  void Fill(pipeline::VoteInput& in) const;
+};
 
 // Owned numpy copies.
 py::array_t<double> ToNumpy(const Eigen::Ref<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>& m);

@@ -14,89 +14,89 @@ namespace posevote::python {
 void BindPipeline(py::module_& m);
 void BindData(py::module_& m);
 
-// The votes of one object from numpy: points (M, 3); offsets (F, M, 3) or (M, 3) for one field;
-// confidences (F, M), (F, M, 1), (M,) for one field, or None. Check() reads the shapes and dtypes
-// with the GIL held (it may convert sequences; errors are Python exceptions); Fill() then reads
-// each array once into a VoteInput's own storage (a memcpy per matrix where the array is float32
-// and C-contiguous). Fill touches no Python object: call it without the GIL.
-struct VoteArrays {
-  FloatArray points, offsets;
-  std::optional<FloatArray> confidences;
-  py::ssize_t m = 0, fields = 0;
-  bool single = false, flat = false, two = false;
-  bool offsets_have_magnitude = true;
-  int obj_id = 0;
-
-  static VoteArrays Check(const py::handle& points_object, const py::handle& offsets_object,
-                          const py::handle& confidences_object, bool offsets_have_magnitude, int obj_id) {
-    VoteArrays v{FloatArray(points_object, "points"), FloatArray(offsets_object, "offsets")};
-    v.points.RequireShape({-1, 3}, "an (M, 3) array of points");
-    v.m = v.points.shape(0);
-    v.single = v.offsets.ndim() == 2;
-    const bool offsets_ok = v.single ? v.offsets.shape(0) == v.m && v.offsets.shape(1) == 3
-                                     : v.offsets.ndim() == 3 && v.offsets.shape(1) == v.m && v.offsets.shape(2) == 3;
-    if (!offsets_ok) {
-      v.offsets.ShapeError("an (F, M, 3) or (M, 3) array of offsets with M = " + std::to_string(v.m));
-    }
-    v.fields = v.single ? 1 : v.offsets.shape(0);
-    if (v.fields == 0) v.offsets.ShapeError("at least one field (F ≥ 1)");
-    if (!confidences_object.is_none()) {
-      FloatArray& c = v.confidences.emplace(confidences_object, "confidences");
-      v.flat = c.ndim() == 1 && v.fields == 1 && c.shape(0) == v.m;
-      v.two = c.ndim() == 2 && c.shape(0) == v.fields && c.shape(1) == v.m;
-      const bool three = c.ndim() == 3 && c.shape(0) == v.fields && c.shape(1) == v.m && c.shape(2) == 1;
-      if (!v.flat && !v.two && !three) {
-        c.ShapeError("confidences of shape (F, M), (F, M, 1) or (M,) for one field, with F = " +
-                     std::to_string(v.fields) + ", M = " + std::to_string(v.m));
-      }
-    }
-    v.offsets_have_magnitude = offsets_have_magnitude;
-    v.obj_id = obj_id;
-    return v;
+VoteArrays VoteArrays::Check(const py::handle& points_object, const py::handle& offsets_object,
+                             const py::handle& confidences_object, bool offsets_have_magnitude, int obj_id) {
+  VoteArrays v{FloatArray(points_object, "points"), FloatArray(offsets_object, "offsets")};
+  v.points.RequireShape({-1, 3}, "an (M, 3) array of points");
+  v.m = v.points.shape(0);
+  v.single = v.offsets.ndim() == 2;
+  const bool offsets_ok = v.single ? v.offsets.shape(0) == v.m && v.offsets.shape(1) == 3
+                                   : v.offsets.ndim() == 3 && v.offsets.shape(1) == v.m && v.offsets.shape(2) == 3;
+  if (!offsets_ok) {
+    v.offsets.ShapeError("an (F, M, 3) or (M, 3) array of offsets with M = " + std::to_string(v.m));
   }
-
-  void Fill(pipeline::VoteInput& in) const {
-    in.obj_id = obj_id;
-    in.offsets_have_magnitude = offsets_have_magnitude;
-    ReadPoints3f(points, in.points);
-    in.offsets.resize(static_cast<std::size_t>(fields));
-    for (py::ssize_t f = 0; f < fields; ++f) {
-      if (single) {
-        ReadPoints3f(offsets, in.offsets[f]);
-      } else {
-        ReadFieldPoints3f(offsets, f, in.offsets[f]);
-      }
-    }
-    in.weights.resize(confidences ? static_cast<std::size_t>(fields) : 0);
-    if (!confidences) return;
-    const FloatArray& c = *confidences;
-    for (py::ssize_t f = 0; f < fields; ++f) {
-      Eigen::VectorXf& w = in.weights[f];
-      w.resize(m);
-      if (flat) {
-        if (c.Float32Contiguous() && m > 0) {
-          std::memcpy(w.data(), c.data(), sizeof(float) * m);
-        } else {
-          for (py::ssize_t i = 0; i < m; ++i) w[i] = static_cast<float>(c.Get(i));
-        }
-      } else if (c.is_float32() && c.stride(1) == 4 && m > 0) {
-        std::memcpy(w.data(), c.data() + f * c.stride(0), sizeof(float) * m);
-      } else {
-        for (py::ssize_t i = 0; i < m; ++i) w[i] = static_cast<float>(two ? c.Get(f, i) : c.Get(f, i, 0));
-      }
+  v.fields = v.single ? 1 : v.offsets.shape(0);
+  if (v.fields == 0) v.offsets.ShapeError("at least one field (F ≥ 1)");
+  if (!confidences_object.is_none()) {
+    FloatArray& c = v.confidences.emplace(confidences_object, "confidences");
+    v.flat = c.ndim() == 1 && v.fields == 1 && c.shape(0) == v.m;
+    v.two = c.ndim() == 2 && c.shape(0) == v.fields && c.shape(1) == v.m;
+    const bool three = c.ndim() == 3 && c.shape(0) == v.fields && c.shape(1) == v.m && c.shape(2) == 1;
+    if (!v.flat && !v.two && !three) {
+      c.ShapeError("confidences of shape (F, M), (F, M, 1) or (M,) for one field, with F = " +
+                   std::to_string(v.fields) + ", M = " + std::to_string(v.m));
     }
   }
-};
+  v.offsets_have_magnitude = offsets_have_magnitude;
+  v.obj_id = obj_id;
+  return v;
+}
 
-// Check, then Fill a new VoteInput without the GIL; call with the GIL held.
-pipeline::VoteInput ReadVotes(const py::handle& points_object, const py::handle& offsets_object,
-                              const py::handle& confidences_object, bool offsets_have_magnitude, int obj_id) {
-  const VoteArrays arrays =
-      VoteArrays::Check(points_object, offsets_object, confidences_object, offsets_have_magnitude, obj_id);
-  pipeline::VoteInput in;
-  py::gil_scoped_release release;
-  arrays.Fill(in);
-  return in;
+bool VoteArrays::Viewable() const {
+  if (m == 0 || !points.Float32Contiguous() || !offsets.is_float32()) return false;
+  // Each field's rows packed (a size-1 axis may have any stride); the fields anywhere.
+  const int rows_axis = single ? 0 : 1;
+  if ((m > 1 && offsets.stride(rows_axis) != 3 * 4) || offsets.stride(rows_axis + 1) != 4) return false;
+  if (!confidences) return true;
+  const FloatArray& c = *confidences;
+  return c.is_float32() && (m == 1 || c.stride(flat ? 0 : 1) == 4);
+}
+
+void VoteArrays::Fill(pipeline::VoteInput& in) const {
+  in.obj_id = obj_id;
+  in.offsets_have_magnitude = offsets_have_magnitude;
+  const auto floats = [](const char* data, py::ssize_t n) {
+    return std::span<const float>(reinterpret_cast<const float*>(data), static_cast<std::size_t>(n));
+  };
+  if (Viewable()) {
+    in.view.points = floats(points.data(), 3 * m);
+    in.view.offsets.resize(static_cast<std::size_t>(fields));
+    for (py::ssize_t f = 0; f < fields; ++f) {
+      in.view.offsets[f] = floats(offsets.data() + (single ? 0 : f * offsets.stride(0)), 3 * m);
+    }
+    in.view.weights.resize(confidences ? static_cast<std::size_t>(fields) : 0);
+    for (py::ssize_t f = 0; confidences && f < fields; ++f) {
+      in.view.weights[f] = floats(confidences->data() + (flat ? 0 : f * confidences->stride(0)), m);
+    }
+    return;
+  }
+  ReadPoints3f(points, in.points);
+  in.offsets.resize(static_cast<std::size_t>(fields));
+  for (py::ssize_t f = 0; f < fields; ++f) {
+    if (single) {
+      ReadPoints3f(offsets, in.offsets[f]);
+    } else {
+      ReadFieldPoints3f(offsets, f, in.offsets[f]);
+    }
+  }
+  in.weights.resize(confidences ? static_cast<std::size_t>(fields) : 0);
+  if (!confidences) return;
+  const FloatArray& c = *confidences;
+  for (py::ssize_t f = 0; f < fields; ++f) {
+    Eigen::VectorXf& w = in.weights[f];
+    w.resize(m);
+    if (flat) {
+      if (c.Float32Contiguous() && m > 0) {
+        std::memcpy(w.data(), c.data(), sizeof(float) * m);
+      } else {
+        for (py::ssize_t i = 0; i < m; ++i) w[i] = static_cast<float>(c.Get(i));
+      }
+    } else if (c.is_float32() && c.stride(1) == 4 && m > 0) {
+      std::memcpy(w.data(), c.data() + f * c.stride(0), sizeof(float) * m);
+    } else {
+      for (py::ssize_t i = 0; i < m; ++i) w[i] = static_cast<float>(two ? c.Get(f, i) : c.Get(f, i, 0));
+    }
+  }
 }
 
 namespace {
@@ -234,10 +234,9 @@ PYBIND11_MODULE(_posevote, m) {
       [](const std::string& key, const py::handle& points, const py::handle& offsets, const py::handle& confidences,
          bool offsets_have_magnitude, const py::kwargs& params) {
         std::shared_ptr<const pipeline::Voter> voter = GetPlugin<pipeline::Voter>(key, params);
-        // Shapes and dtypes are checked with the GIL (messages, sequence conversion); the copy
-        // into the VoteInput and the vote run in one stretch without it. (Keeping one VoteInput
-        // per thread to skip its 2F + 1 allocations was measured: no difference within noise at
-        // M = 2 000, so none is kept.)
+        // Shapes and dtypes are checked with the GIL (messages, sequence conversion); the view or
+        // copy into the VoteInput and the vote run in one stretch without it; `arrays` keeps the
+        // viewed arrays alive until the vote has returned.
         const VoteArrays arrays = VoteArrays::Check(points, offsets, confidences, offsets_have_magnitude, 0);
         pipeline::VoteInput input;
         util::Result<pipeline::Keypoints> result = util::Internal("not run");
@@ -302,12 +301,13 @@ PYBIND11_MODULE(_posevote, m) {
                                 std::to_string(k.positions.rows()));
         }
         pipeline::VoteInput votes;
+        std::optional<VoteArrays> arrays;  // what `votes` may view, alive through Refine
         if (!points.is_none()) {
           if (offsets.is_none()) {
             FloatArray p(points, "points");
             votes.points = ToPoints3f(p);
           } else {
-            votes = ReadVotes(points, offsets, confidences, true, 0);
+            arrays.emplace(VoteArrays::Check(points, offsets, confidences, true, 0));
           }
         }
         pipeline::ObjectModel object;
@@ -333,6 +333,7 @@ PYBIND11_MODULE(_posevote, m) {
         util::Result<pipeline::RefineResult> refined = util::Internal("not run");
         {
           py::gil_scoped_release release;
+          if (arrays) arrays->Fill(votes);
           refined = refiner->Refine(in);
         }
         pipeline::RefineResult r = ValueOrThrow(std::move(refined));

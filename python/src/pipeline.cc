@@ -12,9 +12,6 @@
 
 namespace posevote::python {
 
-pipeline::VoteInput ReadVotes(const py::handle& points_object, const py::handle& offsets_object,
-                              const py::handle& confidences_object, bool offsets_have_magnitude, int obj_id);
-
 namespace {
 
 using ObjectSetPtr = std::shared_ptr<const pipeline::ObjectSet>;
@@ -412,15 +409,17 @@ void BindPipeline(py::module_& m) {
              int obj_id, const py::handle& objects, bool offsets_have_magnitude) {
             ObjectSetPtr set = ObjectsOf(objects);
             const pipeline::ObjectModel& model = FindObject(PyObjectSet{set}, obj_id);
-            pipeline::VoteInput votes = ReadVotes(points, offsets, confidences, offsets_have_magnitude, obj_id);
+            const VoteArrays arrays = VoteArrays::Check(points, offsets, confidences, offsets_have_magnitude, obj_id);
             const int k = static_cast<int>(model.keypoints.rows());
-            const int f = votes.num_fields();
+            const int f = static_cast<int>(arrays.fields);
             if (f != k && f != k + 1) {
               throw py::value_error("offsets: expected " + std::to_string(k) + " or " + std::to_string(k + 1) +
                                     " fields (object " + std::to_string(obj_id) + " has " + std::to_string(k) +
                                     " keypoints, + the center), got " + std::to_string(f));
             }
+            pipeline::VoteInput votes;  // views `arrays` where it can
             py::gil_scoped_release release;
+            arrays.Fill(votes);
             return p.pipeline->EstimatePose(votes, model, f == k + 1);
           },
           py::arg("points"), py::arg("offsets"), py::arg("confidences"), py::arg("obj_id"), py::arg("objects"),

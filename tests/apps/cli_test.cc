@@ -24,6 +24,7 @@
 #include "../eval/bop_scene_fixture.h"
 #include "cli_run.h"
 #include "posevote/io/results.h"
+#include "posevote/plugin/manifest.h"
 #include "posevote/util/sha256.h"
 #include "posevote/util/strings.h"
 
@@ -70,6 +71,30 @@ TEST(Cli, CompositionNamesBothStages) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_TRUE(Contains(r.output, "'voter/meanshift' (voter) needs 'offset_magnitude', which 'predictor/oracle' "
                                  "(predictor) does not provide"))
+      << r.output;
+}
+
+// Plain check-config makes the composition checks from the manifests' capabilities, with the
+// same messages and status as --compose (which creates the stages).
+TEST(Cli, CheckConfigRefusesStagesThatDoNotFitFromTheManifests) {
+  const std::string error =
+      "error: voter: 'voter/meanshift' (voter) needs 'offset_magnitude', which 'predictor/oracle' (predictor) does "
+      "not provide; it provides: labels, offsets, confidence";
+  for (const std::string flag : {"", "--compose "}) {
+    CliRun r = Posevote("check-config " + flag + Data("directions_to_meanshift.yaml"));
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_TRUE(Contains(r.output, error)) << r.output;
+    // instances.max > 1 clusters the centers: predictor/oracle gives them only with center: true.
+    r = Posevote("check-config " + flag + Config("oracle.yaml") +
+                 " --set instances.max=3 --set predictor.params.center=false");
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_TRUE(Contains(r.output, "error: instances.max: instances.max 3 clusters the predicted object centers, which "
+                                   "needs 'center'; 'predictor/oracle' (predictor) does not provide it"))
+        << r.output;
+  }
+  const CliRun r = Posevote("check-config " + Config("oracle.yaml"));
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "; the stages fit (checked from their manifests; --compose also creates them)"))
       << r.output;
 }
 
@@ -164,7 +189,9 @@ TEST(Cli, PluginCodeRunsOnlyWhenAPipelineIsComposed) {
   const PluginFolder folder(POSEVOTE_FIXTURE_EXIT42);
   CliRun r = Posevote("check-config " + folder.config());
   EXPECT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_TRUE(Contains(r.output, "ok (predictor predictor/oracle, voter voter/mean, solver solver/kabsch)")) << r.output;
+  EXPECT_TRUE(Contains(r.output, "ok (predictor predictor/oracle, voter voter/mean, solver solver/kabsch); the "
+                                 "stages fit (checked from their manifests"))
+      << r.output;
   r = Posevote("dump-config " + folder.config());
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Contains(r.output, "min_points: 1")) << r.output;
@@ -174,6 +201,34 @@ TEST(Cli, PluginCodeRunsOnlyWhenAPipelineIsComposed) {
   EXPECT_TRUE(Contains(r.output, "fewest points that can be voted")) << r.output;
   r = Posevote("check-config --compose " + folder.config());
   EXPECT_EQ(r.exit_code, 42) << r.output;
+
+  // Stages that do not fit are refused from the manifests alone: alpha's voter/mean needs the
+  // offsets' lengths, which predictor/oracle does not give with directions_only (exit 2, not 42).
+  const std::string directions = folder.dir() + "/directions.yaml";
+  std::ofstream(directions) << "posevote: 1\nplugin_path: [" << folder.dir()
+                            << "]\npredictor: {type: predictor/oracle, params: {directions_only: true}}\n"
+                               "voter: {type: voter/mean}\n";
+  r = Posevote("check-config " + directions);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "error: voter: 'voter/mean' (voter) needs 'offset_magnitude', which "
+                                 "'predictor/oracle' (predictor) does not provide; it provides: labels, offsets, "
+                                 "confidence"))
+      << r.output;
+
+  // A manifest without capabilities (as written before they were recorded): the config is still
+  // validated, and the stages it describes are named as not checked.
+  const std::string manifest_path = folder.dir() + "/libposevote_exit42.manifest.yaml";
+  auto manifest = posevote::plugin::ReadManifest(manifest_path);
+  ASSERT_TRUE(manifest.ok()) << manifest.status().ToString();
+  for (posevote::plugin::ManifestPlugin& plugin : manifest->plugins) plugin.capabilities = {};
+  std::ofstream(manifest_path) << posevote::plugin::EmitManifest(*manifest);
+  r = Posevote("check-config " + directions);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "; not checked whether these stages fit the others, their manifests record no "
+                                 "capabilities (written by an older posevote_plugin_manifest, or the plugin declares "
+                                 "none; rebuild the plugin, or run check-config --compose): voter (voter/mean, " +
+                                     folder.dir() + "/libposevote_exit42.so)"))
+      << r.output;
 }
 
 TEST(Cli, UntrustedPluginFoldersAreRefusedWithTheReason) {
@@ -211,14 +266,12 @@ TEST(Cli, ALibraryThatDoesNotMatchItsManifestIsRefusedWhenComposed) {
                                      "/libposevote_alpha.manifest.yaml': the file's sha256 is "))
       << r.output;
   EXPECT_TRUE(Contains(r.output, ", the manifest says " + std::string(64, 'f'))) << r.output;
-  // Allowed, the library is opened and its voter created; the fixture's voters provide no
-  // capabilities, so composition then stops at the solver.
+  // Allowed, the library is opened and its voter created; it reports what its manifest declares
+  // (keypoints, which solver/kabsch needs), so the pipeline composes.
   r = Posevote("--allow-untrusted-plugins check-config --compose " + folder.config());
-  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_FALSE(Contains(r.output, "does not match its manifest")) << r.output;
-  EXPECT_TRUE(Contains(r.output, "'solver/kabsch' (solver) needs 'keypoints', which 'voter/mean' (voter) does not "
-                                 "provide"))
-      << r.output;
+  EXPECT_TRUE(Contains(r.output, "; stages composed")) << r.output;
 }
 
 #ifdef POSEVOTE_WITH_TORCH
@@ -234,6 +287,66 @@ TEST(Cli, DoctorReportsOpenBlasAndAllCores) {
   EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), 1) << r.output;
   EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), 1) << r.output;
   EXPECT_GT(doc["matmul"]["gflops"].get<double>(), 0.0);
+}
+#endif
+
+#ifdef POSEVOTE_WITH_TORCH
+// The executable links no LibTorch: only the commands that need it open it, through
+// libposevote_cli_torch.so (apps/torch_commands.h). LD_DEBUG=files makes the dynamic loader name
+// every library it opens; without the library the torch commands exit 2 and say why.
+TEST(Cli, OnlyTorchCommandsLoadLibTorch) {
+  const auto opened = [](const std::string& output) {
+    std::vector<std::string> files;
+    for (const std::string& line : util::Split(output, '\n')) {
+      const std::size_t at = line.find("file=");
+      if (at != std::string::npos) files.push_back(line.substr(at + 5, line.find_first_of(" ;", at) - at - 5));
+    }
+    return files;
+  };
+  const auto any_of = [](const std::vector<std::string>& files, const std::string& part) {
+    return std::any_of(files.begin(), files.end(), [&](const std::string& f) { return Contains(f, part); });
+  };
+  const CliRun help = Posevote("--help", "LD_DEBUG=files");
+  ASSERT_EQ(help.exit_code, 0) << help.output;
+  const std::vector<std::string> help_files = opened(help.output);
+  ASSERT_TRUE(any_of(help_files, "libposevote_core.so")) << help.output;  // LD_DEBUG took effect
+  // The BLAS trap fix (docs/blas.md): OpenBLAS is the first library the executable needs.
+  EXPECT_TRUE(Contains(help_files.front(), "libopenblas")) << help.output;
+  for (const char* torch : {"libc10", "libtorch", "libposevote_nn", "libposevote_cli_torch"}) {
+    EXPECT_FALSE(any_of(help_files, torch)) << torch << " loaded by posevote --help:\n" << help.output;
+  }
+  const CliRun doctor = Posevote("doctor --matmul-size 16", "LD_DEBUG=files");
+  ASSERT_EQ(doctor.exit_code, 0) << doctor.output;
+  const std::vector<std::string> doctor_files = opened(doctor.output);
+  EXPECT_TRUE(any_of(doctor_files, "libposevote_cli_torch.so")) << doctor.output;
+  EXPECT_TRUE(any_of(doctor_files, "libc10")) << doctor.output;
+
+  const std::string missing = "/nonexistent/libposevote_cli_torch.so";
+  const CliRun train = Posevote("train --config " + Config("oracle.yaml") + " --dataset " + std::string(POSEVOTE_SOURCE_DIR) +
+                                    "/tests --out /tmp/posevote_cli_no_torch_library",
+                                "POSEVOTE_CLI_TORCH_LIBRARY=" + missing);
+  EXPECT_EQ(train.exit_code, 2) << train.output;
+  EXPECT_TRUE(Contains(train.output, "error: train: cannot load posevote's LibTorch commands library: " + missing +
+                                         ": cannot open shared object file"))
+      << train.output;
+  EXPECT_FALSE(std::filesystem::exists("/tmp/posevote_cli_no_torch_library"));
+
+  // The plugins' trust rule holds for the library too: a copy in a folder others may write to is
+  // refused, naming the folder and the reason.
+  const auto library = std::find_if(doctor_files.begin(), doctor_files.end(),
+                                    [](const std::string& f) { return Contains(f, "libposevote_cli_torch.so"); });
+  ASSERT_NE(library, doctor_files.end());
+  const std::filesystem::path open_folder = std::filesystem::temp_directory_path() / "posevote_cli_untrusted_torch";
+  std::filesystem::remove_all(open_folder);
+  std::filesystem::create_directories(open_folder);
+  std::filesystem::permissions(open_folder, std::filesystem::perms::all);
+  const std::filesystem::path copy = open_folder / "libposevote_cli_torch.so";
+  std::filesystem::copy_file(*library, copy);
+  const CliRun untrusted = Posevote("doctor --matmul-size 16", "POSEVOTE_CLI_TORCH_LIBRARY=" + copy.string());
+  EXPECT_EQ(untrusted.exit_code, 2) << untrusted.output;
+  EXPECT_TRUE(Contains(untrusted.output, "'" + open_folder.string() + "': not trusted: writable by group"))
+      << untrusted.output;
+  std::filesystem::remove_all(open_folder);
 }
 #endif
 

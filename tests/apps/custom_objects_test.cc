@@ -236,6 +236,55 @@ TEST(CustomObjects, FromPlyFilesToAScoredDataset) {
   fs::remove_all(dir);
 }
 
+// eval and run check every model of the dataset they read (io::ReadDatasetModel), before the
+// first frame: an off-centre model is a warning (never moved: the poses refer to its origin), a
+// model in metres is refused with the file, its diameter and the fix (exit 1, bad data).
+TEST(CustomObjects, EvalAndRunCheckTheDatasetsModels) {
+  const fs::path dir = Models("dataset_models");
+  const fs::path data = dir / "data";
+  CliRun r = Posevote("synth --out " + data.string() + " --objects 4 --scenes 1 --frames 1 --width 64 --height 48");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // The pipeline's model moved 0.5 m along x by another program (plain Python on the ASCII PLY).
+  const fs::path model = data / "models" / "obj_000004.ply";
+  const std::string shift =
+      "/usr/bin/python3 -c \"import sys; p = sys.argv[1]; lines = open(p).read().split('\\n'); "
+      "n = int([l for l in lines if l.startswith('element vertex')][0].split()[2]); "
+      "h = lines.index('end_header') + 1; "
+      "lines[h:h + n] = [' '.join([str(float(l.split()[0]) + 500)] + l.split()[1:]) for l in lines[h:h + n]]; "
+      "open(p, 'w').write('\\n'.join(lines))\" " + model.string();
+  ASSERT_EQ(std::system(shift.c_str()), 0) << shift;
+  const std::string eval = "eval --config " + Config("oracle.yaml") + " --dataset " + data.string() +
+                           " --no-vsd --out " + (dir / "eval").string();
+  r = Posevote(eval);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Contains(r.output, "warning: " + model.string() + ": the origin is 0.5 m from the bounding-box centre"))
+      << r.output;
+  EXPECT_TRUE(Contains(r.output, "kept: the dataset's poses refer to the file's origin")) << r.output;
+  // The scoring model in metres: refused by eval (both modes) and run --dataset, before any frame.
+  const fs::path eval_model = data / "models_eval" / "obj_000004.ply";
+  fs::copy_file(dir / "box_m.ply", eval_model, fs::copy_options::overwrite_existing);
+  const std::string refusal = eval_model.string() + ": diameter 0.1972 mm (the file read as millimetres, BOP's unit) is "
+                              "under 5 mm across; the extent suggests metres (diameter 0.1972 m); models_info.json "
+                              "gives 0.127 m; a dataset's models are in millimetres";
+  const std::string fix = "posevote dataset add-object " + data.string() + " " + eval_model.string() +
+                          " --scale 1 --obj-id 4 --replace";
+  for (const std::string& command :
+       {eval, "eval --results " + (dir / "none.csv").string() + " --dataset " + data.string(),
+        "run --config " + Config("oracle.yaml") + " --dataset " + data.string()}) {
+    r = Posevote(command);
+    EXPECT_EQ(r.exit_code, 1) << command << "\n" << r.output;
+    EXPECT_TRUE(Contains(r.output, refusal)) << command << "\n" << r.output;
+    EXPECT_TRUE(Contains(r.output, fix)) << command << "\n" << r.output;
+    EXPECT_FALSE(Contains(r.output, "images,")) << command << "\n" << r.output;  // no frame was run or scored
+  }
+  // The fix the message names makes the dataset usable again.
+  r = Posevote("dataset add-object " + data.string() + " " + eval_model.string() + " --scale 1 --obj-id 4 --replace");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  r = Posevote("eval --results " + (dir / "none.csv").string() + " --dataset " + data.string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;  // past the models: the missing results file
+  fs::remove_all(dir);
+}
+
 // Several instances of one object (issue 21): `synth --instances 3` puts three copies of the
 // L-shaped block (asymmetric, so scored with ADD) in every frame; the oracle's fields through
 // `instances: {max: 3}` give every instance its pose, and without it (one pose per class from

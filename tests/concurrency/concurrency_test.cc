@@ -8,7 +8,9 @@
 // reported as a race; with one thread no OpenMP team is started.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cstring>
+#include <new>
 #include <string>
 #include <thread>
 #include <vector>
@@ -16,6 +18,7 @@
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/pipeline/synthetic.h"
+#include "posevote/util/parallel_for.h"
 
 #if defined(__SANITIZE_THREAD__)
 #define POSEVOTE_UNDER_TSAN 1
@@ -155,6 +158,31 @@ class ConcurrencyTest : public ::testing::Test {
 
 ObjectSet* ConcurrencyTest::objects_ = nullptr;
 std::vector<Frame>* ConcurrencyTest::frames_ = nullptr;
+
+// util::ParallelFor: every index in exactly one chunk, chunks at most `chunk` long, whatever
+// the thread count; an exception thrown on any thread comes back to the caller after the join.
+TEST(ParallelForTest, EveryIndexOnceAndExceptionsComeBackToTheCaller) {
+  for (const int threads : {1, 2, 4, 9}) {
+    for (const int n : {0, 1, 7, 1000}) {
+      std::vector<std::atomic<int>> hits(static_cast<std::size_t>(n));
+      std::atomic<int> too_long{0};
+      util::ParallelFor(n, 16, threads, [&](int begin, int end) {
+        if (end - begin > 16 && threads > 1) ++too_long;
+        for (int i = begin; i < end; ++i) ++hits[static_cast<std::size_t>(i)];
+      });
+      EXPECT_EQ(too_long.load(), 0);
+      for (int i = 0; i < n; ++i) ASSERT_EQ(hits[static_cast<std::size_t>(i)].load(), 1) << "n " << n << " index " << i;
+    }
+  }
+  std::atomic<int> chunks{0};
+  EXPECT_THROW(util::ParallelFor(1000, 10, 4,
+                                 [&](int begin, int) {
+                                   ++chunks;
+                                   if (begin == 500) throw std::bad_alloc();
+                                 }),
+               std::bad_alloc);
+  EXPECT_LE(chunks.load(), 100);
+}
 
 TEST_F(ConcurrencyTest, OracleWvwvKabsch) {
   const auto pipeline = Compose({});

@@ -331,7 +331,7 @@ TEST_F(ConfigTest, DuplicateKeysNameBothPositionsAndAreAllReported) {
 }
 
 // Maps beyond the size at which the duplicate check switches from a scan to a hash index
-// (yaml.cc's kIndexedMapSize, 16): a duplicate of the first, a middle and the last key is found
+// (yaml_parse.cc's kIndexedMapSize, 16): a duplicate of the first, a middle and the last key is found
 // at every size around the switch and in a map of 100 000 keys, each naming both positions.
 TEST_F(ConfigTest, DuplicateKeysInLargeMapsNameBothPositions) {
   for (const int num_keys : {1, 2, 14, 15, 16, 17, 18, 33, 100000}) {

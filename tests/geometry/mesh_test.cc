@@ -3,10 +3,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <map>
 #include <numbers>
+#include <random>
+#include <vector>
 #include <utility>
 
 namespace posevote::geometry {
@@ -185,6 +188,102 @@ TEST(MeshTest, SurfaceSamplingIsDeterministic) {
   flat.faces.resize(1, 3);
   flat.faces << 0, 1, 2;
   EXPECT_EQ(SampleSurface(flat, 10, 0).status().code(), util::StatusCode::kDegenerate);
+}
+
+// The pruned Diameter against the plain O(V²) loop: the same value, bit for bit, on an
+// elongated cloud, a flat one, a cloud with an outlier and points on a sphere (no pruning).
+TEST(MeshTest, DiameterIsThePairwiseMaximum) {
+  std::mt19937 rng(7);
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  const auto brute_force = [](const Points3f& p) {
+    double best = 0;
+    for (Eigen::Index i = 0; i < p.rows(); ++i) {
+      for (Eigen::Index j = i + 1; j < p.rows(); ++j) {
+        best = std::max(best, (p.row(i).cast<double>() - p.row(j).cast<double>()).squaredNorm());
+      }
+    }
+    return std::sqrt(best);
+  };
+  for (const Eigen::Vector3f& scale : {Eigen::Vector3f(0.3f, 0.02f, 0.01f), Eigen::Vector3f(0.1f, 0.1f, 0.0f),
+                                      Eigen::Vector3f(0.05f, 0.04f, 0.03f)}) {
+    Points3f cloud(600, 3);
+    for (Eigen::Index i = 0; i < cloud.rows(); ++i) {
+      for (int k = 0; k < 3; ++k) cloud(i, k) = scale[k] * normal(rng) + 0.2f;  // off the origin
+    }
+    EXPECT_EQ(Diameter(cloud), brute_force(cloud)) << scale.transpose();
+    cloud.row(17) << 1.0f, -2.0f, 0.5f;  // an outlier far from the rest
+    EXPECT_EQ(Diameter(cloud), brute_force(cloud)) << scale.transpose();
+  }
+  Points3f sphere(400, 3);
+  for (Eigen::Index i = 0; i < sphere.rows(); ++i) {
+    const Eigen::Vector3f d(normal(rng), normal(rng), normal(rng));
+    sphere.row(i) = 0.1f * d.normalized().transpose();
+  }
+  EXPECT_EQ(Diameter(sphere), brute_force(sphere));
+  EXPECT_EQ(Diameter(Points3f(0, 3)), 0.0);
+  EXPECT_EQ(Diameter(Points3f::Ones(1, 3)), 0.0);
+}
+
+// SplitLongEdges (the models_eval resampling) on a 100 × 50 × 10 mm box of 12 triangles, whose
+// vertices (its corners) are anything but uniform over the surface. Checked independently of the
+// splitting: the mesh is closed and oriented with the same area and volume, every vertex lies
+// on the box's surface, no edge is longer than the limit, and the vertex density (vertices per
+// area, a vertex on a box edge or corner shared among its box faces) of the six faces agrees.
+TEST(MeshTest, SplitLongEdgesSpreadsVerticesUniformlyOverTheSurface) {
+  const Eigen::Vector3d half(0.05, 0.025, 0.005);
+  const TriangleMesh box = MakeBox(2 * half.x(), 2 * half.y(), 2 * half.z());
+  const double max_edge = 0.005;
+  const TriangleMesh refined = SplitLongEdges(box, max_edge);
+  ExpectClosedAndOriented(refined);
+  // Relative 1e-6: float vertex coordinates (6e-8 relative) summed over a few thousand faces.
+  EXPECT_NEAR(SurfaceArea(refined), SurfaceArea(box), 1e-6 * SurfaceArea(box));
+  EXPECT_NEAR(SignedVolume(refined), SignedVolume(box), 1e-6 * SignedVolume(box));
+  ASSERT_GT(refined.vertices.rows(), 8);
+  EXPECT_EQ(refined.vertices.topRows(8), box.vertices);  // the original vertices first, unchanged
+  const auto face_densities = [&](const TriangleMesh& mesh) {
+    // Box face (axis a, side s) of a vertex: |x_a| = half_a; weight 1 / (box faces it is on).
+    std::array<double, 6> count{};
+    for (Eigen::Index v = 0; v < mesh.vertices.rows(); ++v) {
+      const Eigen::Vector3d p = mesh.vertices.row(v).cast<double>().transpose();
+      std::vector<int> on;
+      for (int a = 0; a < 3; ++a) {
+        if (std::abs(std::abs(p[a]) - half[a]) < 1e-7) on.push_back(2 * a + (p[a] > 0 ? 1 : 0));
+      }
+      EXPECT_FALSE(on.empty()) << "vertex " << v << " (" << p.transpose() << ") is not on the box's surface";
+      for (const int f : on) count[static_cast<std::size_t>(f)] += 1.0 / static_cast<double>(on.size());
+    }
+    std::array<double, 6> density{};
+    for (int f = 0; f < 6; ++f) {
+      const int a = f / 2;
+      const double area = 4 * half[(a + 1) % 3] * half[(a + 2) % 3];
+      density[static_cast<std::size_t>(f)] = count[static_cast<std::size_t>(f)] / area;
+    }
+    return density;
+  };
+  const auto spread = [](const std::array<double, 6>& d) {
+    return *std::max_element(d.begin(), d.end()) / *std::min_element(d.begin(), d.end());
+  };
+  // A split edge halves until it is at most max_edge, so its pieces end in (max_edge / 2,
+  // max_edge]: the density may differ by up to 2 along each of two directions. Here it does by
+  // 1.84 (the 10 mm faces hold 3 rows of vertices across, their borders shared with the others).
+  // The corners alone differ by the ratio of the face areas, 10.
+  const std::array<double, 6> refined_density = face_densities(refined);
+  EXPECT_LT(spread(refined_density), 2.0) << "vertices per mm² on the faces −x, +x, −y, +y, −z, +z: "
+                                          << refined_density[0] * 1e-6 << " " << refined_density[1] * 1e-6 << " "
+                                          << refined_density[2] * 1e-6 << " " << refined_density[3] * 1e-6 << " "
+                                          << refined_density[4] * 1e-6 << " " << refined_density[5] * 1e-6;
+  EXPECT_GT(spread(face_densities(box)), 5.0);
+  for (Eigen::Index f = 0; f < refined.faces.rows(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const double edge =
+          (refined.vertices.row(refined.faces(f, k)) - refined.vertices.row(refined.faces(f, (k + 1) % 3))).norm();
+      EXPECT_LE(edge, max_edge * (1 + 1e-6)) << "face " << f;
+    }
+  }
+  // A mesh already finer than the limit is left as it is.
+  const TriangleMesh same = SplitLongEdges(box, 1.0);
+  EXPECT_EQ(same.vertices, box.vertices);
+  EXPECT_EQ(same.faces, box.faces);
 }
 
 }  // namespace

@@ -128,6 +128,56 @@ TEST(ModelCheck, AnOffCentreBinaryScanInMillimetresIsReportedAndRepaired) {
   EXPECT_TRUE(ModelCheckHas(FormatModelReport(model->report), "moved the origin there (--center)"));
 }
 
+// A dataset's model (what eval, run and vote-bench read): millimetres, never rescaled or moved;
+// models_info.json's diameter decides whether an odd extent is what the dataset means.
+TEST(ModelCheck, ADatasetModelIsCheckedButNeverRescaledOrMoved) {
+  TempDir dir;
+  WriteTestModels(dir);
+  std::filesystem::create_directories(dir / "data" / "models");
+  const std::filesystem::path metres = dir / "data" / "models" / "obj_000003.ply";
+  std::filesystem::copy_file(dir / "box_m.ply", metres);
+  BopModelInfo info;
+  info.obj_id = 3;
+  info.diameter_m = 0.19723;  // models_info.json in millimetres, the file in metres: a mix-up
+  util::Result<CheckedModel> model = ReadDatasetModel(metres, info);
+  ASSERT_FALSE(model.ok());
+  EXPECT_EQ(model.status().code(), util::StatusCode::kFailedPrecondition);
+  const std::string message = model.status().message();
+  EXPECT_TRUE(ModelCheckHas(message, metres.string() + ": diameter 0.1972 mm (the file read as millimetres, "
+                                                       "BOP's unit) is under 5 mm across"))
+      << message;
+  EXPECT_TRUE(ModelCheckHas(message, "the extent suggests metres (diameter 0.1972 m); models_info.json gives 0.1972 m"))
+      << message;
+  EXPECT_TRUE(ModelCheckHas(message, "`posevote dataset add-object " + (dir / "data").string() + " " +
+                                         metres.string() + " --scale 1 --obj-id 3 --replace`"))
+      << message;
+  EXPECT_FALSE(ModelCheckHas(message, "pass --scale")) << message;  // eval and run have no --scale
+
+  info.diameter_m = 0.19723e-3;  // the dataset says the object is that small: kept, with a warning
+  model = ReadDatasetModel(metres, info);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  ASSERT_EQ(model->report.warnings.size(), 1u);
+  EXPECT_TRUE(ModelCheckHas(model->report.warnings[0], "kept, since models_info.json gives the same diameter"))
+      << model->report.warnings[0];
+
+  // Off-centre: reported with its offset, not moved (the dataset's poses refer to this origin);
+  // the degenerate faces dropped and the normals repaired as for any model.
+  info.obj_id = 5;
+  info.diameter_m = 0.0943;
+  model = ReadDatasetModel(dir / "scan_mm_off.ply", info);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  const ModelReport& r = model->report;
+  EXPECT_FALSE(r.centred);
+  EXPECT_TRUE(r.off_centre);
+  EXPECT_NEAR(geometry::BoundingBoxCenter(model->mesh.vertices).z(), -0.600, 1e-6);
+  EXPECT_EQ(r.degenerate_faces, 2);
+  EXPECT_EQ(model->mesh.faces.rows(), 12);
+  EXPECT_EQ(r.normals_renormalised, 8);
+  const std::string text = FormatModelReport(r);
+  EXPECT_TRUE(ModelCheckHas(text, "(100, -50, -600) mm); kept: the dataset's poses refer to the file's origin")) << text;
+  EXPECT_FALSE(ModelCheckHas(text, "--center")) << text;
+}
+
 TEST(ModelCheck, InwardWindingAndNoUnitAreReported) {
   TempDir dir;
   WriteTestModels(dir);
@@ -259,11 +309,37 @@ TEST(AddObject, ModelsModelsEvalKeypointsAndTheObjectList) {
     EXPECT_EQ(infos->at(1).posevote_source, std::filesystem::absolute(dir / "box_m.ply").lexically_normal().string());
     EXPECT_NEAR(infos->at(2).min_m.x(), -0.040, 1e-6);  // centred
     EXPECT_NEAR(infos->at(2).size_m.z(), 0.030, 1e-6);
-    util::Result<MeshData> eval_mesh = ReadPly(root / folder / "obj_000002.ply", {0.001, true});
-    ASSERT_TRUE(eval_mesh.ok()) << eval_mesh.status().ToString();
-    EXPECT_EQ(eval_mesh->faces.rows(), 12);  // the degenerate faces are gone
-    EXPECT_LT(geometry::BoundingBoxCenter(eval_mesh->vertices).norm(), 1e-6);
+    util::Result<MeshData> mesh = ReadPly(root / folder / "obj_000002.ply", {0.001, true});
+    ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+    EXPECT_LT(geometry::BoundingBoxCenter(mesh->vertices).norm(), 1e-6);
+    if (std::string(folder) == "models") {
+      EXPECT_EQ(mesh->faces.rows(), 12);  // the degenerate faces are gone
+    }
   }
+  // models_eval: the same 80 × 40 × 30 mm box, resampled: no edge longer than 5 % of the diameter
+  // (4.72 mm), every vertex on the box's surface, the same area; the density itself is
+  // MeshTest.SplitLongEdgesSpreadsVerticesUniformlyOverTheSurface's.
+  util::Result<MeshData> eval_mesh = ReadPly(root / "models_eval" / "obj_000002.ply", {0.001, true});
+  ASSERT_TRUE(eval_mesh.ok()) << eval_mesh.status().ToString();
+  const double max_edge = kEvalModelMaxEdgeFraction * std::sqrt(0.08 * 0.08 + 0.04 * 0.04 + 0.03 * 0.03);
+  EXPECT_GT(eval_mesh->vertices.rows(), 200);
+  for (Eigen::Index v = 0; v < eval_mesh->vertices.rows(); ++v) {
+    const Eigen::Vector3d p = eval_mesh->vertices.row(v).cast<double>().transpose();
+    const Eigen::Vector3d on = (p.cwiseAbs() - Eigen::Vector3d(0.040, 0.020, 0.015)).cwiseAbs();
+    EXPECT_LT(on.minCoeff(), 1e-6) << p.transpose();  // on one of the faces (mm in ASCII: 1e-6 m)
+  }
+  for (Eigen::Index f = 0; f < eval_mesh->faces.rows(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const float edge = (eval_mesh->vertices.row(eval_mesh->faces(f, k)) -
+                          eval_mesh->vertices.row(eval_mesh->faces(f, (k + 1) % 3)))
+                             .norm();
+      EXPECT_LE(edge, max_edge * (1 + 1e-5)) << "face " << f;
+    }
+  }
+  const geometry::TriangleMesh eval_surface{eval_mesh->vertices, eval_mesh->faces};
+  // Relative 1e-5: the ASCII file's millimetres carry about 1e-6 relative rounding per coordinate.
+  const double box_area = 2 * (0.08 * 0.04 + 0.08 * 0.03 + 0.04 * 0.03);
+  EXPECT_NEAR(geometry::SurfaceArea(eval_surface), box_area, 1e-5 * box_area);
   // The pipeline's reader takes the keypoint files as they are.
   util::Result<pipeline::ObjectSet> objects = pipeline::LoadObjectModels(root / "models", 8);
   EXPECT_EQ(objects.status().code(), util::StatusCode::kInvalidArgument);  // object 2 has 6 keypoints

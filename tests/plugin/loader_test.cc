@@ -361,7 +361,7 @@ TEST(LoadFoldersTest, AFileNameThatFailedInAnEarlierFolderIsTriedAgain) {
     std::stringstream text;
     text << in.rdbuf();
     std::string manifest = text.str();
-    manifest.replace(manifest.find("abi_version: 2"), 14, "abi_version: 999");
+    manifest.replace(manifest.find("abi_version: 3"), 14, "abi_version: 999");
     std::ofstream(folder.Sub("stale/libposevote_alpha.manifest.yaml")) << manifest;
   }
   const std::string good = folder.Link("good/libposevote_alpha.so", kAlpha);

@@ -145,6 +145,14 @@ TEST(ManifestTest, EveryBuildTreeLibraryIsDescribedByItsManifest) {
       EXPECT_EQ(from_manifest->schema->Describe(), info->schema->Describe()) << info->key;
       EXPECT_EQ(config::EmitYaml(SchemaToNode(*from_manifest->schema)), config::EmitYaml(SchemaToNode(*info->schema)))
           << info->key;
+      // Every stage declares its capabilities, and the manifest records them as registered.
+      const bool stage = info->kind() == "predictor" || info->kind() == "voter" || info->kind() == "solver" ||
+                         info->kind() == "refiner";
+      EXPECT_EQ(info->capabilities.declared, stage) << info->key;
+      EXPECT_EQ(from_manifest->capabilities.declared, stage) << info->key;
+      EXPECT_EQ(config::EmitYaml(CapabilitiesToNode(from_manifest->capabilities)),
+                config::EmitYaml(CapabilitiesToNode(info->capabilities)))
+          << info->key;
       // Defaults filled from either schema are the same tree.
       util::Diagnostics a;
       util::Diagnostics b;
@@ -239,12 +247,14 @@ TEST(ManifestTest, LibrariesWithoutAUsableManifestAreRefusedUnopened) {
       {Replace(good, "library: libposevote_exit42.so", "library: libposevote_other.so"),
        StatusCode::kFailedPrecondition,
        "its manifest '" + folder.manifest() + "' describes 'libposevote_other.so', not 'libposevote_exit42.so'"},
-      {Replace(good, "abi_version: 2", "abi_version: 999"), StatusCode::kAbiMismatch,
-       "ABI mismatch (manifest '" + folder.manifest() + "'): abi_version 999 (library) vs 2 (framework)"},
+      {Replace(good, "abi_version: 3", "abi_version: 999"), StatusCode::kAbiMismatch,
+       "ABI mismatch (manifest '" + folder.manifest() + "'): abi_version 999 (library) vs " + std::to_string(POSEVOTE_PLUGIN_ABI_VERSION) + " (framework)"},
       {Replace(good, "type: int", "type: integer"), StatusCode::kParseError,
        "manifest '" + folder.manifest() + "': plugins.voter/mean.schema.params.min_points.type: unknown type 'integer'"},
       {Replace(good, "sha256: ", "sha: "), StatusCode::kParseError,
        "manifest '" + folder.manifest() + "': sha: unknown field"},
+      {Replace(good, "provides:", "provide:"), StatusCode::kParseError,
+       "manifest '" + folder.manifest() + "': plugins.voter/mean.capabilities.provide: unknown field"},
   };
   for (const auto& c : cases) {
     WriteText(folder.manifest(), c.text);
@@ -264,6 +274,70 @@ TEST(ManifestTest, LibrariesWithoutAUsableManifestAreRefusedUnopened) {
                                   "': not trusted: writable by others (mode 0646); make it writable by its owner only "
                                   "(chmod go-w); set POSEVOTE_ALLOW_UNTRUSTED_PLUGINS=1 to load it anyway");
   EXPECT_FALSE(IsOpen(folder.library()));
+}
+
+// Capabilities as data: the fixed words, then each applying rule's; a path through a list looks
+// at every element; booleans compare as YAML booleans; is_not applies to an absent param.
+TEST(ManifestTest, CapabilityRulesFollowTheResolvedParams) {
+  Capabilities c = Capabilities::Of({"offsets"}, {"labels"});
+  c.ProvidesIf("center", "true", {"center"})
+      .ProvidesUnless("head.params.confidence", "false", {"confidence"})
+      .RequiresIf("fusion.type", "fusion/ffb6d", {"fusion_indices", "offsets"});
+  const auto params = [](const std::string& yaml) {
+    util::Diagnostics diagnostics;
+    std::optional<config::ConfigNode> node = config::ParseYamlString(yaml, "params", diagnostics);
+    PV_CHECK(node.has_value());
+    return *node;
+  };
+  const config::ConfigNode none = params("{}");
+  EXPECT_THAT(c.ProvidesFor(none), ElementsAre("labels", "confidence"));
+  EXPECT_THAT(c.RequiresFor(none), ElementsAre("offsets"));
+  const config::ConfigNode all = params(
+      "{center: True, head: {params: {confidence: yes}}, fusion: [{type: fusion/dftr}, {type: fusion/ffb6d}]}");
+  EXPECT_THAT(c.ProvidesFor(all), ElementsAre("labels", "center", "confidence"));
+  EXPECT_THAT(c.RequiresFor(all), ElementsAre("offsets", "fusion_indices"));
+  const config::ConfigNode off =
+      params("{center: false, head: {params: {confidence: off}}, fusion: [{type: fusion/dftr}]}");
+  EXPECT_THAT(c.ProvidesFor(off), ElementsAre("labels"));
+  EXPECT_THAT(c.RequiresFor(off), ElementsAre("offsets"));
+
+  // Written into a manifest and read back.
+  Manifest manifest;
+  manifest.library = "libposevote_x.so";
+  manifest.sha256 = std::string(64, 'a');
+  manifest.abi.family = "x";
+  manifest.plugins.push_back({"head/y", "y", std::make_shared<config::ParamSchema>(), {}});  // sorted by key
+  manifest.plugins.push_back({"voter/x", "x", std::make_shared<config::ParamSchema>(), c});
+  const std::string text = EmitManifest(manifest);
+  util::Result<Manifest> read = ParseManifest(text, "x");
+  ASSERT_TRUE(read.ok()) << read.status().ToString();
+  EXPECT_EQ(EmitManifest(*read), text);
+  ASSERT_EQ(read->plugins.size(), 2u);
+  EXPECT_FALSE(read->plugins[0].capabilities.declared);  // head/y
+  EXPECT_TRUE(read->plugins[1].capabilities.declared);
+  EXPECT_THAT(read->plugins[1].capabilities.ProvidesFor(all), ElementsAre("labels", "center", "confidence"));
+  EXPECT_THAT(read->plugins[1].capabilities.RequiresFor(all), ElementsAre("offsets", "fusion_indices"));
+
+  // Malformed capabilities are parse errors naming the field.
+  const std::string written =
+      "posevote_plugin_manifest: 1\nlibrary: libposevote_x.so\nsha256: " + std::string(64, 'a') +
+      "\nabi: {abi_version: 3, cxx11_abi: 1, sizeof_string: 32, sizeof_registry: 24, sizeof_plugin_info: 1, "
+      "sizeof_config_node: 1, family: x}\nplugins:\n  voter/x:\n    schema: {}\n"
+      "    capabilities: {requires: [offsets], provides: [keypoints], rules: [{param: a, is: '1', provides: [b]}]}\n";
+  ASSERT_TRUE(ParseManifest(written, "x").ok()) << ParseManifest(written, "x").status().ToString();
+  const struct {
+    std::string from, to, message;
+  } bad[] = {
+      {"is: '1'", "is: '1', is_not: '2'", "plugins.voter/x.capabilities.rules[0]: expected exactly one of 'is' and 'is_not'"},
+      {"provides: [keypoints]", "provides: keypoints", "plugins.voter/x.capabilities.provides: expected a list of capability words"},
+      {"param: a, ", "", "plugins.voter/x.capabilities.rules[0].param: missing (expected a string)"},
+      {"rules: [", "rule: [", "plugins.voter/x.capabilities.rule: unknown field"},
+  };
+  for (const auto& c : bad) {
+    const util::Result<Manifest> parsed = ParseManifest(Replace(written, c.from, c.to), "x");
+    EXPECT_EQ(parsed.status().code(), StatusCode::kParseError) << c.message;
+    EXPECT_EQ(parsed.status().message(), "manifest 'x': " + c.message);
+  }
 }
 
 TEST(ManifestTest, SchemasRoundTripEveryField) {

@@ -49,6 +49,27 @@ def test_vote_accepts_any_memory_order_and_shapes():
         posevote.vote("voter/wvwv", points.astype(np.float64), offsets.astype(np.float64), conf).positions, reference)
 
 
+@pytest.mark.parametrize("key", ["voter/wvwv", "voter/meanshift", "voter/ransac"])
+def test_viewed_and_copied_votes_vote_alike(key):
+    # float32 votes with packed rows are viewed in place (no copy), fields sliced from a larger
+    # array included; every other layout is copied. Both give the same result, bit for bit.
+    keypoints, points, offsets, conf = make_votes(num_points=500, noise=0.002, seed=3)
+    offsets[2, 11] = np.nan  # one vote skipped alike
+    wide = np.zeros((18, 500, 3), np.float32)
+    wide[::2] = offsets
+    viewed = [posevote.vote(key, points, offsets, conf), posevote.vote(key, points, wide[::2], conf[:, :, None]),
+              posevote.vote(key, points, offsets.copy(), conf.copy())]  # temporaries live through the call
+    copied = posevote.vote(key, np.asfortranarray(points), np.asfortranarray(offsets), conf.astype(np.float64))
+    for kp in viewed:
+        np.testing.assert_array_equal(kp.positions, copied.positions)
+        np.testing.assert_array_equal(kp.spread_m, copied.spread_m)
+        np.testing.assert_array_equal(kp.inlier_counts, copied.inlier_counts)
+        assert kp.field_status == copied.field_status
+    one = posevote.vote(key, points, offsets[4], conf[4])  # (M, 3) and (M,): viewed
+    np.testing.assert_array_equal(one.positions[0], posevote.vote(key, points, offsets[4].astype(np.float64),
+                                                                  conf[4]).positions[0])
+
+
 def test_vote_params_change_the_result_and_are_validated():
     keypoints, points, offsets, conf = make_votes(num_points=800, noise=0.01, seed=2)
     a = posevote.vote("voter/wvwv", points, offsets, conf, top_k=0).positions
@@ -81,6 +102,11 @@ def test_vote_bad_input_raises_naming_the_argument():
         posevote.vote("voter/wvwv", points.astype(np.int64), offsets)
     with pytest.raises(TypeError, match="offsets: expected a float32 or float64 array, got None"):
         posevote.vote("voter/wvwv", points, None)
+    swapped = ">f4" if np.little_endian else "<f4"
+    with pytest.raises(TypeError, match=f"confidences: expected native byte order, got dtype {swapped}"):
+        posevote.vote("voter/wvwv", points, offsets, conf.astype(swapped))
+    np.testing.assert_array_equal(posevote.vote("voter/wvwv", points, offsets, conf.astype("=f4")).positions,
+                                  posevote.vote("voter/wvwv", points, offsets, conf).positions)
     with pytest.raises(ValueError, match="at least one field"):
         posevote.vote("voter/wvwv", points, offsets[:0])
     # No usable vote: empty, or every vote NaN → the voter's kDegenerate.
@@ -117,6 +143,25 @@ def test_solve_and_refine():
     np.testing.assert_allclose(refined["R"], R, atol=1e-6)
     np.testing.assert_allclose(refined["t"], t, atol=1e-6)
     assert isinstance(refined["report"], str)
+
+
+def test_refine_reads_viewed_and_copied_votes_alike():
+    # float32 points with offsets are viewed (no copy), float64 ones copied: the same ICP result.
+    rng = np.random.default_rng(4)
+    vertices = rng.uniform(-0.05, 0.05, size=(400, 3)).astype(np.float32)
+    R = rot([1, 2, 3], 0.7)
+    t = np.array([0.1, -0.05, 0.9])
+    observed = (vertices.astype(np.float64) @ R.T + t).astype(np.float32)
+    model = vertices[:9].astype(np.float64)
+    offsets = np.zeros((9, 400, 3), np.float32)
+    start = (rot([0, 0, 1], 0.02) @ R, t + 0.003)
+    viewed = posevote.refine("refiner/icp", *start, model, model @ R.T + t, points=observed, offsets=offsets,
+                             model_vertices=vertices)
+    copied = posevote.refine("refiner/icp", *start, model, model @ R.T + t, points=observed.astype(np.float64),
+                             offsets=offsets.astype(np.float64), model_vertices=vertices)
+    np.testing.assert_array_equal(viewed["R"], copied["R"])
+    np.testing.assert_array_equal(viewed["t"], copied["t"])
+    np.testing.assert_allclose(viewed["t"], t, atol=1e-3)
 
 
 def test_pipeline_run_on_oracle_fields_is_exact(oracle_pipeline, synthetic_objects, synthetic_frame):

@@ -5,7 +5,9 @@
 
 #include <cmath>
 #include <limits>
+#include <span>
 #include <thread>
+#include <vector>
 
 #include "voting/cpu.h"
 #include "voting/synthetic_votes.h"
@@ -171,6 +173,83 @@ TEST_P(VoterContractTest, MismatchedSizesAreInvalidArguments) {
     auto result = voter_->Vote(*input);
     ASSERT_FALSE(result.ok());
     EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument) << result.status().ToString();
+  }
+}
+
+// The same votes viewed in memory the VoteInput does not own (pipeline::VoteView: numpy's
+// (F, M, 3) / (F, M) arrays through the Python binding) vote exactly as the owned ones.
+pipeline::VoteInput ViewOf(const pipeline::VoteInput& owned, std::vector<float>& offsets, std::vector<float>& weights) {
+  const int m = owned.num_points(), fields = owned.num_fields();
+  offsets.clear();
+  weights.clear();
+  for (int f = 0; f < fields; ++f) {
+    offsets.insert(offsets.end(), owned.offsets[f].data(), owned.offsets[f].data() + 3 * m);
+    if (!owned.weights.empty()) weights.insert(weights.end(), owned.weights[f].data(), owned.weights[f].data() + m);
+  }
+  pipeline::VoteInput view;
+  view.obj_id = owned.obj_id;
+  view.offsets_have_magnitude = owned.offsets_have_magnitude;
+  view.view.points = std::span<const float>(owned.points.data(), 3 * static_cast<std::size_t>(m));
+  for (int f = 0; f < fields; ++f) {
+    view.view.offsets.emplace_back(offsets.data() + 3 * static_cast<std::size_t>(f) * m, 3 * static_cast<std::size_t>(m));
+    if (!weights.empty()) view.view.weights.emplace_back(weights.data() + static_cast<std::size_t>(f) * m, m);
+  }
+  return view;
+}
+
+TEST_P(VoterContractTest, AViewOfTheVotesVotesExactlyAsTheOwnedVotes) {
+  for (bool confidences : {false, true}) {
+    SyntheticVotes votes = MakeSyntheticVotes(testing::SceneOptions(300, 9, 5.0, 0.2, 22, confidences));
+    votes.input.offsets[4](7, 1) = std::numeric_limits<float>::quiet_NaN();  // skipped alike
+    std::vector<float> offsets, weights;
+    const pipeline::VoteInput view = ViewOf(votes.input, offsets, weights);
+    ASSERT_TRUE(view.is_view());
+    EXPECT_EQ(view.num_points(), 300);
+    EXPECT_EQ(view.num_fields(), 9);
+    EXPECT_EQ(view.has_weights(), confidences);
+    auto owned_result = voter_->Vote(votes.input);
+    auto view_result = voter_->Vote(view);
+    ASSERT_TRUE(owned_result.ok()) << owned_result.status().ToString();
+    ASSERT_TRUE(view_result.ok()) << view_result.status().ToString();
+    EXPECT_EQ(view_result->positions, owned_result->positions) << "confidences " << confidences;
+    EXPECT_EQ(view_result->spread_m, owned_result->spread_m);
+    EXPECT_EQ(view_result->inlier_counts, owned_result->inlier_counts);
+    EXPECT_EQ(view_result->condition, owned_result->condition);
+    ASSERT_EQ(view_result->covariances.size(), owned_result->covariances.size());
+    for (std::size_t f = 0; f < view_result->covariances.size(); ++f) {
+      EXPECT_EQ(view_result->covariances[f], owned_result->covariances[f]) << "field " << f;
+    }
+  }
+}
+
+TEST_P(VoterContractTest, BadViewsAreInvalidArguments) {
+  const SyntheticVotes votes = MakeSyntheticVotes(Exact(20, 23, /*with_confidences=*/true));
+  std::vector<float> offsets, weights;
+  const pipeline::VoteInput good = ViewOf(votes.input, offsets, weights);
+  ASSERT_TRUE(voter_->Vote(good).ok());
+  pipeline::VoteInput short_offsets = good;
+  short_offsets.view.offsets[2] = short_offsets.view.offsets[2].first(57);
+  pipeline::VoteInput short_weights = good;
+  short_weights.view.weights[1] = short_weights.view.weights[1].first(5);
+  pipeline::VoteInput missing_weights = good;
+  missing_weights.view.weights.pop_back();
+  pipeline::VoteInput ragged_points = good;
+  ragged_points.view.points = ragged_points.view.points.first(59);
+  pipeline::VoteInput owned_too = good;
+  owned_too.weights = votes.input.weights;
+  const struct {
+    const pipeline::VoteInput* input;
+    std::string message;
+  } cases[] = {{&short_offsets, "offsets[2] has 19 rows for 20 points"},
+               {&short_weights, "weights[1] has 5 entries for 20 points"},
+               {&missing_weights, "8 weight vectors for 9 fields"},
+               {&ragged_points, "the viewed points have 59 floats, not 3 per point"},
+               {&owned_too, "both owned votes and a view of votes"}};
+  for (const auto& c : cases) {
+    auto result = voter_->Vote(*c.input);
+    ASSERT_FALSE(result.ok()) << c.message;
+    EXPECT_EQ(result.status().code(), StatusCode::kInvalidArgument) << result.status().ToString();
+    EXPECT_NE(result.status().message().find(c.message), std::string::npos) << result.status().ToString();
   }
 }
 

@@ -10,7 +10,7 @@
 #include <thread>
 #include <tuple>
 
-#include "../geometry/parallel_for.h"
+#include "posevote/util/parallel_for.h"
 #include "common.h"
 #include "posevote/eval/metrics.h"
 #include "posevote/render/rasterizer.h"
@@ -279,7 +279,7 @@ util::Result<EvaluationReport> EvaluateBopResults(const io::BopDataset& dataset,
   }
   const int threads = options.num_threads > 0 ? options.num_threads
                                               : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  geometry::internal::ParallelFor(static_cast<int>(images.size()), 1, threads, [&](int begin, int end) {
+  util::ParallelFor(static_cast<int>(images.size()), 1, threads, [&](int begin, int end) {
     for (int i = begin; i < end; ++i) {
       ImageWork& work = images[static_cast<std::size_t>(i)];
       work.status = ScoreImage(dataset, results, result_index, objects, options, work);

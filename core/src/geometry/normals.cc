@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "parallel_for.h"
+#include "posevote/util/parallel_for.h"
 
 namespace posevote::geometry {
 
@@ -92,7 +92,7 @@ util::Result<cv::Mat> ReferenceDepthNormalsMm(const cv::Mat& depth_mm, float fx,
     }
   }
 
-  internal::ParallelFor(height - 2 * r - 1, kRowChunk, num_threads, [&](int begin, int end) {
+  util::ParallelFor(height - 2 * r - 1, kRowChunk, num_threads, [&](int begin, int end) {
     for (int y = r + begin; y < r + end; ++y) {
       const auto* up = depth_mm.ptr<std::uint16_t>(y - r);
       const auto* mid = depth_mm.ptr<std::uint16_t>(y);

@@ -9,7 +9,7 @@
 #include <string>
 #include <utility>
 
-#include "parallel_for.h"
+#include "posevote/util/parallel_for.h"
 #include "posevote/util/check.h"
 
 namespace posevote::geometry {
@@ -227,7 +227,7 @@ Eigen::MatrixXi KnnIndex::Search(const Eigen::Ref<const Points3f>& queries, int 
   PV_CHECK(order.size() == static_cast<std::size_t>(queries.rows()));
   const int num_queries = static_cast<int>(queries.rows());
   IndexRows found(num_queries, k);
-  internal::ParallelFor(num_queries, kQueryChunk, num_threads,
+  util::ParallelFor(num_queries, kQueryChunk, num_threads,
                         [&](int begin, int end) { SearchChunk(queries, k, order.data(), begin, end, found.data()); });
   return found;
 }
@@ -242,7 +242,7 @@ Eigen::VectorXi KnnIndex::Nearest(const Eigen::Ref<const Points3f>& queries, con
   const int num_queries = static_cast<int>(queries.rows());
   Eigen::VectorXi out(num_queries);
   const int* order_data = order.empty() ? nullptr : order.data();
-  internal::ParallelFor(num_queries, kQueryChunk, num_threads,
+  util::ParallelFor(num_queries, kQueryChunk, num_threads,
                         [&](int begin, int end) { NearestChunk(queries, order_data, begin, end, out.data()); });
   return out;
 }
@@ -346,7 +346,7 @@ util::Result<PointPyramid> BuildPointPyramid(const Points3f& points, const Pyram
 
   // Phase 1: every tree, one task each (level 0 and the stride-2 pixels dominate).
   std::vector<std::unique_ptr<KnnIndex>> trees(sizes.size() + strides.size());
-  internal::ParallelFor(static_cast<int>(trees.size()), 1, num_threads, [&](int begin, int end) {
+  util::ParallelFor(static_cast<int>(trees.size()), 1, num_threads, [&](int begin, int end) {
     for (int t = begin; t < end; ++t) {
       Points3f tree_points = t < static_cast<int>(sizes.size()) ? Points3f(points.topRows(sizes[t]))
                                                                 : StridedPixels(xyz_map, strides[t - sizes.size()]);
@@ -414,7 +414,7 @@ util::Result<PointPyramid> BuildPointPyramid(const Points3f& points, const Pyram
       chunks.push_back({static_cast<int>(b), begin, std::min(n, begin + kQueryChunk)});
     }
   }
-  internal::ParallelFor(static_cast<int>(chunks.size()), 1, num_threads, [&](int begin, int end) {
+  util::ParallelFor(static_cast<int>(chunks.size()), 1, num_threads, [&](int begin, int end) {
     for (int c = begin; c < end; ++c) {
       const Batch& batch = batches[static_cast<std::size_t>(chunks[c].batch)];
       const int* order = batch.order == nullptr ? nullptr : batch.order->data();

@@ -23,6 +23,7 @@
 #include "json_file.h"
 #include "ply_internal.h"
 #include "posevote/io/dataset_record.h"
+#include "posevote/io/model_check.h"
 #include "posevote/util/check.h"
 #include "posevote/util/strings.h"
 #include "text_file.h"
@@ -626,6 +627,9 @@ struct BopDataset::Impl {
   std::map<int, BopModelInfo> models;
   std::vector<int> scene_ids;
   std::map<int, std::unique_ptr<SceneSlot>> scenes;
+  // The models read so far (LoadCheckedModel), each read and checked once.
+  mutable std::mutex models_mutex;
+  mutable std::map<int, std::shared_ptr<const CheckedModel>> checked_models;
 
   // The parsed scene, or nullptr for an unknown scene id. Thread-safe; parses once.
   const SceneData* Scene(int scene_id) const {
@@ -748,12 +752,30 @@ fs::path BopDataset::ModelPath(int obj_id) const { return impl_->models_path / (
 const std::vector<int>& BopDataset::scene_ids() const { return impl_->scene_ids; }
 fs::path BopDataset::ScenePath(int scene_id) const { return split_path() / BopId(scene_id); }
 
-util::Result<MeshData> BopDataset::LoadModel(int obj_id) const {
-  if (impl_->models.count(obj_id) == 0) {
+util::Result<CheckedModel> BopDataset::LoadCheckedModel(int obj_id) const {
+  const auto info = impl_->models.find(obj_id);
+  if (info == impl_->models.end()) {
     return util::NotFound((impl_->models_path / "models_info.json").string() + ": no object " + std::to_string(obj_id) +
                           " (it lists " + DescribeIds(impl_->models) + ")");
   }
-  return ReadPly(ModelPath(obj_id), {kMetresPerMillimetre, true});
+  // Read under the lock: a second caller waits for the first read instead of reading again.
+  const std::lock_guard<std::mutex> lock(impl_->models_mutex);
+  std::shared_ptr<const CheckedModel>& cached = impl_->checked_models[obj_id];
+  if (cached == nullptr) {
+    util::Result<CheckedModel> read = ReadDatasetModel(ModelPath(obj_id), info->second);
+    if (!read.ok()) {
+      impl_->checked_models.erase(obj_id);
+      return read.status();
+    }
+    cached = std::make_shared<const CheckedModel>(std::move(read).value());
+  }
+  return *cached;
+}
+
+util::Result<MeshData> BopDataset::LoadModel(int obj_id) const {
+  util::Result<CheckedModel> checked = LoadCheckedModel(obj_id);
+  if (!checked.ok()) return checked.status();
+  return std::move(checked).value().mesh;
 }
 
 util::Result<std::vector<int>> BopDataset::ImageIds(int scene_id) const {

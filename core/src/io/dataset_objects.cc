@@ -60,15 +60,20 @@ util::Status WriteDatasetObjectFiles(const fs::path& root, int obj_id, const Mes
   keypoints.first = "center";
   PV_RETURN_IF_ERROR(WriteBopModel(root / "models", obj_id, mesh_m, texture_rgb));
   PV_RETURN_IF_ERROR(WriteKeypointsJson(root / "models" / ("obj_" + BopId(obj_id) + "_keypoints.json"), keypoints));
-  if (eval_models) {
-    MeshData geometry_only;
-    geometry_only.vertices = mesh_m.vertices;
-    geometry_only.faces = mesh_m.faces;
-    geometry_only.normals = mesh_m.normals;
-    geometry_only.num_source_faces = mesh_m.num_source_faces;
-    PV_RETURN_IF_ERROR(WriteBopModel(root / "models_eval", obj_id, geometry_only));
-  }
+  if (eval_models) PV_RETURN_IF_ERROR(WriteBopModel(root / "models_eval", obj_id, EvalModelMesh(mesh_m)));
   return util::Status::Ok();
+}
+
+MeshData EvalModelMesh(const MeshData& mesh_m) {
+  const geometry::TriangleMesh welded = geometry::WeldVertices({mesh_m.vertices, mesh_m.faces});
+  const double max_edge_m = kEvalModelMaxEdgeFraction * geometry::Diameter(welded.vertices);
+  const geometry::TriangleMesh resampled = max_edge_m > 0 ? geometry::SplitLongEdges(welded, max_edge_m) : welded;
+  MeshData eval_mesh;
+  eval_mesh.vertices = resampled.vertices;
+  eval_mesh.faces = resampled.faces;
+  eval_mesh.normals = geometry::VertexNormals(resampled);
+  eval_mesh.num_source_faces = static_cast<int>(resampled.faces.rows());
+  return eval_mesh;
 }
 
 util::Status WriteDatasetObjectInfos(const fs::path& root, const std::map<int, BopModelInfo>& infos, bool eval_models) {

@@ -135,20 +135,45 @@ ModelReport CheckModel(MeshData& mesh, const ModelCheckOptions& options, const s
   const bool too_small = report.diameter_m < options.min_diameter_m;
   const bool too_large = report.diameter_m > options.max_diameter_m;
   if (too_small || too_large) {
+    const bool in_dataset = options.dataset_obj_id > 0;
     const std::string scale_unit = UnitOfScale(options.scale);
-    std::string what = "diameter " + LengthText(report.diameter_m) + " with --scale " + NumberText(options.scale) +
-                       (scale_unit.empty() ? "" : " (the file read as " + scale_unit + ")") + " is " +
+    const std::string read_as = scale_unit.empty() ? "" : " (the file read as " + scale_unit + ")";
+    std::string what = "diameter " + LengthText(report.diameter_m) +
+                       (in_dataset ? " (the file read as millimetres, BOP's unit)"
+                                   : " with --scale " + NumberText(options.scale) + read_as) +
+                       " is " +
                        (too_small ? "under " + LengthText(options.min_diameter_m)
                                   : "over " + LengthText(options.max_diameter_m)) +
                        " across";
+    const bool dataset_agrees =
+        options.dataset_diameter_m > 0 &&
+        std::abs(report.diameter_m - options.dataset_diameter_m) <= options.diameter_agreement * options.dataset_diameter_m;
     if (options.scale_given) {
       report.warnings.push_back(what + "; kept, since --scale was given");
+    } else if (in_dataset && dataset_agrees) {
+      report.warnings.push_back(what + "; kept, since models_info.json gives the same diameter (" +
+                                LengthText(options.dataset_diameter_m) + ")");
     } else {
       std::string fix;
-      if (!report.units.empty()) {
-        const double unit = report.units == "metres" ? 1.0 : report.units == "centimetres" ? 0.01 : 0.001;
-        fix = "; the extent suggests " + report.units + " (diameter " + LengthText(file_diameter * unit) +
-              "): pass --scale " + NumberText(unit) + " if the file is in " + report.units +
+      const double unit = report.units == "metres" ? 1.0 : report.units == "centimetres" ? 0.01 : 0.001;
+      const std::string suggests =
+          report.units.empty()
+              ? std::string()
+              : "; the extent suggests " + report.units + " (diameter " + LengthText(file_diameter * unit) + ")";
+      if (in_dataset) {
+        // A dataset's poses and models_info.json are of the file as it is: never rescaled here.
+        const std::filesystem::path root = std::filesystem::path(file).parent_path().parent_path();
+        fix = suggests +
+              (options.dataset_diameter_m > 0
+                   ? "; models_info.json gives " + LengthText(options.dataset_diameter_m)
+                   : std::string()) +
+              "; a dataset's models are in millimetres and are not rescaled on reading: rewrite the file with "
+              "`posevote dataset add-object " +
+              root.string() + " " + file + " --scale " + (report.units.empty() ? "S" : NumberText(unit)) +
+              " --obj-id " + std::to_string(options.dataset_obj_id) + " --replace`" +
+              (report.units.empty() ? " (S: the metres per file unit)" : "");
+      } else if (!report.units.empty()) {
+        fix = suggests + ": pass --scale " + NumberText(unit) + " if the file is in " + report.units +
               ", or --scale S with the metres per file unit";
       } else {
         fix = "; pass --scale S with the metres per file unit (0.001 for millimetres, 1 for metres)";
@@ -168,8 +193,11 @@ ModelReport CheckModel(MeshData& mesh, const ModelCheckOptions& options, const s
                               "% of the diameter; centre " +
                               VectorText(report.center_offset_m, 1000) + " mm)" +
                               (report.centred ? ": moved the origin there (--center)"
-                                              : "; BOP models are centred there: --center moves the origin where a "
-                                                "model file is written"));
+                               : options.dataset_obj_id > 0
+                                   ? "; kept: the dataset's poses refer to the file's origin (BOP models are "
+                                     "centred on the box centre)"
+                                   : "; BOP models are centred there: --center moves the origin where a "
+                                     "model file is written"));
   }
   if (report.degenerate_faces > 0) {
     report.warnings.push_back("dropped " + std::to_string(report.degenerate_faces) +
@@ -210,6 +238,16 @@ util::Result<CheckedModel> ReadCheckedModel(const std::filesystem::path& path, c
   CheckedModel checked;
   checked.mesh = std::move(mesh).value();
   checked.report = CheckModel(checked.mesh, options, path.string());
+  return checked;
+}
+
+util::Result<CheckedModel> ReadDatasetModel(const std::filesystem::path& path, const BopModelInfo& info) {
+  ModelCheckOptions options;  // millimetres, not centred
+  options.dataset_obj_id = info.obj_id;
+  options.dataset_diameter_m = info.diameter_m;
+  util::Result<CheckedModel> checked = ReadCheckedModel(path, options);
+  if (!checked.ok()) return checked.status();
+  if (!checked->report.ok()) return checked->report.status();
   return checked;
 }
 

@@ -52,7 +52,8 @@ util::Result<ObjectModel> ToObjectModel(const io::MeshData& mesh, const io::BopM
   return model;
 }
 
-util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir, int num_keypoints) {
+util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir, int num_keypoints,
+                                         std::vector<io::ModelReport>* reports) {
   namespace fs = std::filesystem;
   auto infos = io::ReadBopModelsInfo(models_dir / "models_info.json");
   if (!infos.ok()) return infos.status();
@@ -60,8 +61,10 @@ util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir
   for (const auto& [obj_id, info] : infos.value()) {
     const std::string stem = "obj_" + io::BopId(obj_id);
     const fs::path model_path = models_dir / (stem + ".ply");
-    auto mesh = io::ReadPly(model_path, {0.001, true});
-    if (!mesh.ok()) return mesh.status();
+    util::Result<io::CheckedModel> checked = io::ReadDatasetModel(model_path, info);
+    if (!checked.ok()) return checked.status();
+    if (reports != nullptr) reports->push_back(checked->report);
+    const io::MeshData& mesh = checked->mesh;
     const fs::path kp_path = models_dir / (stem + "_keypoints.json");
     io::KeypointSet keypoints;
     std::error_code ec;
@@ -74,7 +77,7 @@ util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir
                                      " keypoints (the network's), got " + std::to_string(keypoints.keypoints.rows()));
       }
     } else {
-      auto fps = geometry::SelectKeypoints(mesh.value().vertices, num_keypoints);
+      auto fps = geometry::SelectKeypoints(mesh.vertices, num_keypoints);
       if (!fps.ok()) return util::InvalidArgument(model_path.string() + ": " + fps.status().message());
       keypoints.obj_id = obj_id;
       keypoints.keypoints = std::move(fps).value();
@@ -82,7 +85,7 @@ util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir
       keypoints.method = "fps";
       keypoints.first = "center";
     }
-    auto model = ToObjectModel(mesh.value(), info, &keypoints);
+    auto model = ToObjectModel(mesh, info, &keypoints);
     if (!model.ok()) return util::Status(model.status().code(), model_path.string() + ": " + model.status().message());
     objects.emplace(obj_id, std::move(model).value());
   }
@@ -111,7 +114,7 @@ util::Result<SplitSource> SplitSource::Open(const std::filesystem::path& root, c
   if (options.max_frames > 0 && source.images_.size() > static_cast<std::size_t>(options.max_frames)) {
     source.images_.resize(static_cast<std::size_t>(options.max_frames));
   }
-  auto objects = LoadObjectModels(root / options.models_dir, options.num_keypoints);
+  auto objects = LoadObjectModels(root / options.models_dir, options.num_keypoints, &source.model_reports_);
   if (!objects.ok()) return objects.status();
   source.objects_ = std::move(objects).value();
   source.dataset_ = std::move(dataset);
@@ -157,6 +160,7 @@ SplitSource SplitSource::Slice(std::size_t begin, std::size_t end) const {
   s.dataset_ = dataset_;
   s.root_ = root_;
   s.objects_ = objects_;
+  s.model_reports_ = model_reports_;
   end = std::min(end, size());
   begin = std::min(begin, end);
   if (frames_) {

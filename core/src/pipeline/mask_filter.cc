@@ -179,7 +179,7 @@ util::Result<MaskFilterResult> FilterMaskByCenters(const FieldPrediction& predic
                    [](const auto& a, const auto& b) { return a.first < b.first; });
   for (const auto& [obj_id, limit] : filter->limits) {
     const bool found = std::any_of(result.candidates.begin(), result.candidates.end(),
-                                   [&](const auto& c) { return c.first == obj_id; });
+                                   [id = obj_id](const auto& c) { return c.first == id; });
     if (!found) result.skipped[obj_id] = util::NotFound("mask filter: no instance center for object " + std::to_string(obj_id));
   }
   return Relabel(prediction, points, std::move(filter).value());

@@ -30,21 +30,121 @@ std::unique_ptr<Interface> CreateStage(const config::ComponentConfig& component,
   return std::move(created).value();
 }
 
+// One stage as the fit checks see it: its key, where it is in the config, what it gives the next
+// stage and needs from the one before.
+struct StageFit {
+  std::string key;
+  std::string path;
+  util::SourceMark mark;
+  std::vector<std::string> provides;
+  std::vector<std::string> requires_;
+};
+
+std::string StageWords(const std::vector<std::string>& words) {
+  return words.empty() ? std::string("nothing") : util::Join(words, ", ");
+}
+
+bool HasWord(const std::vector<std::string>& words, std::string_view word) {
+  return std::find(words.begin(), words.end(), word) != words.end();
+}
+
+// The stage from its plugin's declared capabilities; nullopt when the plugin declares none.
+std::optional<StageFit> DeclaredStage(const config::ComponentConfig& component, const std::string& path,
+                                   const plugin::PluginInfo& info) {
+  if (!info.capabilities.declared) return std::nullopt;
+  const config::ConfigNode params = info.ParamsWithDefaults(component.params);
+  return StageFit{info.key, path, component.mark, info.capabilities.ProvidesFor(params),
+               info.capabilities.RequiresFor(params)};
+}
+
+// The stage from a created instance; an error when its plugin declares other capabilities for
+// these params than the instance reports (the declaration is what check-config reads from the
+// manifest, so the two must agree).
+StageFit InstanceStage(const plugin::Plugin& instance, const config::ComponentConfig& component, const std::string& path,
+                    const plugin::Registry& registry, util::Diagnostics& diagnostics) {
+  StageFit stage{instance.key(), path, component.mark, instance.Provides(), instance.Requires()};
+  const plugin::PluginInfo* info = registry.Find(instance.key());
+  if (info == nullptr) return stage;
+  const std::optional<StageFit> declared = DeclaredStage(component, path, *info);
+  if (declared && (declared->provides != stage.provides || declared->requires_ != stage.requires_)) {
+    diagnostics.Error(component.mark, path,
+                      "'" + stage.key + "' (" + path + "): the instance provides " + StageWords(stage.provides) +
+                          " and requires " + StageWords(stage.requires_) + ", but its plugin declares that it provides " +
+                          StageWords(declared->provides) + " and requires " + StageWords(declared->requires_) +
+                          " (its registration's capabilities, recorded in its manifest); fix the plugin's "
+                          "registration and rebuild it");
+  }
+  return stage;
+}
+
 // Reports every capability `consumer` requires that `producer` does not provide.
-void CheckFeeds(const plugin::Plugin& producer, const std::string& producer_path, const plugin::Plugin& consumer,
-                const std::string& consumer_path, const util::SourceMark& consumer_mark,
-                util::Diagnostics& diagnostics) {
-  const std::vector<std::string> provided = producer.Provides();
-  for (const std::string& need : consumer.Requires()) {
-    if (std::find(provided.begin(), provided.end(), need) != provided.end()) continue;
-    diagnostics.Error(consumer_mark, consumer_path,
-                      "'" + consumer.key() + "' (" + consumer_path + ") needs '" + need + "', which '" +
-                          producer.key() + "' (" + producer_path + ") does not provide; it provides: " +
-                          (provided.empty() ? std::string("nothing") : util::Join(provided, ", ")));
+void CheckFeeds(const StageFit& producer, const StageFit& consumer, util::Diagnostics& diagnostics) {
+  for (const std::string& need : consumer.requires_) {
+    if (HasWord(producer.provides, need)) continue;
+    diagnostics.Error(consumer.mark, consumer.path,
+                      "'" + consumer.key + "' (" + consumer.path + ") needs '" + need + "', which '" + producer.key +
+                          "' (" + producer.path + ") does not provide; it provides: " + StageWords(producer.provides));
   }
 }
 
+// What the predictor needs of the preprocess and what instances.max needs of the predictor.
+void CheckPredictorFits(const StageFit& predictor, const PipelineOptions& options, util::Diagnostics& diagnostics) {
+  // What the predictor needs the preprocess to build, named by the preprocess field's path.
+  for (const std::string& need : predictor.requires_) {
+    if (need == "preprocess.pyramid.fusion_indices" && !options.preprocess.pyramid.fusion_indices) {
+      diagnostics.Error(options.predictor.mark, "predictor",
+                        "'" + predictor.key + "' (predictor) has an FFB6D fusion block (fusion/ffb6d), which needs "
+                        "the fusion indices; the preprocess does not build them (preprocess.pyramid.fusion_indices: "
+                        "false): set preprocess.pyramid.fusion_indices: true");
+    }
+  }
+  if (options.instances.max > 1) {
+    // The instances are clusters of the predicted centers p − o_ctr: the center field and its length.
+    for (const std::string_view need : {plugin::capability::kCenter, plugin::capability::kOffsetMagnitude}) {
+      if (HasWord(predictor.provides, need)) continue;
+      diagnostics.Error(options.predictor.mark, "instances.max",
+                        "instances.max " + std::to_string(options.instances.max) +
+                            " clusters the predicted object centers, which needs '" + std::string(need) + "'; '" +
+                            predictor.key + "' (predictor) does not provide it; it provides: " +
+                            StageWords(predictor.provides));
+    }
+  }
+}
+
+// Every fit check between the stages present (a missing one, std::nullopt, is skipped).
+void CheckFit(const PipelineOptions& options, const std::optional<StageFit>& predictor, const std::optional<StageFit>& voter,
+              const std::optional<StageFit>& solver, const std::optional<StageFit>& refiner, util::Diagnostics& diagnostics) {
+  if (predictor) CheckPredictorFits(*predictor, options, diagnostics);
+  if (predictor && voter) CheckFeeds(*predictor, *voter, diagnostics);
+  if (voter && solver) CheckFeeds(*voter, *solver, diagnostics);
+  if (solver && refiner) CheckFeeds(*solver, *refiner, diagnostics);
+}
+
 }  // namespace
+
+std::vector<std::string> CheckStages(const PipelineOptions& options, const plugin::Registry& registry,
+                                     util::Diagnostics& diagnostics) {
+  std::vector<std::string> unchecked;
+  bool known = true;
+  const auto declared = [&](const config::ComponentConfig& component, const std::string& path) -> std::optional<StageFit> {
+    const plugin::PluginInfo* info = registry.Find(component.type);
+    if (info == nullptr) {
+      diagnostics.Error(component.mark, path, registry.UnknownKey(component.type).message());
+      known = false;
+      return std::nullopt;
+    }
+    std::optional<StageFit> stage = DeclaredStage(component, path, *info);
+    if (!stage) unchecked.push_back(path + " (" + info->key + ", " + info->library + ")");
+    return stage;
+  };
+  const std::optional<StageFit> predictor = declared(options.predictor, "predictor");
+  const std::optional<StageFit> voter = declared(options.voter, "voter");
+  const std::optional<StageFit> solver = declared(options.solver, "solver");
+  const std::optional<StageFit> refiner =
+      options.refiner.type.empty() ? std::nullopt : declared(options.refiner, "refiner");
+  if (known) CheckFit(options, predictor, voter, solver, refiner, diagnostics);
+  return unchecked;
+}
 
 std::unique_ptr<Pipeline> Pipeline::Compose(const PipelineOptions& options, const plugin::Registry& registry,
                                             util::Diagnostics& diagnostics) {
@@ -60,30 +160,12 @@ std::unique_ptr<Pipeline> Pipeline::Compose(const PipelineOptions& options, cons
   if (p->predictor_ == nullptr || p->voter_ == nullptr || p->solver_ == nullptr) return nullptr;
 
   const std::size_t errors_before = diagnostics.num_errors();
-  // What the predictor needs the preprocess to build, named by the preprocess field's path.
-  for (const std::string& need : p->predictor_->Requires()) {
-    if (need == "preprocess.pyramid.fusion_indices" && !options.preprocess.pyramid.fusion_indices) {
-      diagnostics.Error(options.predictor.mark, "predictor",
-                        "'" + p->predictor_->key() + "' (predictor) has an FFB6D fusion block (fusion/ffb6d), which needs "
-                        "the fusion indices; the preprocess does not build them (preprocess.pyramid.fusion_indices: "
-                        "false): set preprocess.pyramid.fusion_indices: true");
-    }
-  }
-  if (options.instances.max > 1) {
-    // The instances are clusters of the predicted centers p − o_ctr: the center field and its length.
-    const std::vector<std::string> provided = p->predictor_->Provides();
-    for (const std::string_view need : {plugin::capability::kCenter, plugin::capability::kOffsetMagnitude}) {
-      if (std::find(provided.begin(), provided.end(), need) != provided.end()) continue;
-      diagnostics.Error(options.predictor.mark, "instances.max",
-                        "instances.max " + std::to_string(options.instances.max) +
-                            " clusters the predicted object centers, which needs '" + std::string(need) + "'; '" +
-                            p->predictor_->key() + "' (predictor) does not provide it; it provides: " +
-                            (provided.empty() ? std::string("nothing") : util::Join(provided, ", ")));
-    }
-  }
-  CheckFeeds(*p->predictor_, "predictor", *p->voter_, "voter", options.voter.mark, diagnostics);
-  CheckFeeds(*p->voter_, "voter", *p->solver_, "solver", options.solver.mark, diagnostics);
-  if (p->refiner_) CheckFeeds(*p->solver_, "solver", *p->refiner_, "refiner", options.refiner.mark, diagnostics);
+  const StageFit predictor = InstanceStage(*p->predictor_, options.predictor, "predictor", registry, diagnostics);
+  const StageFit voter = InstanceStage(*p->voter_, options.voter, "voter", registry, diagnostics);
+  const StageFit solver = InstanceStage(*p->solver_, options.solver, "solver", registry, diagnostics);
+  std::optional<StageFit> refiner;
+  if (p->refiner_) refiner = InstanceStage(*p->refiner_, options.refiner, "refiner", registry, diagnostics);
+  CheckFit(options, predictor, voter, solver, refiner, diagnostics);
   if (diagnostics.num_errors() > errors_before) return nullptr;
   return p;
 }
@@ -289,8 +371,13 @@ std::unique_ptr<Voter> Pipeline::CreateVoter(const config::ComponentConfig& comp
   std::unique_ptr<Voter> voter = CreateStage<Voter>(component, path, registry, diagnostics);
   if (voter == nullptr) return nullptr;
   const std::size_t errors_before = diagnostics.num_errors();
-  CheckFeeds(*predictor_, "predictor", *voter, path, component.mark, diagnostics);
-  CheckFeeds(*voter, path, *solver_, "solver", options_.solver.mark, diagnostics);
+  const StageFit stage = InstanceStage(*voter, component, path, registry, diagnostics);
+  // The pipeline's own stages were checked against their declarations when it was composed.
+  const StageFit predictor{predictor_->key(), "predictor", options_.predictor.mark, predictor_->Provides(),
+                        predictor_->Requires()};
+  const StageFit solver{solver_->key(), "solver", options_.solver.mark, solver_->Provides(), solver_->Requires()};
+  CheckFeeds(predictor, stage, diagnostics);
+  CheckFeeds(stage, solver, diagnostics);
   if (diagnostics.num_errors() > errors_before) return nullptr;
   return voter;
 }

@@ -231,8 +231,14 @@ class LazyLibrary {
     }
     if (verify_) {
       for (const ManifestPlugin& plugin : manifest_.plugins) {
-        if (EmittedSchema(*opened_.Find(plugin.key)->schema) != EmittedSchema(*plugin.schema)) {
+        const PluginInfo& own = *opened_.Find(plugin.key);
+        if (EmittedSchema(*own.schema) != EmittedSchema(*plugin.schema)) {
           return Mismatch("the params of '" + plugin.key + "' differ");
+        }
+        if (own.capabilities.declared != plugin.capabilities.declared ||
+            (own.capabilities.declared && config::EmitYaml(CapabilitiesToNode(own.capabilities)) !=
+                                              config::EmitYaml(CapabilitiesToNode(plugin.capabilities)))) {
+          return Mismatch("the capabilities of '" + plugin.key + "' differ");
         }
       }
     }
@@ -324,6 +330,7 @@ util::Status Loader::DescribeLibrary(const std::string& path, Registry& registry
     info.key = plugin.key;
     info.description = plugin.description;
     info.schema = plugin.schema;
+    info.capabilities = plugin.capabilities;
     info.factory = [lazy, key = plugin.key](const config::ConfigNode& params) { return lazy->Create(key, params); };
     info.library = path;
     util::Status added = staging.Add(std::move(info));
@@ -347,7 +354,9 @@ util::Result<Manifest> MakeManifest(const std::string& path) {
   util::Result<std::string> hash = util::Sha256OfFile(path);
   if (!hash.ok()) return hash.status();
   manifest.sha256 = *hash;
-  for (const PluginInfo* info : registry.List()) manifest.plugins.push_back({info->key, info->description, info->schema});
+  for (const PluginInfo* info : registry.List()) {
+    manifest.plugins.push_back({info->key, info->description, info->schema, info->capabilities});
+  }
   return manifest;
 }
 

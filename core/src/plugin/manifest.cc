@@ -227,6 +227,94 @@ ConfigNode SchemaToNode(const ParamSchema& schema) {
   return out;
 }
 
+namespace {
+
+ConfigNode WordsNode(const std::vector<std::string>& words) {
+  ConfigNode out = ConfigNode::Sequence();
+  for (const std::string& word : words) out.Append(Text(word));
+  return out;
+}
+
+util::Result<std::vector<std::string>> ReadWords(const Reader& reader, const ConfigNode& parent, const std::string& key,
+                                                 const std::string& path) {
+  const ConfigNode* node = parent.Find(key);
+  std::vector<std::string> words;
+  if (node == nullptr || node->is_null()) return words;
+  const std::string where = config::ChildPath(path, key);
+  if (!node->is_sequence()) return reader.Error(where, "expected a list of capability words");
+  for (const ConfigNode& item : node->items()) {
+    if (!item.is_scalar() || item.scalar().empty()) {
+      return reader.Error(where, "expected a list of capability words (non-empty strings)");
+    }
+    words.push_back(item.scalar());
+  }
+  return words;
+}
+
+// The `provides` and `requires` lists of `node` (each may be absent).
+util::Status ReadProvidesRequires(const Reader& reader, const ConfigNode& node, const std::string& path,
+                                  std::vector<std::string>& provides, std::vector<std::string>& requires_words) {
+  for (auto [key, out] : {std::pair{"provides", &provides}, std::pair{"requires", &requires_words}}) {
+    auto words = ReadWords(reader, node, key, path);
+    if (!words.ok()) return words.status();
+    *out = std::move(words).value();
+  }
+  return util::Status::Ok();
+}
+
+util::Result<Capabilities> ReadCapabilities(const Reader& reader, const ConfigNode& node, const std::string& path) {
+  if (!node.is_map()) return reader.Error(path, "expected a map");
+  PV_RETURN_IF_ERROR(reader.OnlyKeys(node, {"requires", "provides", "rules"}, path));
+  Capabilities out;
+  out.declared = true;
+  PV_RETURN_IF_ERROR(ReadProvidesRequires(reader, node, path, out.provides, out.requires_));
+  const ConfigNode* rules = node.Find("rules");
+  if (rules == nullptr || rules->is_null()) return out;
+  const std::string rules_path = config::ChildPath(path, "rules");
+  if (!rules->is_sequence()) return reader.Error(rules_path, "expected a list of rules");
+  for (std::size_t i = 0; i < rules->items().size(); ++i) {
+    const ConfigNode& r = rules->items()[i];
+    const std::string where = rules_path + "[" + std::to_string(i) + "]";
+    if (!r.is_map()) return reader.Error(where, "expected a map {param, is or is_not, provides, requires}");
+    PV_RETURN_IF_ERROR(reader.OnlyKeys(r, {"param", "is", "is_not", "provides", "requires"}, where));
+    CapabilityRule rule;
+    auto param = reader.String(r, "param", where);
+    if (!param.ok()) return param.status();
+    rule.param = *param;
+    if (rule.param.empty()) return reader.Error(config::ChildPath(where, "param"), "expected a dotted param path");
+    const bool has_is = r.Find("is") != nullptr;
+    if (has_is == (r.Find("is_not") != nullptr)) return reader.Error(where, "expected exactly one of 'is' and 'is_not'");
+    rule.negate = !has_is;
+    auto value = reader.String(r, has_is ? "is" : "is_not", where);
+    if (!value.ok()) return value.status();
+    rule.value = *value;
+    PV_RETURN_IF_ERROR(ReadProvidesRequires(reader, r, where, rule.provides, rule.requires_));
+    out.rules.push_back(std::move(rule));
+  }
+  return out;
+}
+
+}  // namespace
+
+ConfigNode CapabilitiesToNode(const Capabilities& capabilities) {
+  ConfigNode out = ConfigNode::Map();
+  out.Set("requires", WordsNode(capabilities.requires_));
+  out.Set("provides", WordsNode(capabilities.provides));
+  if (!capabilities.rules.empty()) {
+    ConfigNode rules = ConfigNode::Sequence();
+    for (const CapabilityRule& rule : capabilities.rules) {
+      ConfigNode r = ConfigNode::Map();
+      r.Set("param", Text(rule.param));
+      r.Set(rule.negate ? "is_not" : "is", Text(rule.value));
+      if (!rule.provides.empty()) r.Set("provides", WordsNode(rule.provides));
+      if (!rule.requires_.empty()) r.Set("requires", WordsNode(rule.requires_));
+      rules.Append(std::move(r));
+    }
+    out.Set("rules", std::move(rules));
+  }
+  return out;
+}
+
 util::Result<std::shared_ptr<const ParamSchema>> SchemaFromNode(const ConfigNode& node, const std::string& path) {
   return ReadSchema(Reader("<schema>"), node, path);
 }
@@ -251,6 +339,7 @@ std::string EmitManifest(const Manifest& manifest) {
     ConfigNode entry = ConfigNode::Map();
     entry.Set("description", Text(plugin.description));
     entry.Set("schema", SchemaToNode(*plugin.schema));
+    if (plugin.capabilities.declared) entry.Set("capabilities", CapabilitiesToNode(plugin.capabilities));
     plugins.Set(plugin.key, std::move(entry));
   }
   root.Set("plugins", std::move(plugins));
@@ -315,7 +404,7 @@ util::Result<Manifest> ParseManifest(std::string_view text, const std::string& s
   for (const config::ConfigEntry& entry : (*plugins)->entries()) {
     const std::string path = config::ChildPath("plugins", entry.key);
     if (!entry.value.is_map()) return reader.Error(path, "expected a map");
-    PV_RETURN_IF_ERROR(reader.OnlyKeys(entry.value, {"description", "schema"}, path));
+    PV_RETURN_IF_ERROR(reader.OnlyKeys(entry.value, {"description", "schema", "capabilities"}, path));
     ManifestPlugin plugin;
     plugin.key = entry.key;
     auto description = reader.String(entry.value, "description", path, /*required=*/false);
@@ -326,6 +415,11 @@ util::Result<Manifest> ParseManifest(std::string_view text, const std::string& s
     auto read = ReadSchema(reader, *schema, config::ChildPath(path, "schema"));
     if (!read.ok()) return read.status();
     plugin.schema = std::move(read).value();
+    if (const ConfigNode* capabilities = entry.value.Find("capabilities")) {
+      auto declared = ReadCapabilities(reader, *capabilities, config::ChildPath(path, "capabilities"));
+      if (!declared.ok()) return declared.status();
+      plugin.capabilities = std::move(declared).value();
+    }
     manifest.plugins.push_back(std::move(plugin));
   }
   std::sort(manifest.plugins.begin(), manifest.plugins.end(),

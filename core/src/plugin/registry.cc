@@ -100,6 +100,14 @@ util::Status Registry::UnknownKey(std::string_view key) const {
   return util::NotFound(message);
 }
 
+config::ConfigNode PluginInfo::ParamsWithDefaults(const config::ConfigNode& params) const {
+  config::ConfigNode out = params.is_map() ? params : config::ConfigNode::Map();
+  for (const config::ParamSpec& spec : schema->specs()) {
+    if (out.Find(spec.name) == nullptr) out.Set(spec.name, spec.default_value);
+  }
+  return out;
+}
+
 util::Result<std::unique_ptr<Plugin>> Registry::CreatePlugin(std::string_view key,
                                                              const config::ConfigNode& resolved_params) const {
   const PluginInfo* info = Find(key);
@@ -111,6 +119,9 @@ util::Result<std::unique_ptr<Plugin>> Registry::CreatePlugin(std::string_view ke
   std::unique_ptr<Plugin> plugin = std::move(created).value();
   if (plugin == nullptr) return util::Internal("factory of '" + info->key + "' returned null");
   plugin->key_ = info->key;
+  const config::ConfigNode params = info->ParamsWithDefaults(resolved_params);
+  plugin->declared_provides_ = info->capabilities.ProvidesFor(params);
+  plugin->declared_requires_ = info->capabilities.RequiresFor(params);
   return plugin;
 }
 

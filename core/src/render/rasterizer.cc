@@ -6,7 +6,7 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "../geometry/parallel_for.h"
+#include "posevote/util/parallel_for.h"
 
 namespace posevote::render {
 namespace {
@@ -266,7 +266,7 @@ util::Status Rasterizer::Draw(const geometry::TriangleMesh& mesh, const geometry
   // Row bands: about four per thread, so a descheduled thread holds up little.
   const int threads = options_.num_threads;
   const int band = threads == 1 ? camera_.height : std::max(8, camera_.height / (4 * threads));
-  geometry::internal::ParallelFor(camera_.height, band, threads, [&](int band_begin, int band_end) {
+  util::ParallelFor(camera_.height, band, threads, [&](int band_begin, int band_end) {
     for (const Prepared& t : triangles) {
       const int row_begin = std::max(t.row_begin, band_begin), row_end = std::min(t.row_end, band_end - 1);
       for (int row = row_begin; row <= row_end; ++row) {

@@ -91,7 +91,9 @@ ModelInfo ComputeModelInfo(const Points3f& vertices);
 // Centre of the axis-aligned bounding box of the points (zero for no points). O(V).
 Eigen::Vector3d BoundingBoxCenter(const Points3f& vertices);
 
-// Largest vertex-to-vertex distance (m); exact, O(V²).
+// Largest vertex-to-vertex distance (m); exact (the O(V²) loop's value), with pruning by the
+// distance to the box centre: O(V log V) plus the pairs among the farthest points for an
+// object's mesh, O(V²) for points all at one distance from that centre.
 double Diameter(const Points3f& vertices);
 
 // Signed volume by the divergence theorem, Σ_f (v0 · (v1 × v2)) / 6 (m³). Positive for a closed
@@ -120,6 +122,20 @@ TriangleMesh MergeMeshes(const TriangleMesh& a, const TriangleMesh& b);
 // The procedural builders compute shared vertices by the same arithmetic, so exact equality is
 // the right test. O((V + F) log V).
 TriangleMesh WeldVertices(const TriangleMesh& mesh);
+
+// The mesh refined until no edge is longer than `max_edge_m`: each pass splits, at its midpoint,
+// the longest edge of every face whose longest edge is over the limit (longest-edge bisection,
+// which keeps the triangles' shapes). An edge is split for both faces that share it, so a face
+// with one split edge becomes 2 triangles, with two 3 (the quad cut along its shorter
+// diagonal), with three 4 (the midpoint triangle), and a closed, oriented mesh stays closed and
+// oriented. The original vertices are kept (first, in their order) and every new one is the
+// midpoint of a surface edge, so all vertices lie on the original surface. A split edge ends in
+// pieces between max_edge_m / 2 and max_edge_m, which spreads the vertices with a roughly
+// uniform density over faces that were larger than the limit (within a factor of 2 across a
+// box's faces: tests/geometry/mesh_test.cc); finer regions are left as they are.
+// `max_edge_m` > 0 (PV_CHECK). O((V + F) log F) per pass, about 2·log2(longest edge /
+// max_edge_m) passes.
+TriangleMesh SplitLongEdges(const TriangleMesh& mesh, double max_edge_m);
 
 // --- Sampling -------------------------------------------------------------------------------
 

@@ -153,6 +153,7 @@ struct BopDatasetOptions {
 };
 
 struct BopValidateOptions;
+struct CheckedModel;  // io/model_check.h
 
 class BopDataset {
  public:
@@ -177,9 +178,13 @@ class BopDataset {
   // models_info.json by object id.
   const std::map<int, BopModelInfo>& model_infos() const;
   std::filesystem::path ModelPath(int obj_id) const;  // MODELS/obj_NNNNNN.ply
-  // Reads a model in metres (ReadPly with scale 0.001, faces required). kNotFound for an id
-  // that models_info.json does not list.
-  util::Result<MeshData> LoadModel(int obj_id) const;
+  // Reads a model in metres and checks it (ReadDatasetModel, io/model_check.h: millimetres,
+  // never centred; degenerate faces dropped, normals repaired), once: later calls return the
+  // same model. Thread-safe. Errors: kNotFound for an id that models_info.json does not list,
+  // those of the PLY, and kFailedPrecondition for a model the check refuses (its extent is not
+  // that of an object in millimetres; the message names the file, the diameter and the fix).
+  util::Result<CheckedModel> LoadCheckedModel(int obj_id) const;
+  util::Result<MeshData> LoadModel(int obj_id) const;  // LoadCheckedModel's mesh
 
   // Scene ids of the split, ascending (from the folder names; no file is parsed).
   const std::vector<int>& scene_ids() const;

@@ -5,9 +5,8 @@
 //   ROOT/models/obj_NNNNNN_keypoints.json FPS keypoints with the bounding-box centre first
 //                                         (io/keypoints.h, geometry::SelectKeypoints)
 //   ROOT/models/models_info.json          diameter, min, size, symmetries
-//   ROOT/models_eval/...                  the same geometry without colours, and its own
-//                                         models_info.json (BOP's evaluation models; these are
-//                                         not resampled: the same vertices and faces)
+//   ROOT/models_eval/...                  the same surface without colours, resampled for the
+//                                         errors (EvalModelMesh), and its own models_info.json
 //   ROOT/posevote_objects.json            where each object came from (below)
 //
 // posevote_objects.json: {"format": "posevote_objects", "version": 1, "objects": [
@@ -43,8 +42,22 @@ struct DatasetObject {
   bool centred = false;  // files only
 };
 
+// BOP's models_eval meshes are the models "uniformly" resampled (bop_toolkit's
+// scripts/remesh_models_for_eval.py: MeshLab's Uniform Mesh Resampling, a marching-cubes surface
+// of the signed distance field with 0.25 mm cells, then quadric edge-collapse decimation to 2.5 %
+// of the faces), so that an error averaged over the vertices (ADD, ADD-S, MSSD, MSPD) is an
+// average over the surface. Without MeshLab, posevote keeps the model's surface and vertices and
+// splits every edge longer than kEvalModelMaxEdgeFraction × diameter (geometry::SplitLongEdges,
+// after welding coincident vertices): coarse faces get vertices spread over them, every vertex
+// lies on the original surface, and a model finer than that is left as it is (nothing is
+// decimated). docs/datasets.md.
+inline constexpr double kEvalModelMaxEdgeFraction = 0.05;
+// The models_eval mesh of a model (metres): welded, edges split to ≤ kEvalModelMaxEdgeFraction ×
+// its diameter, area-weighted vertex normals. Geometry only.
+MeshData EvalModelMesh(const MeshData& mesh_m);
+
 // ROOT/models/obj_NNNNNN.ply (+ texture), its keypoints file (`num_keypoints` FPS keypoints) and,
-// with `eval_models`, ROOT/models_eval/obj_NNNNNN.ply. Errors: those of the writers, and
+// with `eval_models`, ROOT/models_eval/obj_NNNNNN.ply (EvalModelMesh). Errors: those of the writers, and
 // kInvalidArgument when the mesh has fewer than `num_keypoints` distinct vertices.
 util::Status WriteDatasetObjectFiles(const std::filesystem::path& root, int obj_id, const MeshData& mesh_m,
                                      const cv::Mat& texture_rgb, int num_keypoints, bool eval_models);

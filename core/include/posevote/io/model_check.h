@@ -1,6 +1,7 @@
 // Sanity of an object model that a user brings (a PLY another tool wrote): the one check that
 // every command reading a user's mesh runs (`posevote model check`, `keypoints`, `synth --models`,
-// `dataset add-object`; docs/datasets.md).
+// `dataset add-object`), and the one every command reading a dataset's models runs
+// (ReadDatasetModel: `eval`, `run`, `vote-bench --dataset`; docs/datasets.md).
 //
 //   units    the file has no units. The positions are multiplied by `scale` (metres per file
 //            unit; 0.001 by default: BOP models are in millimetres). A model whose diameter is
@@ -44,6 +45,15 @@ struct ModelCheckOptions {
   bool center = false;       // move the origin to the bounding-box centre
   double min_diameter_m = 0.005, max_diameter_m = 5.0;
   double off_centre_fraction = 0.05;  // of the diameter
+  // > 0: the model is object `dataset_obj_id` of a BOP dataset (ReadDatasetModel). Nothing may
+  // be rescaled or moved there (the poses refer to the file as it is), so the fixes the messages
+  // name are the dataset's (`posevote dataset add-object ... --replace`), not --scale or --center.
+  int dataset_obj_id = 0;
+  // > 0: the diameter the dataset's models_info.json gives (m). A model whose extent is outside
+  // [min, max] but whose diameter agrees with it (within `diameter_agreement`) is kept with a
+  // warning: the dataset says that is the object's size.
+  double dataset_diameter_m = 0;
+  double diameter_agreement = 0.1;  // relative
 };
 
 // What CheckModel found and did. Lengths in metres.
@@ -89,6 +99,14 @@ struct CheckedModel {
 // and kInvalidArgument for a scale that is not finite and > 0. A refused model is not an error
 // here: the report says why (report.status()), so that `model check` can print all of it.
 util::Result<CheckedModel> ReadCheckedModel(const std::filesystem::path& path, const ModelCheckOptions& options);
+
+// The check of object `info.obj_id` of a BOP dataset, the file at `path` (MODELS/obj_NNNNNN.ply):
+// read in millimetres (BOP's unit), never centred, and refused (kFailedPrecondition "FILE: ...",
+// naming the diameter found and the fix) where CheckModel refuses it, unless models_info.json's
+// diameter (`info.diameter_m`) agrees with the extent. What every command reading a dataset's
+// models runs (BopDataset::LoadModel, pipeline::LoadObjectModels: eval, run, vote-bench, demo,
+// train), once per model. Errors: those of ReadPly, and the refusal.
+util::Result<CheckedModel> ReadDatasetModel(const std::filesystem::path& path, const BopModelInfo& info);
 
 // The report as lines of text (`posevote model check` prints them): vertices and faces, units,
 // diameter and box, origin, normals, warnings, and the verdict.

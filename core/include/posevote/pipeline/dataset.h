@@ -12,6 +12,7 @@
 
 #include "posevote/io/bop.h"
 #include "posevote/io/keypoints.h"
+#include "posevote/io/model_check.h"
 #include "posevote/io/ply.h"
 #include "posevote/pipeline/types.h"
 #include "posevote/util/status.h"
@@ -36,12 +37,16 @@ util::Result<ObjectModel> ToObjectModel(const io::MeshData& mesh, const io::BopM
                                         const io::KeypointSet* keypoints = nullptr);
 
 // The objects of a BOP models folder: MODELS/models_info.json, each listed obj_NNNNNN.ply (mm →
-// metres) and its keypoints from obj_NNNNNN_keypoints.json (io/keypoints.h, what `posevote
-// synth` and `posevote keypoints` write) when present, else `num_keypoints` FPS keypoints over
-// the vertices (geometry::SelectKeypoints) with the bounding-box centre as center. Errors: those
-// of models_info.json, of a PLY or of a keypoints file (each names the file); kInvalidArgument
-// for a keypoints file with another count than `num_keypoints`.
-util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir, int num_keypoints);
+// metres, checked by io::ReadDatasetModel: degenerate faces dropped, never centred) and its
+// keypoints from obj_NNNNNN_keypoints.json (io/keypoints.h, what `posevote synth` and `posevote
+// keypoints` write) when present, else `num_keypoints` FPS keypoints over the vertices
+// (geometry::SelectKeypoints) with the bounding-box centre as center. `reports` (optional)
+// receives each model's check report in id order, for the caller to print its warnings.
+// Errors: those of models_info.json, of a PLY or of a keypoints file (each names the file);
+// kFailedPrecondition for a model the check refuses; kInvalidArgument for a keypoints file with
+// another count than `num_keypoints`.
+util::Result<ObjectSet> LoadObjectModels(const std::filesystem::path& models_dir, int num_keypoints,
+                                         std::vector<io::ModelReport>* reports = nullptr);
 
 // The frames of one split of a BOP dataset, in (scene, image) id order, with their ground truth
 // and label maps, and the objects' models: what every command that runs a pipeline over a split
@@ -69,6 +74,9 @@ class SplitSource {
 
   std::size_t size() const { return frames_ ? end_ - begin_ : images_.size(); }
   const ObjectSet& objects() const { return objects_; }
+  // The model check's report of each object read from the dataset (LoadObjectModels; empty for
+  // in-memory frames): the caller prints their warnings.
+  const std::vector<io::ModelReport>& model_reports() const { return model_reports_; }
   // Frame `index` with rgb, depth, ground truth, the label map from the visible masks and, from a
   // dataset, its scene folder (Frame::scene_dir).
   util::Result<Frame> LoadFrame(std::size_t index) const;
@@ -87,6 +95,7 @@ class SplitSource {
   std::shared_ptr<const std::vector<Frame>> frames_;      // or in-memory frames
   std::size_t begin_ = 0, end_ = 0;                       // the slice of frames_
   ObjectSet objects_;
+  std::vector<io::ModelReport> model_reports_;
 };
 
 }  // namespace posevote::pipeline

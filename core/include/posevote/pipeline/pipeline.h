@@ -8,7 +8,9 @@
 // instances.max > 1 it relabels them by the instance modes of SplitByInstance instead.
 // Compose() resolves each stage's plugin through the registry and checks, before the first
 // frame, that each stage can feed the next (a voter that needs offset magnitudes behind a
-// predictor that gives only directions is refused, naming both stages). A composed Pipeline is
+// predictor that gives only directions is refused, naming both stages). CheckStages() makes the
+// same checks from the capabilities the plugins declare (their manifests) without creating any
+// stage, so `posevote check-config` opens no library. A composed Pipeline is
 // immutable: Run() is const and may be called from several threads on different frames.
 #pragma once
 
@@ -48,6 +50,16 @@ struct FrameResult {
   std::vector<ObjectVotes> votes;   // the vote inputs (SplitVotes) the poses were estimated from
   StageTimings timings;             // preprocess, predict, mask_filter, then vote/solve/refine summed over objects
 };
+
+// The fit checks of Compose (each stage provides what the next requires; the preprocess builds
+// what the predictor needs; instances.max has the center field it clusters), made from the
+// capabilities the stages' plugins declare (plugin::PluginInfo::capabilities: from their
+// registration, or read from their manifests) for the config's params: nothing is created and no
+// library opened. Errors go to diagnostics with the same messages as Compose's (an unknown key is
+// one). Returns the stages whose plugin declares no capabilities, "voter (voter/x, LIBRARY)":
+// the links to them were not checked (Compose checks them).
+std::vector<std::string> CheckStages(const PipelineOptions& options, const plugin::Registry& registry,
+                                     util::Diagnostics& diagnostics);
 
 class Pipeline {
  public:

@@ -12,6 +12,7 @@
 
 #include <filesystem>
 #include <map>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -89,15 +90,37 @@ struct FieldPrediction {
   int num_points() const { return static_cast<int>(labels.size()); }
 };
 
-// The votes of one object instance: the input of a voter.
+// Votes held by someone else (the Python binding: numpy's memory, read without a copy), packed
+// float rows: point i is points[3 i], [3 i + 1], [3 i + 2], likewise each field's offsets; the
+// weights are one float per point.
+struct VoteView {
+  std::span<const float> points;                // 3 M
+  std::vector<std::span<const float>> offsets;  // F of 3 M
+  std::vector<std::span<const float>> weights;  // F of M; empty = all 1
+};
+
+// The votes of one object instance: the input of a voter. They are either owned (the matrices)
+// or, when view.points is not empty, viewed (the matrices stay empty and the viewed memory must
+// outlive every use of the VoteInput). Readers use the accessors below, which serve both.
 struct VoteInput {
   int obj_id = 0;
   Points3f points;                 // M × 3 camera-frame points of the object
   std::vector<Points3f> offsets;   // F of M × 3, offset = point − keypoint (m)
   std::vector<Eigen::VectorXf> weights;  // F of M confidences in [0, 1]; empty = all 1
   bool offsets_have_magnitude = true;
-  int num_fields() const { return static_cast<int>(offsets.size()); }
-  int num_points() const { return static_cast<int>(points.rows()); }
+  VoteView view;
+  bool is_view() const { return !view.points.empty(); }
+  int num_fields() const { return static_cast<int>(is_view() ? view.offsets.size() : offsets.size()); }
+  int num_points() const { return static_cast<int>(is_view() ? view.points.size() / 3 : points.rows()); }
+  bool has_weights() const { return is_view() ? !view.weights.empty() : !weights.empty(); }
+  // Packed rows (see VoteView); field_weights is nullptr without weights.
+  const float* points_data() const { return is_view() ? view.points.data() : points.data(); }
+  const float* field_offsets(int f) const { return is_view() ? view.offsets[f].data() : offsets[f].data(); }
+  const float* field_weights(int f) const {
+    if (!has_weights()) return nullptr;
+    return is_view() ? view.weights[f].data() : weights[f].data();
+  }
+  Eigen::Map<const Points3f> PointsMatrix() const { return {points_data(), num_points(), 3}; }
 };
 
 // What a voter writes: one 3-D position per field, in the camera frame.

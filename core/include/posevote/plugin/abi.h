@@ -18,7 +18,7 @@
 
 // Bump on any change to the types that cross the boundary (Registry, PluginInfo, the kind
 // interfaces, the pipeline data types).
-#define POSEVOTE_PLUGIN_ABI_VERSION 2
+#define POSEVOTE_PLUGIN_ABI_VERSION 3
 
 extern "C" {
 struct PosevotePluginAbi {

@@ -10,7 +10,7 @@
 //   posevote_plugin_manifest: 1
 //   library: libposevote_voting.so          # the file name it describes
 //   sha256: 3a7bd3e2...                     # of the library file
-//   abi: {abi_version: 2, cxx11_abi: 1, sizeof_string: 32, sizeof_registry: 24,
+//   abi: {abi_version: 3, cxx11_abi: 1, sizeof_string: 32, sizeof_registry: 24,
 //         sizeof_plugin_info: 120, sizeof_config_node: 176, compiler: "12.2.0", family: voting}
 //   plugins:
 //     voter/wvwv:
@@ -19,10 +19,19 @@
 //         params:
 //           top_k: {type: int, default: 0, min: 0, help: ..., int32: true}
 //           robust: {type: map, default: {...}, nested: {params: {...}}}
+//       capabilities:                        # a stage's PluginInfo::capabilities (plugin.h)
+//         requires: [offsets]
+//         provides: [keypoints, keypoint_covariance]
+//         rules:                             # optional: words added by a param's value
+//           - {param: center, is: "true", provides: [center]}
+//           - {param: directions_only, is_not: "true", provides: [offset_magnitude]}
 //
 // Every field of config::ParamSpec is written (type as ParamTypeName, default, required, min,
 // max, unit, help, choices, kind, int32, nested) and read back exactly: a schema read from a
-// manifest validates, fills and describes params as the library's own does.
+// manifest validates, fills and describes params as the library's own does. `capabilities` is
+// written for a plugin that declares them (the stages); a plugin without it (a non-stage plugin,
+// or a manifest written before capabilities were recorded) reads as Capabilities::declared false,
+// and check-config says that its stage's links were not checked.
 #pragma once
 
 #include <cstdint>
@@ -59,6 +68,7 @@ struct ManifestPlugin {
   std::string key;
   std::string description;
   std::shared_ptr<const config::ParamSchema> schema;  // never null
+  Capabilities capabilities;                          // declared false when the manifest has none
 };
 
 struct Manifest {
@@ -74,6 +84,8 @@ std::string ManifestPathFor(const std::string& library_path);
 // A schema as the manifest writes it ({params: {...}, allow_unknown_keys: true}), and back.
 // SchemaFromNode's errors are kParseError naming `path` (dotted, as in the file) and the field.
 config::ConfigNode SchemaToNode(const config::ParamSchema& schema);
+// Capabilities as the manifest writes them ({requires: [...], provides: [...], rules: [...]}).
+config::ConfigNode CapabilitiesToNode(const Capabilities& capabilities);
 util::Result<std::shared_ptr<const config::ParamSchema>> SchemaFromNode(const config::ConfigNode& node,
                                                                         const std::string& path);
 

@@ -28,6 +28,13 @@ struct PluginInfo {
   std::shared_ptr<const config::ParamSchema> schema;  // never null
   Factory factory;
   std::string library;      // path of the .so it came from, or "<builtin>"
+  // A stage's capabilities (plugin.h), checked between stages without creating them.
+  Capabilities capabilities;
+
+  // `params` with every top-level param of the schema it lacks set to its default: what the
+  // capability rules are evaluated on, so that params a caller did not resolve (an empty map for
+  // "all defaults") give the instance's capabilities.
+  config::ConfigNode ParamsWithDefaults(const config::ConfigNode& params) const;
 
   std::string kind() const;  // the part before the slash
   std::string name() const;  // the part after the slash
@@ -35,11 +42,13 @@ struct PluginInfo {
 
 // Builds a PluginInfo for `Impl`, constructed as Impl(const Options&) from validated params.
 template <typename Impl, typename Options>
-PluginInfo MakePluginInfo(std::string key, std::string description, config::OptionsSchema<Options> schema) {
+PluginInfo MakePluginInfo(std::string key, std::string description, config::OptionsSchema<Options> schema,
+                          Capabilities capabilities = {}) {
   PluginInfo info;
   info.key = std::move(key);
   info.description = std::move(description);
   info.schema = schema.shared_schema();
+  info.capabilities = std::move(capabilities);
   info.factory = [schema](const config::ConfigNode& params) -> util::Result<std::unique_ptr<Plugin>> {
     return std::unique_ptr<Plugin>(std::make_unique<Impl>(schema.Read(params)));
   };

@@ -1,4 +1,5 @@
-// Private to core/geometry: a dynamic parallel loop on plain std::threads.
+// A dynamic parallel loop on plain std::threads (the preprocessing, the rasteriser, dataset
+// scoring).
 //
 // Why not OpenMP: torch sets the process-wide OpenMP thread count to 1 on this machine class,
 // and GCC's OpenMP runtime spins between parallel regions: in a profile of the preprocessing on
@@ -14,7 +15,7 @@
 #include <thread>
 #include <vector>
 
-namespace posevote::geometry::internal {
+namespace posevote::util {
 
 // Calls body(begin, end) for consecutive chunks [begin, end) of [0, n), at most `chunk` long, on
 // min(num_threads, number of chunks) threads including the caller. Each chunk is one contiguous
@@ -59,4 +60,4 @@ void ParallelFor(int n, int chunk, int num_threads, const Body& body) {
   if (failure) std::rethrow_exception(failure);
 }
 
-}  // namespace posevote::geometry::internal
+}  // namespace posevote::util

@@ -1,6 +1,5 @@
-// YAML text <-> ConfigNode: the parser (yaml-cpp's event stream built into our own tree, with
-// 1-based marks, duplicate-key errors and aliases resolved by copy), the block-style emitter used
-// by `posevote dump-config`, and `--set` command-line overrides.
+// YAML text -> ConfigNode: yaml-cpp's event stream built into our own tree, with 1-based marks,
+// duplicate-key errors, nesting and alias limits, and aliases resolved by copy.
 #include <yaml-cpp/depthguard.h>
 #include <yaml-cpp/eventhandler.h>
 #include <yaml-cpp/exceptions.h>
@@ -22,12 +21,15 @@
 #include "posevote/config/node.h"
 #include "posevote/util/strings.h"
 
+#include "yaml_internal.h"
+
 namespace posevote::config {
+
+using internal::IsNullWord;
+using internal::MarkMapper;
 
 namespace {
 
-// Source name of the marks of nodes that come from `--set` overrides.
-constexpr const char* kOverrideSource = "--set";
 // Expanding aliases copies nodes; this cap keeps a "billion laughs" document from exhausting memory.
 constexpr std::size_t kMaxAliasNodes = std::size_t{1} << 16;
 constexpr const char* kStringTag = "tag:yaml.org,2002:str";
@@ -45,18 +47,12 @@ struct NestingTooDeep {
   util::SourceMark mark;
 };
 
-// Maps a yaml-cpp mark (0-based) to a SourceMark (1-based) of the text being parsed.
-using MarkMapper = std::function<util::SourceMark(const YAML::Mark&)>;
 
 MarkMapper FileMarks(const std::string& file) {
   return [file](const YAML::Mark& mark) {
     if (mark.is_null() || mark.line < 0 || mark.column < 0) return util::SourceMark{file};
     return util::SourceMark{file, mark.line + 1, mark.column + 1};
   };
-}
-
-bool IsNullWord(std::string_view text) {
-  return text.empty() || text == "~" || text == "null" || text == "Null" || text == "NULL";
 }
 
 // Builds the first document of an event stream into a ConfigNode. Later documents are only
@@ -279,7 +275,15 @@ class TreeBuilder : public YAML::EventHandler {
 };
 
 // Parses one YAML document. Returns nullopt when errors were reported (under `root_path`), and a
-// Null node when the text holds no document at all.
+
+}  // namespace
+
+namespace internal {
+
+bool IsNullWord(std::string_view text) {
+  return text.empty() || text == "~" || text == "null" || text == "Null" || text == "NULL";
+}
+
 std::optional<ConfigNode> ParseDocument(std::string_view text, const MarkMapper& to_mark, const std::string& root_path,
                                         util::Diagnostics& diagnostics) {
   const std::size_t errors_before = diagnostics.num_errors();
@@ -314,186 +318,11 @@ std::optional<ConfigNode> ParseDocument(std::string_view text, const MarkMapper&
   return builder.TakeRoot();
 }
 
-// --- Emitter -------------------------------------------------------------------------------
-
-// The longest key written as an implicit "KEY:" (YAML 1.2 §7.4.2: an implicit key is at most 1024
-// Unicode characters; counted here in bytes, with the quotes, to stay safely below).
-constexpr std::size_t kMaxImplicitKeyChars = 1000;
-
-// True when `text` written without quotes is read back as the same plain scalar.
-bool IsPlainSafe(std::string_view text, bool in_flow) {
-  if (text.empty() || text.front() == ' ' || text.back() == ' ') return false;
-  for (const char c : text) {
-    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return false;
-  }
-  if (std::string_view("[]{},#&*!|>'\"%@`?:").find(text.front()) != std::string_view::npos) return false;
-  // A document that starts with a byte >= 0x80 may read as a byte-order mark (FE FF, FF FE,
-  // EF BB BF): yaml-cpp would decode the whole stream as UTF-16 or drop the bytes.
-  if (static_cast<unsigned char>(text.front()) >= 0x80) return false;
-  if (text.front() == '-' && (text.size() == 1 || text[1] == ' ')) return false;
-  if (text.starts_with("---") || text.starts_with("...")) return false;
-  if (text.find(": ") != std::string_view::npos || text.find(" #") != std::string_view::npos || text.back() == ':') {
-    return false;
-  }
-  // yaml-cpp 0.7 also stops a flow plain scalar at any '?'.
-  return !in_flow || text.find_first_of(",[]{}:#?") == std::string_view::npos;
-}
-
-// True when a plain scalar with this text would be typed (number, bool, null) by this module or by
-// another YAML reader, so that a quoted string with this text must stay quoted.
-bool ReadsTyped(std::string_view text) {
-  const ConfigNode plain = ConfigNode::Scalar(std::string(text));
-  if (IsNullWord(text) || plain.AsFloat() || plain.AsBool()) return true;
-  // Numbers in other notations (0x1F, .5, -.inf, 1_000, 12:30) and the YAML 1.1 words y/n.
-  const std::size_t digit = (text.front() == '-' || text.front() == '+' || text.front() == '.') ? 1 : 0;
-  if (digit < text.size() && ((text[digit] >= '0' && text[digit] <= '9') || text[digit] == '.')) return true;
-  std::string lower(text);
-  std::transform(lower.begin(), lower.end(), lower.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return lower == "y" || lower == "n" || lower == ".inf" || lower == "-.inf" || lower == "+.inf" || lower == ".nan";
-}
-
-std::string DoubleQuoted(std::string_view text) {
-  std::string out = "\"";
-  for (const char c : text) {
-    const auto u = static_cast<unsigned char>(c);
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (c == '\n') {
-      out += "\\n";
-    } else if (c == '\t') {
-      out += "\\t";
-    } else if (u < 0x20 || u == 0x7f) {
-      static constexpr char kHex[] = "0123456789abcdef";
-      out += "\\x";
-      out += kHex[u >> 4];
-      out += kHex[u & 0xf];
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
-}
-
-std::string ScalarText(const ConfigNode& node, bool in_flow) {
-  const std::string& text = node.scalar();
-  const bool plain = IsPlainSafe(text, in_flow) && !IsNullWord(text) && !(node.quoted() && ReadsTyped(text));
-  return plain ? text : DoubleQuoted(text);
-}
-
-std::string KeyText(std::string_view key, bool in_flow) {
-  return IsPlainSafe(key, in_flow) && !IsNullWord(key) ? std::string(key) : DoubleQuoted(key);
-}
-
-void EmitFlow(const ConfigNode& node, std::string& out) {
-  switch (node.type()) {
-    case ConfigNode::Type::kNull:
-      out += "null";
-      return;
-    case ConfigNode::Type::kScalar:
-      out += ScalarText(node, /*in_flow=*/true);
-      return;
-    case ConfigNode::Type::kSequence:
-      out += '[';
-      for (std::size_t i = 0; i < node.items().size(); ++i) {
-        if (i > 0) out += ", ";
-        EmitFlow(node.items()[i], out);
-      }
-      out += ']';
-      return;
-    case ConfigNode::Type::kMap:
-      out += '{';
-      for (std::size_t i = 0; i < node.entries().size(); ++i) {
-        if (i > 0) out += ", ";
-        out += KeyText(node.entries()[i].key, /*in_flow=*/true) + ": ";
-        EmitFlow(node.entries()[i].value, out);
-      }
-      out += '}';
-      return;
-  }
-}
-
-// Nodes written on one line in block output: scalars, nulls, empty collections and sequences of scalars.
-bool IsFlowValue(const ConfigNode& node) {
-  if (node.is_map()) return node.entries().empty();
-  if (!node.is_sequence()) return true;
-  return std::all_of(node.items().begin(), node.items().end(),
-                     [](const ConfigNode& item) { return item.is_scalar() || item.is_null(); });
-}
-
-void EmitBlock(const ConfigNode& node, int indent, bool first_line_started, std::string& out);
-
-// Writes a value after "key:" or "- " (`after_dash`), then a newline.
-void EmitValue(const ConfigNode& value, int indent, bool after_dash, std::string& out) {
-  if (IsFlowValue(value)) {
-    if (!after_dash) out += ' ';
-    EmitFlow(value, out);
-    out += '\n';
-  } else if (after_dash) {
-    EmitBlock(value, indent + 2, /*first_line_started=*/true, out);
-  } else {
-    out += '\n';
-    EmitBlock(value, indent + 2, /*first_line_started=*/false, out);
-  }
-}
-
-// A non-empty map or block sequence, its lines indented by `indent`; with `first_line_started`
-// its first line continues a "- " already written.
-void EmitBlock(const ConfigNode& node, int indent, bool first_line_started, std::string& out) {
-  const std::string spaces(static_cast<std::size_t>(indent), ' ');
-  if (node.is_map()) {
-    for (std::size_t i = 0; i < node.entries().size(); ++i) {
-      if (i > 0 || !first_line_started) out += spaces;
-      const std::string key = KeyText(node.entries()[i].key, /*in_flow=*/false);
-      if (key.size() > kMaxImplicitKeyChars) {
-        // YAML limits an implicit key to 1024 characters (yaml-cpp refuses a longer one with
-        // "illegal map value"): a longer key is written as an explicit "? KEY" line, then ":".
-        out += "? " + key + "\n" + spaces + ":";
-      } else {
-        out += key + ":";
-      }
-      EmitValue(node.entries()[i].value, indent, /*after_dash=*/false, out);
-    }
-    return;
-  }
-  for (std::size_t i = 0; i < node.items().size(); ++i) {
-    if (i > 0 || !first_line_started) out += spaces;
-    out += "- ";
-    EmitValue(node.items()[i], indent, /*after_dash=*/true, out);
-  }
-}
-
-// --- Overrides -----------------------------------------------------------------------------
-
-// `--set voter.type=voter/meanshift` on {type: voter/wvwv, params: {top_k: 80}}: the params written
-// in the file were meant for the old type, so they are dropped (with a note); params set by
-// `--set` overrides stay.
-void DropParamsOfReplacedType(ConfigNode& component, const ConfigNode& new_type, const std::string& path,
-                              const util::SourceMark& mark, util::Diagnostics& diagnostics) {
-  const ConfigNode* old_type = component.Find("type");
-  ConfigNode* params = component.FindMutable("params");
-  if (old_type == nullptr || !old_type->is_scalar() || !new_type.is_scalar() ||
-      old_type->scalar() == new_type.scalar() || params == nullptr || !params->is_map()) {
-    return;
-  }
-  std::vector<std::string> dropped;
-  std::erase_if(params->mutable_entries(), [&](const ConfigEntry& entry) {
-    if (entry.key_mark.file == kOverrideSource) return false;
-    dropped.push_back(entry.key);
-    return true;
-  });
-  if (dropped.empty()) return;
-  diagnostics.Note(mark, ChildPath(path, "params"),
-                   "dropped " + util::Join(dropped, ", ") + " (written for '" + old_type->scalar() +
-                       "'): the type is now '" + new_type.scalar() + "'");
-}
-
-}  // namespace
+}  // namespace internal
 
 std::optional<ConfigNode> ParseYamlString(std::string_view text, const std::string& source_name,
                                           util::Diagnostics& diagnostics) {
-  std::optional<ConfigNode> root = ParseDocument(text, FileMarks(source_name), "", diagnostics);
+  std::optional<ConfigNode> root = internal::ParseDocument(text, FileMarks(source_name), "", diagnostics);
   if (root && root->is_null()) {
     diagnostics.Error(util::SourceMark{source_name}, "", "file is empty");
     return std::nullopt;
@@ -518,100 +347,6 @@ std::optional<ConfigNode> ParseYamlFile(const std::string& path, util::Diagnosti
     return std::nullopt;
   }
   return ParseYamlString(text, path, diagnostics);
-}
-
-std::string EmitYamlInline(const ConfigNode& node) {
-  std::string out;
-  EmitFlow(node, out);
-  return out;
-}
-
-std::string EmitYaml(const ConfigNode& node) {
-  std::string out;
-  if (IsFlowValue(node)) {
-    EmitFlow(node, out);
-    out += '\n';
-  } else {
-    EmitBlock(node, 0, /*first_line_started=*/false, out);
-  }
-  return out;
-}
-
-bool ApplyOverride(ConfigNode& root, std::string_view assignment, int index, util::Diagnostics& diagnostics) {
-  const auto at = [index](std::size_t offset) {
-    return util::SourceMark{kOverrideSource, index, static_cast<int>(offset) + 1};
-  };
-  const std::string quoted_assignment = "'" + std::string(assignment) + "'";
-  const std::size_t equals = assignment.find('=');
-  if (equals == std::string_view::npos) {
-    diagnostics.Error(at(0), "",
-                      "malformed override " + quoted_assignment + ": expected key=value, e.g. voter.params.top_k=40");
-    return false;
-  }
-  const std::string key(assignment.substr(0, equals));
-  if (key.empty()) {
-    diagnostics.Error(at(0), "", "malformed override " + quoted_assignment + ": the key before '=' is empty");
-    return false;
-  }
-  const std::vector<std::string> segments = util::Split(key, '.');
-  std::vector<std::size_t> offsets;
-  for (std::size_t i = 0, offset = 0; i < segments.size(); offset += segments[i].size() + 1, ++i) {
-    if (segments[i].empty()) {
-      diagnostics.Error(at(offset), "",
-                        "malformed override " + quoted_assignment + ": empty path segment in '" + key + "'");
-      return false;
-    }
-    offsets.push_back(offset);
-  }
-
-  const std::size_t value_offset = equals + 1;
-  const MarkMapper to_mark = [index, value_offset](const YAML::Mark& mark) {
-    if (mark.is_null() || mark.line < 0 || mark.column < 0) return util::SourceMark{kOverrideSource, index, 0};
-    const int column = mark.column + (mark.line == 0 ? static_cast<int>(value_offset) : 0);
-    return util::SourceMark{kOverrideSource, index, column + 1};
-  };
-  std::optional<ConfigNode> value = ParseDocument(assignment.substr(value_offset), to_mark, key, diagnostics);
-  if (!value) return false;
-  if (value->is_null() && value->mark().file.empty()) value->set_mark(at(value_offset));
-
-  if (!root.is_null() && !root.is_map()) {
-    diagnostics.Error(
-        at(0), key,
-        "cannot apply override: the config is a " + std::string(ConfigNode::TypeName(root.type())) + ", not a map");
-    return false;
-  }
-  // Edits a copy, so that a failed override leaves `root` as it was.
-  ConfigNode updated = root.is_null() ? ConfigNode::Map(root.mark()) : root;
-  ConfigNode* node = &updated;
-  std::string walked;
-  for (std::size_t i = 0; i + 1 < segments.size(); ++i) {
-    walked = ChildPath(walked, segments[i]);
-    ConfigNode* child = node->FindMutable(segments[i]);
-    if (child == nullptr) {
-      node->Set(segments[i], ConfigNode::Map(at(offsets[i])), at(offsets[i]));
-      child = node->FindMutable(segments[i]);
-    } else if (child->is_null()) {
-      *child = ConfigNode::Map(at(offsets[i]));
-    } else if (child->is_scalar() && child->scalar().find('/') != std::string::npos &&
-               (segments[i + 1] == "type" || segments[i + 1] == "params")) {
-      // A component written as a bare name (`voter: voter/wvwv`) takes `voter.params.x=...` too.
-      ConfigNode component = ConfigNode::Map(child->mark());
-      component.Set("type", *child, child->mark());
-      *child = std::move(component);
-    } else if (!child->is_map()) {
-      diagnostics.Error(at(offsets[i]), walked,
-                        "cannot set '" + key + "': '" + walked + "' is a " +
-                            std::string(ConfigNode::TypeName(child->type())) + " (at " + child->mark().ToString() +
-                            "), not a map");
-      return false;
-    }
-    node = child;
-  }
-  const std::size_t last = segments.size() - 1;
-  if (segments[last] == "type") DropParamsOfReplacedType(*node, *value, walked, at(offsets[last]), diagnostics);
-  node->Set(segments[last], std::move(*value), at(offsets[last]));
-  root = std::move(updated);
-  return true;
 }
 
 }  // namespace posevote::config
