@@ -153,11 +153,34 @@ TEST(CustomObjects, FromPlyFilesToAScoredDataset) {
     EXPECT_TRUE(fs::exists(data / folder / "obj_000012.ply")) << folder;
   }
 
+#ifdef POSEVOTE_WITH_TORCH
+  // A learned pipeline says before the first frame that its network knows none of these objects
+  // (and then finds none: exit 0, nothing refused)...
+  r = Posevote("eval --config " + Config("dftr-tiny.yaml") + " --dataset " + data.string() +
+               " --split test --no-vsd --out " + (dir / "learned").string());
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  const std::size_t unknown = r.output.find(
+      "warning: the network (predictor/learned, num_classes 7) knows objects 1-6; none of the dataset's objects "
+      "(7, 12) is among them");
+  EXPECT_NE(unknown, std::string::npos) << r.output;
+  EXPECT_LT(unknown, r.output.find("eval: ran")) << r.output;
+#endif
+
   // --max-objects says otherwise: one object per scene.
   r = Posevote("synth --out " + (dir / "one").string() + " --models " + models.string() +
                " --no-builtin --objects 7,12 --max-objects 1 --scenes 1 --frames 1 --width 64 --height 48");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_EQ(Json(dir / "one" / "test" / "000000" / "scene_gt.json")["0"].size(), 1u);
+#ifdef POSEVOTE_WITH_TORCH
+  // ... and that it is built for another image size, before refusing every frame (exit 1).
+  r = Posevote("eval --config " + Config("dftr-tiny.yaml") + " --dataset " + (dir / "one").string() +
+               " --split test --no-vsd --out " + (dir / "learned_64").string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  const std::size_t size = r.output.find("warning: the network (predictor/learned) is built for 160×120 images, "
+                                         "the dataset's are 64×48: it will refuse every frame");
+  EXPECT_NE(size, std::string::npos) << r.output;
+  EXPECT_LT(size, r.output.find("the pipeline refused every frame")) << r.output;
+#endif
 
   // A third object: the next id, symmetries, a taken id refused, --replace.
   r = Posevote("dataset add-object --symmetry discrete:x180 " + data.string() + " --symmetry discrete:y180 " +

@@ -126,7 +126,16 @@ class EpochLoader {
   using Job = std::function<util::Result<Batch>(std::size_t batch_index)>;
   EpochLoader(std::size_t num_batches, int threads, int prefetch, Job job)
       : num_batches_(num_batches), prefetch_(static_cast<std::size_t>(std::max(1, prefetch))), job_(std::move(job)) {
-    for (int t = 0; t < std::max(1, threads); ++t) workers_.emplace_back([this] { Work(); });
+    // A thread that cannot be started (std::system_error: no threads or memory left) only
+    // leaves fewer workers; with none at all the error goes to the caller.
+    for (int t = 0; t < std::max(1, threads); ++t) {
+      try {
+        workers_.emplace_back([this] { Work(); });
+      } catch (const std::exception&) {
+        if (workers_.empty()) throw;
+        break;
+      }
+    }
   }
   ~EpochLoader() {
     {
