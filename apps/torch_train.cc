@@ -201,6 +201,7 @@ int RunTrain(const TrainArgs& args) {
     std::cerr << "error: " << all.status().message() << "\n";
     return kExitFailure;
   }
+  PrintModelWarnings(all.value().model_reports());
   for (const auto& [obj_id, model] : all.value().objects()) {
     if (obj_id >= net->num_classes()) {
       std::cerr << "error: " << args.config << ": predictor.params.num_classes is " << net->num_classes()
