@@ -4,7 +4,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
-#include <string_view>
 #include <utility>
 
 #include "cli_util.h"
@@ -38,9 +37,8 @@ Loaded OpenLibrary() {
   // its folder and the file must be absolute and owned by root or the user, and not writable by
   // group or others, unless untrusted plugins are allowed.
   // (A missing file is left to dlopen, whose message names it.)
-  const char* allow = std::getenv("POSEVOTE_ALLOW_UNTRUSTED_PLUGINS");
   std::error_code exists_error;
-  if ((allow == nullptr || std::string_view(allow) != "1") && std::filesystem::exists(path, exists_error)) {
+  if (!plugin::UntrustedPluginsAllowedByEnvironment() && std::filesystem::exists(path, exists_error)) {
     for (const auto& [entry, is_folder] :
          {std::pair{std::filesystem::path(path).parent_path().string(), true}, std::pair{path, false}}) {
       if (util::Status trusted = plugin::CheckPluginPathTrusted(entry, is_folder); !trusted.ok()) {

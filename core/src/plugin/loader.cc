@@ -74,11 +74,6 @@ std::string NormalizeFolder(const std::string& folder) {
 
 constexpr const char* kAllowUntrustedVariable = "POSEVOTE_ALLOW_UNTRUSTED_PLUGINS";
 
-bool UntrustedAllowedByEnvironment() {
-  const char* value = std::getenv(kAllowUntrustedVariable);
-  return value != nullptr && std::string_view(value) == "1";
-}
-
 std::string OctalMode(mode_t mode) {
   char text[8];
   std::snprintf(text, sizeof(text), "%04o", static_cast<unsigned>(mode & 07777));
@@ -86,6 +81,11 @@ std::string OctalMode(mode_t mode) {
 }
 
 }  // namespace
+
+bool UntrustedPluginsAllowedByEnvironment() {
+  const char* value = std::getenv(kAllowUntrustedVariable);
+  return value != nullptr && std::string_view(value) == "1";
+}
 
 util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder) {
   const bool is_manifest = std::string_view(path).ends_with(".manifest.yaml");
@@ -361,7 +361,7 @@ util::Result<Manifest> MakeManifest(const std::string& path) {
 }
 
 util::Status Loader::LoadFolders(const std::vector<std::string>& folders, Registry& registry) {
-  const bool check_trust = !options_.allow_untrusted && !UntrustedAllowedByEnvironment();
+  const bool check_trust = !options_.allow_untrusted && !UntrustedPluginsAllowedByEnvironment();
   std::vector<util::Status> failures;
   std::set<std::string> loaded_names;  // file names loaded from an earlier folder
   for (const std::string& folder : folders) {

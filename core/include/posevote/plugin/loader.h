@@ -69,6 +69,10 @@ struct LoaderOptions {
 // 0757)"; kIoError when it cannot be examined.
 util::Status CheckPluginPathTrusted(const std::string& path, bool is_folder);
 
+// True when POSEVOTE_ALLOW_UNTRUSTED_PLUGINS=1 is in the environment (what --allow-untrusted-plugins
+// sets): the trust checks above are then skipped, by the loader and by whoever else opens a library.
+bool UntrustedPluginsAllowedByEnvironment();
+
 class Loader {
  public:
   Loader() = default;
