@@ -28,7 +28,7 @@
 #include "posevote/io/bop.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/experiment.h"
-#include "posevote/pipeline/synthetic_dataset.h"
+#include "posevote/synth/dataset.h"
 #include "demo_config.h"
 
 namespace posevote::apps {
@@ -129,7 +129,7 @@ int RunDemo(const DemoArgs& args) {
   if (!composed) return kExitUsage;
 
   // The held-out scene: `posevote synth`'s generator at the network's input size, seed >= 1e6.
-  pipeline::SyntheticDatasetOptions synth;
+  synth::SyntheticDatasetOptions synth;
   synth.num_scenes = 1;
   synth.frames_per_scene = args.frames;
   synth.seed = static_cast<std::uint64_t>(args.seed);
@@ -138,7 +138,7 @@ int RunDemo(const DemoArgs& args) {
   const fs::path data_root = fs::path(args.out) / "heldout";
   std::error_code ec;
   fs::remove_all(data_root, ec);
-  auto generated = pipeline::GenerateSyntheticDataset(data_root, synth);
+  auto generated = synth::GenerateSyntheticDataset(data_root, synth);
   if (!generated.ok()) {
     std::cerr << "error: demo: synthesising the held-out scene: " << generated.status().ToString() << "\n";
     return kExitFailure;

@@ -5,23 +5,15 @@
 
 #include <iomanip>
 #include <iostream>
-#include <cstdlib>
 #include <string>
 #include <thread>
 
 #include "cli_util.h"
 #include "commands.h"
 #include "torch_commands.h"
+#include "posevote/util/thread_policy.h"
 
 namespace posevote::apps {
-
-namespace {
-// OMP_WAIT_POLICY as libgomp read it when it loaded (it reads it only then).
-[[maybe_unused]] std::string WaitPolicy() {
-  const char* policy = std::getenv("OMP_WAIT_POLICY");
-  return policy == nullptr ? std::string("unset (libgomp: spin a while, then sleep)") : std::string(policy);
-}
-}  // namespace
 
 void AddDoctorCommand(CLI::App& app, int* exit_code) {
   struct DoctorArgs {
@@ -55,17 +47,21 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
     std::string torch_error;
     const TorchCommands* torch = LoadTorchCommands(&torch_error);
     nn::TorchRuntimeInfo info;
+    util::ThreadPolicy policy;
     if (torch == nullptr) {
       out["versions"]["torch"] = "not loaded: " + torch_error;
     } else {
       info = torch->query_runtime();
+      policy = util::CurrentThreadPolicy();  // what ConfigureTorchRuntime applied as the library loaded
       out["versions"]["torch"] = info.torch_version;
       out["blas"] = {{"library", info.blas_library}, {"config", info.blas_config}, {"threads", info.blas_threads}};
       out["threads"] = {{"torch_intraop", info.torch_intraop_threads},
                         {"torch_interop", info.torch_interop_threads},
                         {"openmp_max", info.omp_max_threads},
                         {"blas", info.blas_threads},
-                        {"omp_wait_policy", WaitPolicy()}};
+                        {"omp_wait_policy", policy.omp_wait_policy.empty() ? "unset" : policy.omp_wait_policy},
+                        {"policy", {{"torch", policy.torch_source}, {"blas", policy.blas_source},
+                                    {"omp_wait_policy", policy.wait_source}}}};
       out["cuda"] = info.cuda_available;
       out["matmul"] = {{"n", args->matmul_n}, {"gflops", torch->measure_matmul_gflops(args->matmul_n)}};
     }
@@ -86,8 +82,11 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
         if (!info.blas_config.empty()) std::cout << "  config   " << info.blas_config << "\n";
         std::cout << "\nthreads\n  torch intra-op  " << info.torch_intraop_threads << "\n  torch inter-op  "
                   << info.torch_interop_threads << "\n  OpenMP max      " << info.omp_max_threads << "\n  OpenBLAS        "
-                  << info.blas_threads << "\n  OpenMP wait     " << WaitPolicy()
-                  << "\n  (POSEVOTE_THREADS sets OpenBLAS's, POSEVOTE_TORCH_THREADS torch's; docs/benchmarks.md, \"Thread policy\")"
+                  << info.blas_threads << "\n  OpenMP wait     "
+                  << (policy.omp_wait_policy.empty() ? std::string("unset") : policy.omp_wait_policy)
+                  << "\n  policy          " << util::DescribeThreadPolicy(policy)
+                  << "\n  (POSEVOTE_TORCH_THREADS sets torch's, POSEVOTE_THREADS OpenBLAS's, OMP_WAIT_POLICY libgomp's;"
+                     " docs/blas.md, \"The thread policy\")"
                   << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
         std::cout << "\nmatmul " << args->matmul_n << "x" << args->matmul_n << " float32  " << std::fixed
                   << std::setprecision(1) << out["matmul"]["gflops"].get<double>() << " GFLOP/s\n";

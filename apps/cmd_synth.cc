@@ -1,4 +1,4 @@
-// `posevote synth`: a synthetic BOP dataset (pipeline/synthetic_dataset.h, docs/synth.md), and
+// `posevote synth`: a synthetic BOP dataset (synth/dataset.h, docs/synth.md), and
 // `posevote keypoints`: FPS keypoints of a PLY model (geometry/keypoints.h, io/keypoints.h).
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -14,38 +14,38 @@
 #include "posevote/io/dataset_objects.h"
 #include "posevote/io/keypoints.h"
 #include "posevote/io/ply.h"
-#include "posevote/pipeline/synthetic_dataset.h"
+#include "posevote/synth/dataset.h"
 
 namespace posevote::apps {
 namespace {
 
 struct SynthArgs {
   std::string out;
-  pipeline::SyntheticDatasetOptions options;
+  synth::SyntheticDatasetOptions options;
   std::string models;
   io::ModelCheckOptions models_check;  // --scale, --center for the --models files
   bool overwrite = false, resume = false;
 };
 
 int RunSynth(const SynthArgs& args) {
-  pipeline::SyntheticDatasetOptions options = args.options;
+  synth::SyntheticDatasetOptions options = args.options;
   options.models_dir = args.models;
   options.models_scale = args.models_check.scale;
   options.models_scale_given = args.models_check.scale_given;
   options.models_center = args.models_check.center;
   options.warning = [](const std::string& warning) { std::cerr << "warning: " << warning << "\n"; };
-  options.output = args.overwrite ? pipeline::SyntheticOutputMode::kOverwrite
-                   : args.resume  ? pipeline::SyntheticOutputMode::kResume
-                                  : pipeline::SyntheticOutputMode::kNew;
+  options.output = args.overwrite ? synth::SyntheticOutputMode::kOverwrite
+                   : args.resume  ? synth::SyntheticOutputMode::kResume
+                                  : synth::SyntheticOutputMode::kNew;
   std::cout << "posevote synth: " << options.num_scenes << " scene(s) × " << options.frames_per_scene << " frame(s), "
             << options.width << "×" << options.height << ", seed " << options.seed << " → " << args.out << "\n";
-  const auto progress = [](const pipeline::SyntheticProgress& p) {
+  const auto progress = [](const synth::SyntheticProgress& p) {
     std::cout << "  scene " << p.scene << "/" << p.num_scenes << ": " << p.frames_done << " frames, "
               << (p.seconds > 0 ? p.frames_done / p.seconds : 0.0) << " fps\n"
               << std::flush;
   };
-  util::Result<pipeline::SyntheticDatasetSummary> summary =
-      pipeline::GenerateSyntheticDataset(args.out, options, progress);
+  util::Result<synth::SyntheticDatasetSummary> summary =
+      synth::GenerateSyntheticDataset(args.out, options, progress);
   if (!summary.ok()) {
     std::cerr << "error: " << summary.status().ToString() << "\n";
     // Options, or an --out that needs --overwrite / --resume: usage. A busy folder (another
@@ -117,7 +117,7 @@ int RunKeypoints(const KeypointsArgs& args) {
 
 void AddSynthCommand(CLI::App& app, int* exit_code) {
   auto args = std::make_shared<SynthArgs>();
-  pipeline::SyntheticDatasetOptions& o = args->options;
+  synth::SyntheticDatasetOptions& o = args->options;
   CLI::App* cmd = app.add_subcommand("synth", "write a synthetic BOP dataset (textured objects, simulated RGB-D sensor)");
   cmd->add_option("--out", args->out, "dataset root folder")->required();
   cmd->add_option("--scenes", o.num_scenes, "number of scenes")->capture_default_str()->check(CLI::Range(1, 100000));

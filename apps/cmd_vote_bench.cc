@@ -17,7 +17,7 @@
 #include "posevote/config/schema.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/util/files.h"
 #include "posevote/util/strings.h"
 
@@ -135,7 +135,7 @@ int RunVoteBench(const VoteBenchArgs& args) {
       std::cerr << "error: --objects: without --dataset, the number of synthetic objects (1 to 8)\n";
       return kExitUsage;
     }
-    objects = pipeline::MakeSyntheticObjects(args.objects.empty() ? 3 : args.objects[0]);
+    objects = synth::MakeSyntheticObjects(args.objects.empty() ? 3 : args.objects[0]);
     if (!objects.ok()) {
       std::cerr << "error: " << objects.status().ToString() << "\n";
       return kExitFailure;
@@ -158,7 +158,7 @@ int RunVoteBench(const VoteBenchArgs& args) {
   for (int f = 0; f < num_frames; ++f) {
     const std::uint64_t frame_seed = static_cast<std::uint64_t>(args.seed) + static_cast<std::uint64_t>(f);
     auto frame = source ? source->LoadFrame(static_cast<std::size_t>(f))
-                        : pipeline::RenderSyntheticFrame(objects.value(), {}, frame_seed);
+                        : synth::RenderSyntheticFrame(objects.value(), {}, frame_seed);
     if (!frame.ok()) {
       std::cerr << "error: " << (source ? "frame " + std::to_string(f) : "synthetic frame " + std::to_string(frame_seed))
                 << ": " << frame.status().ToString() << "\n";

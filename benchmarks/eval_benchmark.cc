@@ -14,6 +14,7 @@
 #include "posevote/eval/metrics.h"
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 
 namespace posevote {
 namespace {
@@ -23,7 +24,7 @@ constexpr int kModelPoints = 2600;
 geometry::CameraIntrinsics YcbCamera() { return {1066.778, 1067.487, 312.9869, 241.3109, 640, 480}; }
 
 const geometry::TriangleMesh& Mesh() {
-  static const geometry::TriangleMesh mesh = geometry::MakeBoxWithHandle(0.1, 0.07, 0.05, 0.03, 0.02, 0.02, 0.005);
+  static const geometry::TriangleMesh mesh = synth::MakeBoxWithHandle(0.1, 0.07, 0.05, 0.03, 0.02, 0.02, 0.005);
   return mesh;
 }
 

@@ -56,7 +56,8 @@ void BM_DftrForward(benchmark::State& state) {
   options.dim = up0 ? 512 : 2048;
   options.attention_chunk = static_cast<int>(state.range(1));
   torch::manual_seed(0);
-  DftrFusion block(options);
+  const auto block_owner = DftrFusion::Create(options).value();
+  DftrFusion& block = *block_owner;
   PV_CHECK(block.Bind(stage).ok());
   block.module()->eval();
   torch::NoGradGuard no_grad;

@@ -7,18 +7,23 @@
 // (VmHWM, MiB) after the run; run each full config alone to read its peak:
 //   build/bin/network_benchmark --benchmark_filter=tiny        (all three tiny configs)
 //   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full/' for DFTr alone)
+// POSEVOTE_TORCH_PROFILE=PREFIX writes a torch profiler trace of each run's timed forwards
+// (scripts/torch_profile.py sums it per operator and stage; docs/benchmarks.md, "Where the time goes").
 // Every config also runs as NAME_bf16: the forward under nn::ScopedBf16Autocast, as
 // predictor/learned's `precision: bf16` runs it (skipped on a CPU without AVX-512 BF16).
 // Threads: nn::ConfigureTorchRuntime as predictor/learned uses it (OpenBLAS on all hardware
 // threads, torch intra-op 1).
 #include <benchmark/benchmark.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 
 #include "posevote/nn/input.h"
@@ -26,7 +31,7 @@
 #include "posevote/nn/runtime.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
 
 namespace posevote {
@@ -55,7 +60,7 @@ double PeakRssMiB() {
 }
 
 void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf16) {
-  if (bf16 && !nn::CpuSupportsBf16()) return state.SkipWithError("this CPU has no AVX-512 BF16");
+  if (const std::string why = bf16 ? nn::Bf16Unavailable() : ""; !why.empty()) return state.SkipWithError(why.c_str());
   const int blas_threads = nn::ConfigureTorchRuntime(0);
   util::Diagnostics diagnostics;
   auto loaded = pipeline::LoadPipelineConfig(std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + config_name, {},
@@ -68,8 +73,8 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
   (*net)->eval();
 
   // One synthetic frame at the network's size, preprocessed like the pipeline does.
-  const pipeline::SyntheticSceneOptions scene = pipeline::SceneOptionsForImage(config->image_width, config->image_height);
-  auto frame = pipeline::RenderSyntheticFrame(pipeline::MakeSyntheticObjects(3).value(), scene, 1);
+  const synth::SyntheticSceneOptions scene = synth::SceneOptionsForImage(config->image_width, config->image_height);
+  auto frame = synth::RenderSyntheticFrame(synth::MakeSyntheticObjects(3).value(), scene, 1);
   if (!frame.ok()) return state.SkipWithError(frame.status().message().c_str());
   // The config's preprocessing, composed with the oracle (so that no second network is built).
   pipeline::PipelineOptions preprocess_only = loaded->options;
@@ -97,6 +102,14 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
     benchmark::DoNotOptimize(warm.offsets.data_ptr());
   }
   stage_ms.clear();
+  // POSEVOTE_TORCH_PROFILE=PREFIX: the timed forwards under torch's (legacy) profiler, written as a
+  // Chrome trace to PREFIX<config>[_bf16].json; scripts/torch_profile.py sums it per operator
+  // and stage (the profiler's own cost inflates the times a little).
+  std::optional<torch::autograd::profiler::RecordProfile> profile;
+  if (const char* prefix = std::getenv("POSEVOTE_TORCH_PROFILE"); prefix != nullptr && *prefix != '\0') {
+    std::string name = config_name.substr(0, config_name.rfind('.'));
+    profile.emplace(std::string(prefix) + name + (bf16 ? "_bf16" : "") + ".json");
+  }
   double fastest_ms = std::numeric_limits<double>::infinity();
   for (auto _ : state) {
     const auto start = std::chrono::steady_clock::now();
@@ -105,6 +118,7 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
     const std::chrono::duration<double, std::milli> elapsed = std::chrono::steady_clock::now() - start;
     fastest_ms = std::min(fastest_ms, elapsed.count());
   }
+  profile.reset();  // writes the trace
   for (const std::string& stage : order) {
     state.counters[stage + "_ms"] = stage_ms[stage] / static_cast<double>(state.iterations());
   }

@@ -10,12 +10,16 @@ script starts itself ("loaded"). A policy is
   blas    POSEVOTE_THREADS: OpenBLAS threads
   wait    OMP_WAIT_POLICY: passive, active, or unset (libgomp's default: spin, then sleep)
 
-Every forward is timed --repetitions times (after the benchmark's own warm-up forward); the table
-holds the best and the median wall time per forward in ms. The raw results, the load average
+Every forward is timed --repetitions times (after the benchmark's own warm-up forward) in each of
+--rounds sweeps over the policies (the sweeps interleave the policies, so a load that drifts
+during the run falls on all of them alike); the table holds the best and the median wall time per
+forward in ms over all rounds. --policies names the candidates explicitly instead of the product
+of --torch, --blas and --wait. The raw results, the load average
 before and after, and `posevote doctor`'s report go to --out (JSON).
 
   /usr/bin/python3 scripts/thread_policy.py --out benchmarks/results/thread_policy.json
   /usr/bin/python3 scripts/thread_policy.py --forwards tiny,ffb6d_tiny,ffb6d_full --repetitions 3
+  /usr/bin/python3 scripts/thread_policy.py --policies 1/2/unset,2/1/active,1/1/unset --rounds 3
 
 Exit status: 0 done, 1 a benchmark run failed, 2 bad arguments.
 """
@@ -29,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 
-TODAY = {"torch": "1", "blas": "all", "wait": "unset"}  # nn::ConfigureTorchRuntime's default
+DEFAULT = {"torch": "all", "blas": "1", "wait": "active"}  # util::DefaultThreadPolicy (util/thread_policy.h)
 
 
 def parse_args():
@@ -42,14 +46,32 @@ def parse_args():
     p.add_argument("--blas", default="1,2", help="OpenBLAS thread counts")
     p.add_argument("--wait", default="unset,passive,active", help="OMP_WAIT_POLICY values (unset = not set)")
     p.add_argument("--loads", default="quiet,loaded", help="quiet, loaded (one competing CPU-bound process) or both")
+    p.add_argument("--policies", default="",
+                   help="explicit candidates TORCH/BLAS/WAIT, comma-separated (e.g. 2/1/active,1/1/unset); "
+                        "replaces the product of --torch, --blas and --wait")
     p.add_argument("--repetitions", type=int, default=3)
+    p.add_argument("--rounds", type=int, default=1, help="sweeps over all policies, interleaved")
     p.add_argument("--out", default="", help="JSON file for the raw results")
     a = p.parse_args()
-    for name in ("forwards", "torch", "blas", "wait", "loads"):
+    for name in ("forwards", "torch", "blas", "wait", "loads", "policies"):
         setattr(a, name, [v for v in getattr(a, name).split(",") if v])
-    bad = [v for v in a.loads if v not in ("quiet", "loaded")] + [v for v in a.wait if v not in ("unset", "passive", "active")]
-    if bad or a.repetitions < 1 or not os.access(a.benchmark, os.X_OK):
-        p.error("bad --loads/--wait value %s, --repetitions < 1, or %s is not an executable (build it: "
+    bad = [v for v in a.loads if v not in ("quiet", "loaded")]
+    if a.policies:
+        parsed = []
+        for v in a.policies:
+            parts = v.split("/")
+            if len(parts) != 3 or not all(x.isdigit() and int(x) > 0 for x in parts[:2]) or \
+                    parts[2] not in ("unset", "passive", "active"):
+                bad.append(v)
+            else:
+                parsed.append({"torch": parts[0], "blas": parts[1], "wait": parts[2]})
+        a.policies = parsed
+    else:
+        bad += [v for v in a.wait if v not in ("unset", "passive", "active")]
+        a.policies = [{"torch": t, "blas": b, "wait": w} for t, b, w in itertools.product(a.torch, a.blas, a.wait)]
+    if bad or a.repetitions < 1 or a.rounds < 1 or not os.access(a.benchmark, os.X_OK):
+        p.error("bad --loads/--wait/--policies value %s (a policy is TORCH/BLAS/WAIT, e.g. 2/1/active), "
+                "--repetitions or --rounds < 1, or %s is not an executable (build it: "
                 "ninja -C build network_benchmark)" % (bad, a.benchmark))
     return a
 
@@ -57,6 +79,7 @@ def parse_args():
 def run_policy(args, policy):
     env = dict(os.environ)
     env.pop("OMP_WAIT_POLICY", None)
+    env["POSEVOTE_REEXEC"] = "0"  # the wait policy is set here or left unset on purpose (util/thread_policy.h)
     env["POSEVOTE_TORCH_THREADS"] = policy["torch"]
     env["POSEVOTE_THREADS"] = policy["blas"]
     if policy["wait"] != "unset":
@@ -75,29 +98,43 @@ def run_policy(args, policy):
             continue
         name = b["run_name"].split("/")[1]  # BM_Forward/<capture>/min_time:2.000
         times.setdefault(name, []).append(b["real_time"])  # ms (the benchmarks' unit)
-    return {name: {"best_ms": min(t), "median_ms": statistics.median(t), "runs_ms": t} for name, t in times.items()}
+    return times
+
+
+def summary(runs):
+    return {"best_ms": min(runs), "median_ms": statistics.median(runs), "runs_ms": runs}
 
 
 def main():
     args = parse_args()
-    policies = [{"torch": t, "blas": b, "wait": w} for t, b, w in itertools.product(args.torch, args.blas, args.wait)]
+    policies = args.policies
     cores = str(os.cpu_count())
-    today = dict(TODAY, blas=cores)
+    today = dict(DEFAULT, torch=cores)
     if today not in policies:
         policies.insert(0, today)
     doctor = subprocess.run([args.posevote, "doctor"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True).stdout \
         if os.access(args.posevote, os.X_OK) else ""
     report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-              "loadavg_before": os.getloadavg(), "doctor": doctor, "repetitions": args.repetitions, "results": []}
+              "loadavg_before": os.getloadavg(), "doctor": doctor, "repetitions": args.repetitions,
+              "rounds": args.rounds, "niceness": os.nice(0), "results": []}
     for load in args.loads:
         competitor = None
         if load == "loaded":  # one core kept busy for the whole pass
             competitor = subprocess.Popen([sys.executable, "-c", "while True: pass"])
         try:
-            for policy in policies:
-                print("%s torch %s blas %s wait %s ..." % (load, policy["torch"], policy["blas"], policy["wait"]),
-                      file=sys.stderr, flush=True)
-                report["results"].append({"load": load, "policy": policy, "forwards": run_policy(args, policy)})
+            runs = [{} for _ in policies]
+            for round_index in range(args.rounds):
+                for i, policy in enumerate(policies):
+                    print("%s round %d/%d torch %s blas %s wait %s ..." % (load, round_index + 1, args.rounds,
+                          policy["torch"], policy["blas"], policy["wait"]), file=sys.stderr, flush=True)
+                    times = run_policy(args, policy)
+                    for name, t in times.items():
+                        runs[i].setdefault(name, []).extend(t)
+                    print("  " + ", ".join("%s %s ms" % (name, "/".join("%.1f" % v for v in t))
+                                           for name, t in sorted(times.items())), file=sys.stderr, flush=True)
+            for policy, times in zip(policies, runs):
+                report["results"].append({"load": load, "policy": policy,
+                                          "forwards": {name: summary(t) for name, t in times.items()}})
         finally:
             if competitor is not None:
                 competitor.kill()
@@ -114,10 +151,11 @@ def main():
             row = next(r for r in report["results"] if r["load"] == load and r["policy"] == policy)
             t = row["forwards"].get(f)
             cells.append("%.1f / %.1f" % (t["best_ms"], t["median_ms"]) if t else "-")
-        mark = " (today)" if policy == today else ""
+        mark = " (default)" if policy == today else ""
         print("| %s | %s | %s%s | %s |" % (policy["torch"], policy["blas"], policy["wait"], mark, " | ".join(cells)))
-    print("(best / median of %d forwards, ms; load average %.2f before, %.2f after)" %
-          (args.repetitions, report["loadavg_before"][0], report["loadavg_after"][0]))
+    print("(best / median of %d forwards (%d rounds of %d), ms; load average %.2f before, %.2f after; niceness %d)" %
+          (args.repetitions * args.rounds, args.rounds, args.repetitions, report["loadavg_before"][0],
+           report["loadavg_after"][0], report["niceness"]))
     if args.out:
         tmp = args.out + ".tmp"
         with open(tmp, "w") as f:

@@ -200,31 +200,20 @@ std::pair<at::Tensor, at::Tensor> DftrWrapperImpl::forward(const at::Tensor& ima
   return {image_out, points_out};
 }
 
-util::Status DftrOptions::Validate() const {
-  if (dim < 1) return util::InvalidArgument("fusion/dftr: dim must be >= 1, got " + std::to_string(dim));
-  if (heads < 1 || dim % heads != 0) {
-    return util::InvalidArgument("fusion/dftr: heads must divide dim (" + std::to_string(dim) + "), got " +
-                                 std::to_string(heads));
-  }
-  if (layers < 0) return util::InvalidArgument("fusion/dftr: layers must be >= 0, got " + std::to_string(layers));
-  if (mlp_ratio < 1) return util::InvalidArgument("fusion/dftr: mlp_ratio must be >= 1");
-  if (!(dropout >= 0.0 && dropout < 1.0)) return util::InvalidArgument("fusion/dftr: dropout must be in [0, 1)");
-  if (variant != "paper" && variant != "released") {
-    return util::InvalidArgument("fusion/dftr: variant must be paper or released, got '" + variant + "'");
-  }
-  if (attention_chunk < 0) return util::InvalidArgument("fusion/dftr: attention_chunk must be >= 0");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<DftrOptions> DftrSchema() {
   config::OptionsSchema<DftrOptions> schema;
   schema.Add("dim", &DftrOptions::dim).Min(1).Help("token width D (DFTr: 2048 at ds3, 512 at up0)");
   schema.Add("heads", &DftrOptions::heads).Min(1).Help("attention heads (2 in DFTr's code); must divide dim");
+  schema.Rule("heads divides dim", {"heads", "dim"}, [](const DftrOptions& o) {
+    return o.dim % o.heads == 0 ? std::string()
+                                : "heads (" + std::to_string(o.heads) + ") must divide dim (" + std::to_string(o.dim) + ")";
+  });
   schema.Add("layers", &DftrOptions::layers).Min(0).Help("pre-LN transformer layers (1 in DFTr's code)");
   schema.Add("mlp_ratio", &DftrOptions::mlp_ratio).Min(1).Help("MLP hidden width / dim (block_exp, 2)");
   schema.Add("dropout", &DftrOptions::dropout).Range(0.0, 0.999).Help("every dropout of the block (0.1)");
   schema.Add("variant", &DftrOptions::variant)
-      .Choices({"paper", "released"})
+      .Choices({{"paper", DftrVariant::kPaper}, {"released", DftrVariant::kReleased}})
       .Help("paper: F_r + z on every token; released: every token = max-pooled g + z (DFTr.py)");
   schema.Add("attention_chunk", &DftrOptions::attention_chunk)
       .Min(0)
@@ -232,13 +221,15 @@ config::OptionsSchema<DftrOptions> DftrSchema() {
   return schema;
 }
 
+util::Result<std::unique_ptr<DftrFusion>> DftrFusion::Create(const DftrOptions& options) {
+  PV_RETURN_IF_ERROR(DftrSchema().Validate(options, "fusion/dftr"));
+  return std::unique_ptr<DftrFusion>(new DftrFusion(options));
+}
+
 DftrFusion::DftrFusion(const DftrOptions& options) : options_(options) {}
 
 util::Result<nn::StageShape> DftrFusion::Bind(const nn::StageShape& input) {
   const std::string label = StageLabel("fusion/dftr", input);
-  if (util::Status status = options_.Validate(); !status.ok()) {
-    return util::InvalidArgument(label + ": " + status.message());
-  }
   if (input.image_channels < 1 || input.point_channels < 1) {
     return util::FailedPrecondition(label + ": needs both branches, got " + std::to_string(input.image_channels) +
                                     " image and " + std::to_string(input.point_channels) + " point channels");
@@ -254,7 +245,7 @@ util::Result<nn::StageShape> DftrFusion::Bind(const nn::StageShape& input) {
   block.layers = options_.layers;
   block.mlp_ratio = options_.mlp_ratio;
   block.dropout = options_.dropout;
-  block.variant = options_.variant == "released" ? DftrVariant::kReleased : DftrVariant::kPaper;
+  block.variant = options_.variant;
   block.attention_chunk = options_.attention_chunk;
   block.image_tokens = static_cast<std::int64_t>(input.image_height) * input.image_width;
   block.point_tokens = input.num_points;

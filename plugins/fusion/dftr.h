@@ -179,9 +179,8 @@ struct DftrOptions {
   int layers = 1;                 // transformer layers
   int mlp_ratio = 2;              // MLP hidden width = mlp_ratio · dim (block_exp)
   double dropout = 0.1;           // every dropout of the block
-  std::string variant = "paper";  // paper | released
+  DftrVariant variant = DftrVariant::kPaper;  // paper | released
   int attention_chunk = 1024;     // query rows per self-attention chunk; 0 = unchunked
-  util::Status Validate() const;  // kInvalidArgument naming the first bad value
 };
 
 config::OptionsSchema<DftrOptions> DftrSchema();
@@ -191,7 +190,8 @@ config::OptionsSchema<DftrOptions> DftrSchema();
 // std::invalid_argument naming the stage when the features do not have the bound shapes.
 class DftrFusion final : public nn::FusionBlock {
  public:
-  explicit DftrFusion(const DftrOptions& options);
+  // kInvalidArgument with DftrSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<DftrFusion>> Create(const DftrOptions& options);
   util::Result<nn::StageShape> Bind(const nn::StageShape& input) override;
   std::pair<at::Tensor, at::Tensor> Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
                                          const nn::NetworkInput& input) override;
@@ -201,6 +201,7 @@ class DftrFusion final : public nn::FusionBlock {
   DftrWrapper wrapper() const { return wrapper_; }
 
  private:
+  explicit DftrFusion(const DftrOptions& options);
   DftrOptions options_;
   nn::StageShape bound_;
   DftrWrapper wrapper_{nullptr};

@@ -128,7 +128,10 @@ plugin::PluginInfo Ffb6dPluginInfo() {
       "fusion/ffb6d",
       "FFB6D bidirectional fusion at one stage: RGB->point (max over the 16 nearest pixels in 3-D) and "
       "point->RGB (nearest point per pixel), Conv+BN+ReLU pre and fuse layers [FFB6D]",
-      Ffb6dSchema());
+      Ffb6dSchema(),
+      // The preprocess must build the fusion indices; the pipeline checks it for every stage that
+      // nests this block (a predictor's fusion list).
+      plugin::Capabilities::Of({plugin::capability::kFusionIndices}, {}));
 }
 
 }  // namespace posevote::fusion

@@ -38,27 +38,6 @@ tnn::Sequential MakeHead(std::int64_t in_channels, const std::vector<int>& width
 
 }  // namespace
 
-util::Status KeypointOffsetsOptions::Validate() const {
-  if (keypoints < 1) {
-    return util::InvalidArgument("head/keypoint_offsets: keypoints must be >= 1, got " + std::to_string(keypoints));
-  }
-  for (const auto& [name, list] : {std::pair<const char*, const std::vector<int>*>{"widths", &widths},
-                                   {"seg_widths", &seg_widths},
-                                   {"kp_widths", &kp_widths},
-                                   {"ctr_widths", &ctr_widths}}) {
-    for (std::size_t i = 0; i < list->size(); ++i) {
-      if ((*list)[i] < 1) {
-        return util::InvalidArgument("head/keypoint_offsets: " + std::string(name) + "[" + std::to_string(i) +
-                                     "] must be >= 1, got " + std::to_string((*list)[i]));
-      }
-    }
-  }
-  if (!(final_init_gain >= 0.0) || !std::isfinite(final_init_gain)) {
-    return util::InvalidArgument("head/keypoint_offsets: final_init_gain must be finite and >= 0, got " +
-                                 std::to_string(final_init_gain));
-  }
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema() {
   config::OptionsSchema<KeypointOffsetsOptions> schema;
@@ -290,10 +269,14 @@ nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::forward(const at::Tensor&
   return ForwardFused(fused);
 }
 
+util::Result<std::unique_ptr<KeypointOffsetsHead>> KeypointOffsetsHead::Create(const KeypointOffsetsOptions& options) {
+  PV_RETURN_IF_ERROR(KeypointOffsetsSchema().Validate(options, "head/keypoint_offsets"));
+  return std::unique_ptr<KeypointOffsetsHead>(new KeypointOffsetsHead(options));
+}
+
 KeypointOffsetsHead::KeypointOffsetsHead(const KeypointOffsetsOptions& options) : options_(options) {}
 
 util::Status KeypointOffsetsHead::Bind(int in_channels, int num_classes) {
-  PV_RETURN_IF_ERROR(options_.Validate());
   if (in_channels < 1 || num_classes < 1) {
     return util::InvalidArgument("head/keypoint_offsets: needs in_channels >= 1 and num_classes >= 1, got " +
                                  std::to_string(in_channels) + " and " + std::to_string(num_classes));

@@ -40,7 +40,6 @@ struct KeypointOffsetsOptions {
   std::vector<int> kp_widths;                  // kp_ofst_layer's (PVN3D: 1024, 512, 256)
   std::vector<int> ctr_widths;                 // ctr_ofst_layer's
   double final_init_gain = 0.01;               // × the kaiming init of each final 1×1 conv (1 = pt_utils)
-  util::Status Validate() const;               // kInvalidArgument naming the first bad value
 };
 
 config::OptionsSchema<KeypointOffsetsOptions> KeypointOffsetsSchema();
@@ -85,7 +84,8 @@ TORCH_MODULE(KeypointOffsetsModule);
 
 class KeypointOffsetsHead final : public nn::VectorFieldHead {
  public:
-  explicit KeypointOffsetsHead(const KeypointOffsetsOptions& options);
+  // kInvalidArgument with KeypointOffsetsSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<KeypointOffsetsHead>> Create(const KeypointOffsetsOptions& options);
   int num_keypoints() const override { return options_.keypoints; }
   // Errors: kInvalidArgument for bad options or non-positive in_channels / num_classes.
   util::Status Bind(int in_channels, int num_classes) override;
@@ -97,6 +97,7 @@ class KeypointOffsetsHead final : public nn::VectorFieldHead {
   KeypointOffsetsModule head() const { return module_; }
 
  private:
+  explicit KeypointOffsetsHead(const KeypointOffsetsOptions& options);
   KeypointOffsetsOptions options_;
   int in_channels_ = 0;
   KeypointOffsetsModule module_{nullptr};

@@ -44,7 +44,7 @@ config::OptionsSchema<LearnedPredictor::Options> LearnedPredictor::Schema() {
       .Help("posevote: a checkpoint written by posevote train; reference: a PyTorch state_dict of the DFTr code");
   nn::AddNetworkSpecs(s);
   s.Add("device", &Options::device).Choices({"cpu", "cuda"}).Help("where the network runs");
-  s.Add("num_threads", &Options::num_threads).Min(0).Help("torch threads; 0 = all hardware threads");
+  s.Add("num_threads", &Options::num_threads).Min(0).Help("OpenBLAS threads; 0 = the process thread policy (docs/blas.md)");
   s.Add("seed", &Options::seed).Min(0).Help("initialisation seed (used when weights is empty)");
   s.Add("precision", &Options::precision)
       .Choices({"float32", "bf16"})
@@ -61,10 +61,9 @@ util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const O
     if (options.device != "cpu") {
       return util::InvalidArgument("predictor/learned: precision bf16 is implemented for device cpu, got " + options.device);
     }
-    if (!nn::CpuSupportsBf16()) {
-      return util::FailedPrecondition(
-          "predictor/learned: precision bf16 needs a CPU with AVX-512 BF16 (cpuid leaf 7.1 EAX bit 5; "
-          "`grep avx512_bf16 /proc/cpuinfo`), which this one lacks; use precision: float32");
+    if (const std::string why = nn::Bf16Unavailable(); !why.empty()) {
+      return util::FailedPrecondition("predictor/learned: precision bf16 needs AVX-512 BF16 and oneDNN, but " + why +
+                                      "; use precision: float32");
     }
   }
   if (options.device == "cuda" && !torch::cuda::is_available()) {
@@ -114,13 +113,6 @@ std::vector<std::string> LearnedPredictor::Provides() const {
   if (HeadFlag(options_.head, "confidence")) p.emplace_back(plugin::capability::kConfidence);
   if (HeadFlag(options_.head, "center")) p.emplace_back(plugin::capability::kCenter);
   return p;
-}
-
-std::vector<std::string> LearnedPredictor::Requires() const {
-  for (const config::ComponentConfig& f : options_.fusion) {
-    if (f.type == "fusion/ffb6d") return {"preprocess.pyramid.fusion_indices"};
-  }
-  return {};
 }
 
 util::Result<pipeline::FieldPrediction> LearnedPredictor::Predict(const pipeline::Frame& frame,
@@ -194,8 +186,7 @@ plugin::PluginInfo LearnedPredictorPluginInfo() {
   namespace cap = plugin::capability;
   info.capabilities = plugin::Capabilities::Of({}, {cap::kLabels, cap::kOffsets, cap::kOffsetMagnitude});
   info.capabilities.ProvidesUnless("head.params.confidence", "false", {cap::kConfidence})
-      .ProvidesUnless("head.params.center", "false", {cap::kCenter})
-      .RequiresIf("fusion.type", "fusion/ffb6d", {"preprocess.pyramid.fusion_indices"});
+      .ProvidesUnless("head.params.center", "false", {cap::kCenter});
   info.factory = [schema](const config::ConfigNode& params) -> util::Result<std::unique_ptr<plugin::Plugin>> {
     auto created = LearnedPredictor::Create(schema.Read(params));
     if (!created.ok()) return created.status();

@@ -21,8 +21,8 @@
 // normals and the pyramid); a mismatch is an error naming both values.
 //
 // Components come from nn::ComponentRegistry() (the plugin search path, or the registry an app
-// set with nn::SetComponentRegistry). Construction sets torch's threads (num_threads, 0 = all
-// cores: torch's own default is one thread on a 2-core machine).
+// set with nn::SetComponentRegistry). Construction applies the process's thread policy
+// (nn::ConfigureTorchRuntime; num_threads > 0 sets OpenBLAS's threads).
 //
 // Thread-safety: Predict may run from several threads (eval mode, no grad; autocast is per thread).
 #pragma once
@@ -43,7 +43,7 @@ class LearnedPredictor final : public pipeline::FieldPredictor {
     std::string weights;                    // checkpoint path; "" = random initialisation
     std::string weights_format = "posevote";  // posevote (our checkpoint) | reference (PyTorch state_dict)
     std::string device = "cpu";             // cpu | cuda
-    int num_threads = 0;                    // torch intra-op threads; 0 = all hardware threads
+    int num_threads = 0;                    // OpenBLAS threads; 0 = the process thread policy (util/thread_policy.h)
     int seed = 0;                           // initialisation seed (matters only without weights)
     // float32 | bf16: bf16 runs the forward under torch's CPU autocast in bfloat16 (convolutions,
     // linear layers, matrix products and attention through oneDNN; BatchNorm, softmax and the
@@ -64,10 +64,9 @@ class LearnedPredictor final : public pipeline::FieldPredictor {
   util::Result<pipeline::FieldPrediction> Predict(const pipeline::Frame& frame,
                                                   const pipeline::Observation& observation,
                                                   const pipeline::ObjectSet& objects) const override;
+  // It requires nothing itself; what its fusion blocks need of the preprocess (fusion/ffb6d: the
+  // fusion indices) their own plugins declare, and Pipeline::Compose checks it.
   std::vector<std::string> Provides() const override;
-  // What the preprocess must build, as the preprocess field's path (Pipeline::Compose checks it):
-  // "preprocess.pyramid.fusion_indices" when a fusion block is fusion/ffb6d.
-  std::vector<std::string> Requires() const override;
 
   // One line: the network, its parameter count and where its weights came from (with a warning
   // when they are random).

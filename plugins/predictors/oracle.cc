@@ -31,6 +31,11 @@ Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
 }
 }  // namespace
 
+util::Result<std::unique_ptr<OraclePredictor>> OraclePredictor::Create(const Options& options) {
+  PV_RETURN_IF_ERROR(Schema().Validate(options, "predictor/oracle"));
+  return std::unique_ptr<OraclePredictor>(new OraclePredictor(options));
+}
+
 config::OptionsSchema<OraclePredictor::Options> OraclePredictor::Schema() {
   config::OptionsSchema<Options> s;
   s.Add("angular_noise_deg", &Options::angular_noise_deg)
@@ -40,7 +45,7 @@ config::OptionsSchema<OraclePredictor::Options> OraclePredictor::Schema() {
   s.Add("magnitude_noise", &Options::magnitude_noise).Range(0, 10).Help("relative standard deviation of offset length");
   s.Add("outlier_fraction", &Options::outlier_fraction).Range(0, 1).Help("fraction of offsets replaced by random ones");
   s.Add("confidence", &Options::confidence)
-      .Choices({"error", "uniform"})
+      .Choices({{"error", Confidence::kError}, {"uniform", Confidence::kUniform}})
       .Help("error: confidence falls with the angular error; uniform: all 1");
   s.Add("confidence_scale_deg", &Options::confidence_scale_deg)
       .Range(1e-3, 180)
@@ -107,7 +112,7 @@ util::Result<pipeline::FieldPrediction> OraclePredictor::Predict(const pipeline:
   std::normal_distribution<double> normal(0.0, 1.0);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   const double angular_sigma = options_.angular_noise_deg * std::numbers::pi / 180.0;
-  const bool error_confidence = options_.confidence == "error";
+  const bool error_confidence = options_.confidence == Confidence::kError;
 
   for (int i = 0; i < n; ++i) {
     const Points3d* fields = nullptr;

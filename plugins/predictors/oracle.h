@@ -22,6 +22,7 @@
 // confidence. Requires Observation::gt_labels (a frame with a label map). Thread-safe.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -32,11 +33,12 @@ namespace posevote::predictors {
 
 class OraclePredictor : public pipeline::FieldPredictor {
  public:
+  enum class Confidence { kError, kUniform };
   struct Options {
     double angular_noise_deg = 0.0;
     double magnitude_noise = 0.0;     // relative standard deviation of the length
     double outlier_fraction = 0.0;
-    std::string confidence = "error";  // error | uniform
+    Confidence confidence = Confidence::kError;  // error | uniform
     double confidence_scale_deg = 10.0;
     bool center = true;                // also predict the center field
     bool directions_only = false;      // unit offsets, no magnitude (like a direction-only network)
@@ -44,7 +46,8 @@ class OraclePredictor : public pipeline::FieldPredictor {
   };
   static config::OptionsSchema<Options> Schema();
 
-  explicit OraclePredictor(const Options& options) : options_(options) {}
+  // kInvalidArgument with Schema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<OraclePredictor>> Create(const Options& options);
 
   util::Result<pipeline::FieldPrediction> Predict(const pipeline::Frame& frame,
                                                   const pipeline::Observation& observation,
@@ -52,6 +55,7 @@ class OraclePredictor : public pipeline::FieldPredictor {
   std::vector<std::string> Provides() const override;
 
  private:
+  explicit OraclePredictor(const Options& options) : options_(options) {}
   Options options_;
 };
 

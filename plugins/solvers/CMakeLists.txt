@@ -6,7 +6,6 @@ set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
 set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI ON)
 set(CMAKE_DISABLE_FIND_PACKAGE_OpenNI2 ON)
 find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search registration features)
-find_package(nanoflann REQUIRED)
 
 posevote_add_plugin_library(NAME solvers ENTRY entry.cc
   SOURCES
@@ -14,10 +13,9 @@ posevote_add_plugin_library(NAME solvers ENTRY entry.cc
     common.cc
     icp_refiner.cc
     kabsch.cc
-    nearest.cc
     normals.cc
     register.cc
-  LIBS Ceres::ceres nanoflann::nanoflann ${PCL_LIBRARIES})
+  LIBS Ceres::ceres ${PCL_LIBRARIES})
 # The PCL targets carry their include folders (as -isystem) and -DDISABLE_VTK themselves.
 # GCC 12 at -O3 reports -Warray-bounds inside Eigen's SSE packet loads of 3-float vectors when
 # they are inlined from PCL's ICP templates (TransformationEstimationSymmetricPointToPlaneLLS,

@@ -11,19 +11,14 @@
 #include <string>
 #include <vector>
 
+#include "posevote/geometry/kdtree.h"
 #include "solvers/common.h"
-#include "solvers/nearest.h"
 #include "solvers/normals.h"
 #include "solvers/residuals.h"
 
 namespace posevote::solvers {
 
 namespace {
-
-const std::vector<std::string>& LossChoices() {
-  static const std::vector<std::string> kChoices = {"huber", "cauchy", "none"};
-  return kChoices;
-}
 
 // Stopping rules of each Ceres solve (Ceres' defaults, stated here so they do not drift with
 // Ceres versions). Enough for 1e-9 on noise-free problems, where Gauss–Newton converges
@@ -45,10 +40,10 @@ struct KeypointResidual {
 // A robust loss of the configured kind, scaled by `weight` (null for none with weight 1). The
 // caller owns it (the problems are built with DO_NOT_TAKE_OWNERSHIP for losses) and keeps it
 // alive while a problem uses it.
-std::unique_ptr<ceres::LossFunction> MakeLoss(const std::string& kind, double scale_m, double weight) {
+std::unique_ptr<ceres::LossFunction> MakeLoss(CeresLoss kind, double scale_m, double weight) {
   std::unique_ptr<ceres::LossFunction> loss;
-  if (kind == "huber") loss = std::make_unique<ceres::HuberLoss>(scale_m);
-  if (kind == "cauchy") loss = std::make_unique<ceres::CauchyLoss>(scale_m);
+  if (kind == CeresLoss::kHuber) loss = std::make_unique<ceres::HuberLoss>(scale_m);
+  if (kind == CeresLoss::kCauchy) loss = std::make_unique<ceres::CauchyLoss>(scale_m);
   if (weight == 1.0) return loss;
   return std::make_unique<ceres::ScaledLoss>(loss.release(), weight, ceres::TAKE_OWNERSHIP);
 }
@@ -97,7 +92,7 @@ util::Result<std::vector<KeypointResidual>> KeypointResiduals(const Points3d& mo
 struct SurfaceData {
   std::vector<Eigen::Vector3d> observed;
   Points3f normals;
-  std::unique_ptr<NearestPointIndex> vertices;
+  std::unique_ptr<geometry::KdTree<float>> vertices;
 };
 
 util::Result<SurfaceData> PrepareSurface(const pipeline::RefineInput& input, const CeresRefinerOptions& options) {
@@ -111,7 +106,7 @@ util::Result<SurfaceData> PrepareSurface(const pipeline::RefineInput& input, con
   auto normals = ModelNormals(*input.model, options.normal_neighbours);
   if (!normals.ok()) return normals.status();
   surface.normals = std::move(normals).value();
-  surface.vertices = std::make_unique<NearestPointIndex>(input.model->vertices);
+  surface.vertices = std::make_unique<geometry::KdTree<float>>(input.model->vertices);
   for (int i : EvenSubsample(static_cast<int>(points.rows()), options.max_points)) {
     surface.observed.push_back(points.row(i).transpose().cast<double>());
   }
@@ -120,26 +115,12 @@ util::Result<SurfaceData> PrepareSurface(const pipeline::RefineInput& input, con
 
 }  // namespace
 
-util::Status CeresRefinerOptions::Validate() const {
-  if (std::find(LossChoices().begin(), LossChoices().end(), loss) == LossChoices().end()) {
-    return UnknownChoice("loss", loss, LossChoices());
-  }
-  if (!(scale_m > 0)) return util::InvalidArgument("scale_m must be > 0");
-  if (!(covariance_floor_m >= 0)) return util::InvalidArgument("covariance_floor_m must be >= 0");
-  if (!(point_to_plane_weight > 0)) return util::InvalidArgument("point_to_plane_weight must be > 0");
-  if (max_points < 0) return util::InvalidArgument("max_points must be >= 0");
-  if (outer_iterations < 1) return util::InvalidArgument("outer_iterations must be >= 1");
-  if (!(max_correspondence_m > 0)) return util::InvalidArgument("max_correspondence_m must be > 0");
-  if (normal_neighbours < 3) return util::InvalidArgument("normal_neighbours must be >= 3");
-  if (max_iterations < 1) return util::InvalidArgument("max_iterations must be >= 1");
-  if (num_threads < 1) return util::InvalidArgument("num_threads must be >= 1");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<CeresRefinerOptions> CeresRefinerSchema() {
   using O = CeresRefinerOptions;
   config::OptionsSchema<O> s;
-  s.Add("loss", &O::loss).Choices(LossChoices()).Help("robust loss on every residual: huber, cauchy or none");
+  s.Add("loss", &O::loss)
+      .Choices({{"huber", CeresLoss::kHuber}, {"cauchy", CeresLoss::kCauchy}, {"none", CeresLoss::kNone}}).Help("robust loss on every residual: huber, cauchy or none");
   s.Add("scale_m", &O::scale_m).Min(1e-9).Unit("m").Help("robust loss scale: residuals beyond it are down-weighted");
   s.Add("use_covariance", &O::use_covariance)
       .Help("whiten keypoint residuals by the voter's covariances when it wrote them");
@@ -168,11 +149,15 @@ config::OptionsSchema<CeresRefinerOptions> CeresRefinerSchema() {
   return s;
 }
 
+util::Result<std::unique_ptr<CeresRefiner>> CeresRefiner::Create(const CeresRefinerOptions& options) {
+  PV_RETURN_IF_ERROR(CeresRefinerSchema().Validate(options, "refiner/ceres"));
+  return std::unique_ptr<CeresRefiner>(new CeresRefiner(options));
+}
+
 CeresRefiner::CeresRefiner(const CeresRefinerOptions& options)
-    : options_(options), options_status_(options.Validate()) {}
+    : options_(options) {}
 
 util::Result<pipeline::RefineResult> CeresRefiner::Refine(const pipeline::RefineInput& input) const {
-  PV_RETURN_IF_ERROR(options_status_);
   PV_RETURN_IF_ERROR(CheckPose(input.cam_from_obj, "initial pose"));
   if ((input.model_points == nullptr) != (input.keypoints == nullptr)) {
     return util::FailedPrecondition("RefineInput::model_points and RefineInput::keypoints must be given together");

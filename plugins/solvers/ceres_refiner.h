@@ -34,6 +34,7 @@
 // the stack of the call; one instance may serve many threads.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -43,8 +44,10 @@
 
 namespace posevote::solvers {
 
+enum class CeresLoss { kHuber, kCauchy, kNone };
+
 struct CeresRefinerOptions {
-  std::string loss = "huber";           // huber | cauchy | none
+  CeresLoss loss = CeresLoss::kHuber;   // huber | cauchy | none
   double scale_m = 0.005;               // robust loss scale (m)
   bool use_covariance = true;           // whiten keypoint residuals by the voter's covariances when present
   double covariance_floor_m = 0.001;    // floor² I is added to each covariance before whitening (m)
@@ -56,15 +59,14 @@ struct CeresRefinerOptions {
   int normal_neighbours = 16;           // k for estimating model normals when the model has neither normals nor faces
   int max_iterations = 50;              // Ceres iterations per solve
   int num_threads = 1;                  // Ceres threads
-  // kInvalidArgument for an unknown loss or a value out of the schema's range.
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<CeresRefinerOptions> CeresRefinerSchema();
 
 class CeresRefiner final : public pipeline::PoseRefiner {
  public:
-  explicit CeresRefiner(const CeresRefinerOptions& options);
+  // kInvalidArgument with CeresRefinerSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<CeresRefiner>> Create(const CeresRefinerOptions& options);
 
   // Uses the keypoint residuals when input.model_points and input.keypoints are given, and the
   // point-to-plane residuals when point_to_plane is on. Errors: kInvalidArgument for invalid
@@ -80,8 +82,8 @@ class CeresRefiner final : public pipeline::PoseRefiner {
   std::vector<std::string> Provides() const override;
 
  private:
+  explicit CeresRefiner(const CeresRefinerOptions& options);
   CeresRefinerOptions options_;
-  util::Status options_status_;
 };
 
 }  // namespace posevote::solvers

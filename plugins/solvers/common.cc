@@ -79,9 +79,4 @@ util::Result<std::vector<double>> SpreadWeights(const pipeline::Keypoints& keypo
   return weights;
 }
 
-util::Status UnknownChoice(std::string_view param, std::string_view value, const std::vector<std::string>& choices) {
-  return util::InvalidArgument("unknown " + std::string(param) + " '" + std::string(value) + "'" +
-                               util::DidYouMean(value, choices) + " (expected " + util::Join(choices, ", ") + ")");
-}
-
 }  // namespace posevote::solvers

@@ -36,7 +36,4 @@ std::vector<int> EvenSubsample(int total, int max_count);
 util::Result<std::vector<double>> SpreadWeights(const pipeline::Keypoints& keypoints, const std::vector<int>& fields,
                                                 double floor_m);
 
-// "unknown <param> 'value' (expected a, b, c)" as a kInvalidArgument status.
-util::Status UnknownChoice(std::string_view param, std::string_view value, const std::vector<std::string>& choices);
-
 }  // namespace posevote::solvers

@@ -16,21 +16,28 @@
 #include <utility>
 #include <vector>
 
+#include "posevote/geometry/kdtree.h"
 #include "solvers/common.h"
-#include "solvers/nearest.h"
 #include "solvers/normals.h"
 
 namespace posevote::solvers {
 
 namespace {
 
-const std::vector<std::string>& MethodChoices() {
-  static const std::vector<std::string> kChoices = {"point_to_point", "point_to_plane"};
+// The method's words: the schema's choices, and the word in messages.
+const std::vector<std::pair<std::string, IcpMethod>>& MethodChoices() {
+  static const std::vector<std::pair<std::string, IcpMethod>> kChoices = {{"point_to_point", IcpMethod::kPointToPoint},
+                                                                          {"point_to_plane", IcpMethod::kPointToPlane}};
   return kChoices;
 }
 
+const std::string& MethodName(IcpMethod method) {
+  const auto& choices = MethodChoices();
+  return std::find_if(choices.begin(), choices.end(), [&](const auto& c) { return c.second == method; })->first;
+}
+
 // PCL's correspondence step (every source point to its nearest target point within the
-// distance threshold; reciprocal pairs on request) on NearestPointIndex (nanoflann) instead of
+// distance threshold; reciprocal pairs on request) on geometry::KdTree (nanoflann) instead of
 // PCL's FLANN tree: Debian's FLANN opens an OpenMP parallel region for every single-point
 // query (~1.2 µs each on the build machine), which made a 2000-point ICP iteration ~10 ms.
 // Distances are squared (m²), as PCL's own estimator writes them.
@@ -38,7 +45,7 @@ template <typename Point>
 class NanoflannCorrespondences final : public pcl::registration::CorrespondenceEstimationBase<Point, Point, float> {
  public:
   using Base = pcl::registration::CorrespondenceEstimationBase<Point, Point, float>;
-  explicit NanoflannCorrespondences(std::shared_ptr<const NearestPointIndex> target)
+  explicit NanoflannCorrespondences(std::shared_ptr<const geometry::KdTree<float>> target)
       : target_index_(std::move(target)) {
     this->corr_name_ = "NanoflannCorrespondences";
   }
@@ -63,7 +70,7 @@ class NanoflannCorrespondences final : public pcl::registration::CorrespondenceE
     for (std::size_t i = 0; i < this->input_->size(); ++i) {
       source.row(static_cast<Eigen::Index>(i)) = (*this->input_)[i].getVector3fMap().transpose();
     }
-    const NearestPointIndex source_index(std::move(source));
+    const geometry::KdTree<float> source_index(std::move(source));
     pcl::Correspondences reciprocal;
     for (const pcl::Correspondence& c : correspondences) {
       const Eigen::Vector3f target = target_index_->points().row(c.index_match).transpose();
@@ -75,14 +82,14 @@ class NanoflannCorrespondences final : public pcl::registration::CorrespondenceE
   typename Base::Ptr clone() const override { return std::make_shared<NanoflannCorrespondences>(*this); }
 
  private:
-  std::shared_ptr<const NearestPointIndex> target_index_;
+  std::shared_ptr<const geometry::KdTree<float>> target_index_;
 };
 
 // Mean squared distance (m²) from each point of `source` to its nearest target point, over
 // the pairs within `max_distance` (PCL's getFitnessScore, on the nanoflann index).
 template <typename Point>
 double FitnessScore(const pcl::PointCloud<Point>& source, const Eigen::Matrix4f& transform,
-                    const NearestPointIndex& target, double max_distance) {
+                    const geometry::KdTree<float>& target, double max_distance) {
   double sum = 0;
   int count = 0;
   for (const Point& p : source) {
@@ -141,7 +148,7 @@ util::Result<pipeline::RefineResult> Align(Icp& icp, const std::shared_ptr<pcl::
   for (std::size_t j = 0; j < target->size(); ++j) {
     target_points.row(static_cast<Eigen::Index>(j)) = (*target)[j].getVector3fMap().transpose();
   }
-  const auto target_index = std::make_shared<const NearestPointIndex>(std::move(target_points));
+  const auto target_index = std::make_shared<const geometry::KdTree<float>>(std::move(target_points));
   icp.setCorrespondenceEstimation(std::make_shared<NanoflannCorrespondences<Point>>(target_index));
   // PCL's own target tree would only serve its FLANN correspondence step: never build it.
   icp.setSearchMethodTarget(std::make_shared<pcl::search::KdTree<Point>>(), /*force_no_recompute=*/true);
@@ -154,12 +161,12 @@ util::Result<pipeline::RefineResult> Align(Icp& icp, const std::shared_ptr<pcl::
   icp.align(aligned);
   const int state = static_cast<int>(icp.getConvergeCriteria()->getConvergenceState());
   if (!icp.hasConverged()) {
-    return util::Degenerate("ICP (" + options.method + ") stopped: " + ConvergenceStateName(state) + " within " +
+    return util::Degenerate("ICP (" + MethodName(options.method) + ") stopped: " + ConvergenceStateName(state) + " within " +
                             std::to_string(options.max_correspondence_m) + " m after " +
                             std::to_string(icp.iterations()) + " iterations");
   }
   const Eigen::Matrix4d correction = icp.getFinalTransformation().template cast<double>();
-  if (!correction.allFinite()) return util::Internal("ICP (" + options.method + ") produced a non-finite transform");
+  if (!correction.allFinite()) return util::Internal("ICP (" + MethodName(options.method) + ") produced a non-finite transform");
   // Re-project onto SO(3): the float product of many steps drifts from orthonormality.
   const Eigen::Quaterniond rotation(Eigen::Matrix3d(correction.topLeftCorner<3, 3>()));
   geometry::Rigid3d delta{rotation.normalized().toRotationMatrix(), correction.topRightCorner<3, 1>()};
@@ -167,7 +174,7 @@ util::Result<pipeline::RefineResult> Align(Icp& icp, const std::shared_ptr<pcl::
   result.cam_from_obj = delta * initial;
   result.iterations = icp.iterations();
   result.report =
-      "icp " + options.method + ": " + ConvergenceStateName(state) + " after " + std::to_string(result.iterations) +
+      "icp " + MethodName(options.method) + ": " + ConvergenceStateName(state) + " after " + std::to_string(result.iterations) +
       " iterations, " + std::to_string(source->size()) + " source / " + std::to_string(target->size()) +
       " target points, fitness " +
       std::to_string(FitnessScore(*source, icp.getFinalTransformation(), *target_index, options.max_correspondence_m)) +
@@ -177,17 +184,6 @@ util::Result<pipeline::RefineResult> Align(Icp& icp, const std::shared_ptr<pcl::
 
 }  // namespace
 
-util::Status IcpRefinerOptions::Validate() const {
-  if (std::find(MethodChoices().begin(), MethodChoices().end(), method) == MethodChoices().end()) {
-    return UnknownChoice("method", method, MethodChoices());
-  }
-  if (max_iterations < 1) return util::InvalidArgument("max_iterations must be >= 1");
-  if (!(max_correspondence_m > 0)) return util::InvalidArgument("max_correspondence_m must be > 0");
-  if (!(transformation_epsilon >= 0)) return util::InvalidArgument("transformation_epsilon must be >= 0");
-  if (max_points < 0) return util::InvalidArgument("max_points must be >= 0");
-  if (normal_neighbours < 3) return util::InvalidArgument("normal_neighbours must be >= 3");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<IcpRefinerOptions> IcpRefinerSchema() {
   using O = IcpRefinerOptions;
@@ -211,8 +207,13 @@ config::OptionsSchema<IcpRefinerOptions> IcpRefinerSchema() {
   return s;
 }
 
+util::Result<std::unique_ptr<IcpRefiner>> IcpRefiner::Create(const IcpRefinerOptions& options) {
+  PV_RETURN_IF_ERROR(IcpRefinerSchema().Validate(options, "refiner/icp"));
+  return std::unique_ptr<IcpRefiner>(new IcpRefiner(options));
+}
+
 IcpRefiner::IcpRefiner(const IcpRefinerOptions& options)
-    : options_(options), options_status_(options.Validate()), point_to_plane_(options.method == "point_to_plane") {
+    : options_(options), point_to_plane_(options.method == IcpMethod::kPointToPlane) {
   // PCL prints "Not enough correspondences found" to stderr for every ICP that cannot pair its
   // points. Refine reports that as a Status (the pipeline names the stage and the object), so
   // PCL's console is silenced (L_ALWAYS) when the first ICP refiner is made; the level is a
@@ -222,7 +223,6 @@ IcpRefiner::IcpRefiner(const IcpRefinerOptions& options)
 }
 
 util::Result<pipeline::RefineResult> IcpRefiner::Refine(const pipeline::RefineInput& input) const {
-  PV_RETURN_IF_ERROR(options_status_);
   PV_RETURN_IF_ERROR(CheckPose(input.cam_from_obj, "initial pose"));
   if (input.votes == nullptr) return util::FailedPrecondition("ICP needs RefineInput::votes (observed points)");
   if (input.model == nullptr) return util::FailedPrecondition("ICP needs RefineInput::model (model vertices)");

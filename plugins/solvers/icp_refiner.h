@@ -21,6 +21,7 @@
 // Thread-safety: Refine is const; every PCL object lives on the call's stack.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -30,22 +31,23 @@
 
 namespace posevote::solvers {
 
+enum class IcpMethod { kPointToPoint, kPointToPlane };
+
 struct IcpRefinerOptions {
-  std::string method = "point_to_point";  // point_to_point | point_to_plane
+  IcpMethod method = IcpMethod::kPointToPoint;  // point_to_point | point_to_plane
   int max_iterations = 500;               // as PVN3D's ICP
   double max_correspondence_m = 0.02;     // pairs farther apart are rejected (m)
   double transformation_epsilon = 1e-9;   // convergence: squared translation step (m²)
   int max_points = 2000;                  // per cloud, spread evenly (0 = all)
   int normal_neighbours = 16;             // k for the target normals (point_to_plane)
-  // kInvalidArgument for an unknown method or a value out of the schema's range.
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<IcpRefinerOptions> IcpRefinerSchema();
 
 class IcpRefiner final : public pipeline::PoseRefiner {
  public:
-  explicit IcpRefiner(const IcpRefinerOptions& options);
+  // kInvalidArgument with IcpRefinerSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<IcpRefiner>> Create(const IcpRefinerOptions& options);
 
   // Needs input.votes (observed points) and input.model (vertices). Errors:
   // kInvalidArgument for invalid options, an improper initial pose or non-finite points;
@@ -59,8 +61,8 @@ class IcpRefiner final : public pipeline::PoseRefiner {
   std::vector<std::string> Provides() const override;
 
  private:
+  explicit IcpRefiner(const IcpRefinerOptions& options);
   IcpRefinerOptions options_;
-  util::Status options_status_;
   bool point_to_plane_ = false;
 };
 

@@ -11,11 +11,6 @@ namespace posevote::solvers {
 
 namespace {
 
-const std::vector<std::string>& WeightingChoices() {
-  static const std::vector<std::string> kChoices = {"none", "spread"};
-  return kChoices;
-}
-
 // kDegenerate when the weighted covariance `covariance` of the set called `name` is that of
 // coincident or collinear points.
 util::Status CheckExtents(const Eigen::Matrix3d& covariance, const char* name, const RigidFitTolerances& tolerances) {
@@ -97,20 +92,11 @@ util::Result<geometry::Rigid3d> FitRigid(const Points3d& source, const Points3d&
   return fit;
 }
 
-util::Status KabschOptions::Validate() const {
-  if (weighting != "none" && weighting != "spread") return UnknownChoice("weighting", weighting, WeightingChoices());
-  if (!(spread_floor_m > 0)) return util::InvalidArgument("spread_floor_m must be > 0");
-  if (!(collinear_tolerance >= 0 && collinear_tolerance <= 0.5)) {
-    return util::InvalidArgument("collinear_tolerance must be in [0, 0.5]");
-  }
-  if (!(min_extent_m >= 0)) return util::InvalidArgument("min_extent_m must be >= 0");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<KabschOptions> KabschSchema() {
   config::OptionsSchema<KabschOptions> s;
   s.Add("weighting", &KabschOptions::weighting)
-      .Choices(WeightingChoices())
+      .Choices({{"none", KabschWeighting::kNone}, {"spread", KabschWeighting::kSpread}})
       .Help("field weights: none (all 1, as the reference) or spread (1 / (spread² + spread_floor_m²))");
   s.Add("spread_floor_m", &KabschOptions::spread_floor_m)
       .Min(1e-9)
@@ -126,12 +112,16 @@ config::OptionsSchema<KabschOptions> KabschSchema() {
   return s;
 }
 
+util::Result<std::unique_ptr<KabschSolver>> KabschSolver::Create(const KabschOptions& options) {
+  PV_RETURN_IF_ERROR(KabschSchema().Validate(options, "solver/kabsch"));
+  return std::unique_ptr<KabschSolver>(new KabschSolver(options));
+}
+
 KabschSolver::KabschSolver(const KabschOptions& options)
-    : options_(options), options_status_(options.Validate()), spread_weighting_(options.weighting == "spread") {}
+    : options_(options), spread_weighting_(options.weighting == KabschWeighting::kSpread) {}
 
 util::Result<geometry::Rigid3d> KabschSolver::Solve(const Points3d& model_points,
                                                     const pipeline::Keypoints& keypoints) const {
-  PV_RETURN_IF_ERROR(options_status_);
   auto fields = UsableFields(model_points, keypoints);
   if (!fields.ok()) return fields.status();
   Eigen::VectorXd weights = Eigen::VectorXd::Zero(model_points.rows());

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -43,20 +44,21 @@ struct RigidFitTolerances {
 util::Result<geometry::Rigid3d> FitRigid(const Points3d& source, const Points3d& target, const Eigen::VectorXd& weights,
                                          const RigidFitTolerances& tolerances = {});
 
+enum class KabschWeighting { kNone, kSpread };
+
 struct KabschOptions {
-  std::string weighting = "none";  // none: every usable field weighs 1 (the reference); spread: w = 1/(s² + floor²)
+  KabschWeighting weighting = KabschWeighting::kNone;  // none: every usable field weighs 1 (the reference); spread: w = 1/(s² + floor²)
   double spread_floor_m = 0.001;   // added in quadrature to each field's spread (m), bounds the weights
   double collinear_tolerance = 1e-3;
   double min_extent_m = 1e-6;
-  // kInvalidArgument for an unknown weighting or a value out of the schema's range.
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<KabschOptions> KabschSchema();
 
 class KabschSolver final : public pipeline::PoseSolver {
  public:
-  explicit KabschSolver(const KabschOptions& options);
+  // kInvalidArgument with KabschSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<KabschSolver>> Create(const KabschOptions& options);
 
   // Fits to the usable fields (those whose field_status is OK). Spread weighting reads
   // keypoints.spread_m, else the covariances' traces (see SpreadWeights). Errors: as
@@ -69,8 +71,8 @@ class KabschSolver final : public pipeline::PoseSolver {
   std::vector<std::string> Provides() const override;
 
  private:
+  explicit KabschSolver(const KabschOptions& options);
   KabschOptions options_;
-  util::Status options_status_;
   bool spread_weighting_ = false;
 };
 

@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "posevote/geometry/kdtree.h"
 #include "posevote/geometry/mesh.h"
-#include "solvers/nearest.h"
 
 namespace posevote::solvers {
 
@@ -34,7 +34,7 @@ Points3f EstimateNormals(const Points3f& points, int neighbours) {
   Points3f finite(static_cast<Eigen::Index>(finite_rows.size()), 3);
   for (std::size_t j = 0; j < finite_rows.size(); ++j)
     finite.row(static_cast<Eigen::Index>(j)) = points.row(finite_rows[j]);
-  const NearestPointIndex index(std::move(finite));
+  const geometry::KdTree<float> index(std::move(finite));
 
   Points3f normals = Points3f::Zero(points.rows(), 3);
   std::vector<int> rows;
@@ -42,7 +42,10 @@ Points3f EstimateNormals(const Points3f& points, int neighbours) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen;
   for (std::size_t j = 0; j < finite_rows.size(); ++j) {
     const Eigen::Vector3f query = index.points().row(static_cast<Eigen::Index>(j)).transpose();
-    const int found = index.KNearest(query, neighbours, rows, squared_distances);
+    rows.resize(static_cast<std::size_t>(std::max(0, neighbours)));
+    squared_distances.resize(rows.size());
+    const int found = index.KNearest(query.data(), neighbours, rows.data(), squared_distances.data());
+    rows.resize(static_cast<std::size_t>(found));
     if (found < 3) continue;
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
     for (int r : rows) mean += index.points().row(r).transpose().cast<double>();

@@ -14,7 +14,7 @@ namespace posevote::solvers {
 
 // Per point the normal of the least-squares plane through its `neighbours` nearest points
 // (itself included): the eigenvector of the smallest eigenvalue of their covariance, as PCL's
-// NormalEstimation computes it. The k-NN search uses NearestPointIndex (nanoflann): Debian's
+// NormalEstimation computes it. The k-NN search uses geometry::KdTree (nanoflann): Debian's
 // PCL searches through FLANN, which opens an OpenMP parallel region for every single-point
 // query (~1.2 µs each on the 2-core build machine), about four times the search itself.
 // O(N k log N). Non-finite points, and points whose neighbourhood is a line or a point (or

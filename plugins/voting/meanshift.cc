@@ -265,22 +265,11 @@ FieldMode ShiftField(const pipeline::VoteInput& input, int f, const FieldSetting
 
 }  // namespace
 
-util::Status MeanShiftOptions::Validate() const {
-  if (variant != "blurring" && variant != "classic") {
-    return util::InvalidArgument("voter/meanshift: variant must be blurring or classic, got '" + variant + "'");
-  }
-  if (!(bandwidth_m > 0.0) || !std::isfinite(bandwidth_m)) {
-    return util::InvalidArgument("voter/meanshift: bandwidth_m must be a positive length (m)");
-  }
-  if (max_iterations < 1) return util::InvalidArgument("voter/meanshift: max_iterations must be >= 1");
-  if (threads < 0) return util::InvalidArgument("voter/meanshift: threads must be >= 0 (0 = all hardware threads)");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<MeanShiftOptions> MeanShiftSchema() {
   config::OptionsSchema<MeanShiftOptions> schema;
   schema.Add("variant", &MeanShiftOptions::variant)
-      .Choices({"blurring", "classic"})
+      .Choices({{"blurring", MeanShiftVariant::kBlurring}, {"classic", MeanShiftVariant::kClassic}})
       .Help("blurring: all modes move together (FFB6D); classic: shift against the original votes (PVN3D)");
   schema.Add("bandwidth_m", &MeanShiftOptions::bandwidth_m)
       .Unit("m")
@@ -295,9 +284,14 @@ config::OptionsSchema<MeanShiftOptions> MeanShiftSchema() {
   return schema;
 }
 
+util::Result<std::unique_ptr<MeanShiftVoter>> MeanShiftVoter::Create(const MeanShiftOptions& options) {
+  PV_RETURN_IF_ERROR(MeanShiftSchema().Validate(options, "voter/meanshift"));
+  return std::unique_ptr<MeanShiftVoter>(new MeanShiftVoter(options));
+}
+
 MeanShiftVoter::MeanShiftVoter(const MeanShiftOptions& options)
-    : options_(options), options_status_(options.Validate()) {
-  blurring_ = options_.variant == "blurring";
+    : options_(options) {
+  blurring_ = options_.variant == MeanShiftVariant::kBlurring;
   const int hardware = static_cast<int>(std::thread::hardware_concurrency());
   threads_ = options_.threads > 0 ? options_.threads : std::max(hardware, 1);
 }
@@ -309,7 +303,6 @@ std::vector<std::string> MeanShiftVoter::Requires() const {
 std::vector<std::string> MeanShiftVoter::Provides() const { return {std::string(plugin::capability::kKeypoints)}; }
 
 util::Result<pipeline::Keypoints> MeanShiftVoter::Vote(const pipeline::VoteInput& input) const {
-  PV_RETURN_IF_ERROR(options_status_);
   if (!input.offsets_have_magnitude) {
     return util::FailedPrecondition("voter/meanshift (object " + std::to_string(input.obj_id) +
                                     "): the offsets carry only directions, but MeanShift votes with the points "

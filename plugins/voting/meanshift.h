@@ -51,6 +51,7 @@
 // case), O(n) memory per thread.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -60,27 +61,29 @@
 
 namespace posevote::voting {
 
+enum class MeanShiftVariant { kBlurring, kClassic };
+
 struct MeanShiftOptions {
-  std::string variant = "blurring";  // blurring [FFB6D] | classic [PVN3D]
+  MeanShiftVariant variant = MeanShiftVariant::kBlurring;  // blurring [FFB6D] | classic [PVN3D]
   double bandwidth_m = 0.04;         // Gaussian kernel bandwidth h (m); PVN3D configs set 0.08
   int max_iterations = 300;          // updates at most
   int threads = 0;                   // OpenMP threads for the O(n²) loops; 0 = all hardware threads
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<MeanShiftOptions> MeanShiftSchema();
 
 class MeanShiftVoter final : public pipeline::Voter {
  public:
-  explicit MeanShiftVoter(const MeanShiftOptions& options);
+  // kInvalidArgument with MeanShiftSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<MeanShiftVoter>> Create(const MeanShiftOptions& options);
   util::Result<pipeline::Keypoints> Vote(const pipeline::VoteInput& input) const override;
   std::vector<std::string> Requires() const override;  // offsets, offset_magnitude
   std::vector<std::string> Provides() const override;  // keypoints
   const MeanShiftOptions& options() const { return options_; }
 
  private:
+  explicit MeanShiftVoter(const MeanShiftOptions& options);
   MeanShiftOptions options_;
-  util::Status options_status_;
   bool blurring_ = true;
   int threads_ = 1;
 };

@@ -84,16 +84,6 @@ int CountInliers(const Lines& lines, const double h[3], double cos_min2) {
 
 }  // namespace
 
-util::Status RansacOptions::Validate() const {
-  if (hypotheses < 1) return util::InvalidArgument("voter/ransac: hypotheses must be >= 1");
-  if (!(inlier_cos >= 0.0 && inlier_cos < 1.0)) {
-    return util::InvalidArgument("voter/ransac: inlier_cos must be in [0, 1)");
-  }
-  if (!(confidence > 0.0 && confidence < 1.0))
-    return util::InvalidArgument("voter/ransac: confidence must be in (0, 1)");
-  if (max_rounds < 1) return util::InvalidArgument("voter/ransac: max_rounds must be >= 1");
-  return util::Status::Ok();
-}
 
 config::OptionsSchema<RansacOptions> RansacSchema() {
   config::OptionsSchema<RansacOptions> schema;
@@ -111,7 +101,12 @@ config::OptionsSchema<RansacOptions> RansacSchema() {
   return schema;
 }
 
-RansacVoter::RansacVoter(const RansacOptions& options) : options_(options), options_status_(options.Validate()) {}
+util::Result<std::unique_ptr<RansacVoter>> RansacVoter::Create(const RansacOptions& options) {
+  PV_RETURN_IF_ERROR(RansacSchema().Validate(options, "voter/ransac"));
+  return std::unique_ptr<RansacVoter>(new RansacVoter(options));
+}
+
+RansacVoter::RansacVoter(const RansacOptions& options) : options_(options) {}
 
 std::vector<std::string> RansacVoter::Requires() const { return {std::string(plugin::capability::kOffsets)}; }
 
@@ -120,7 +115,6 @@ std::vector<std::string> RansacVoter::Provides() const {
 }
 
 util::Result<pipeline::Keypoints> RansacVoter::Vote(const pipeline::VoteInput& input) const {
-  PV_RETURN_IF_ERROR(options_status_);
   PV_RETURN_IF_ERROR(CheckVoteInput(input, "voter/ransac"));
   const int num_points = input.num_points();
   const int num_fields = input.num_fields();

@@ -24,6 +24,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -42,22 +43,22 @@ struct RansacOptions {
   double confidence = 0.99;  // stop when 1 − (1 − r²)^H exceeds it ([PVNet] 0.99)
   int max_rounds = 20;       // rounds at most ([PVNet] 20)
   int seed = 0;              // std::mt19937 seed (with the field index)
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<RansacOptions> RansacSchema();
 
 class RansacVoter final : public pipeline::Voter {
  public:
-  explicit RansacVoter(const RansacOptions& options);
+  // kInvalidArgument with RansacSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<RansacVoter>> Create(const RansacOptions& options);
   util::Result<pipeline::Keypoints> Vote(const pipeline::VoteInput& input) const override;
   std::vector<std::string> Requires() const override;  // offsets (directions suffice)
   std::vector<std::string> Provides() const override;  // keypoints, keypoint_covariance
   const RansacOptions& options() const { return options_; }
 
  private:
+  explicit RansacVoter(const RansacOptions& options);
   RansacOptions options_;
-  util::Status options_status_;
 };
 
 }  // namespace posevote::voting

@@ -12,36 +12,10 @@
 
 namespace posevote::voting {
 
-bool ParseRobustLoss(const std::string& word, RobustLoss* loss) {
-  if (word == "none") {
-    *loss = RobustLoss::kNone;
-  } else if (word == "huber") {
-    *loss = RobustLoss::kHuber;
-  } else if (word == "cauchy") {
-    *loss = RobustLoss::kCauchy;
-  } else {
-    return false;
-  }
-  return true;
-}
-
-util::Status WvwvOptions::Validate() const {
-  RobustLoss loss;
-  if (top_k < 0) return util::InvalidArgument("voter/wvwv: top_k must be >= 0, got " + std::to_string(top_k));
-  if (!ParseRobustLoss(robust.loss, &loss)) {
-    return util::InvalidArgument("voter/wvwv: robust.loss must be none, huber or cauchy, got '" + robust.loss + "'");
-  }
-  if (!(robust.scale_m > 0.0) || !std::isfinite(robust.scale_m)) {
-    return util::InvalidArgument("voter/wvwv: robust.scale_m must be a positive length (m)");
-  }
-  if (robust.iterations < 1) return util::InvalidArgument("voter/wvwv: robust.iterations must be >= 1");
-  return util::Status::Ok();
-}
-
 config::OptionsSchema<WvwvOptions> WvwvSchema() {
   config::OptionsSchema<WvwvRobustOptions> robust;
   robust.Add("loss", &WvwvRobustOptions::loss)
-      .Choices({"none", "huber", "cauchy"})
+      .Choices({{"none", RobustLoss::kNone}, {"huber", RobustLoss::kHuber}, {"cauchy", RobustLoss::kCauchy}})
       .Help("robust loss on the point-to-line distance; none = plain weighted least squares");
   robust.Add("scale_m", &WvwvRobustOptions::scale_m)
       .Unit("m")
@@ -59,12 +33,15 @@ config::OptionsSchema<WvwvOptions> WvwvSchema() {
   return schema;
 }
 
-WvwvVoter::WvwvVoter(const WvwvOptions& options) : options_(options), options_status_(options.Validate()) {
-  if (options_status_.ok()) {
-    PV_CHECK(ParseRobustLoss(options_.robust.loss, &robust_.loss));
-    robust_.scale_m = options_.robust.scale_m;
-    robust_.iterations = options_.robust.iterations;
-  }
+util::Result<std::unique_ptr<WvwvVoter>> WvwvVoter::Create(const WvwvOptions& options) {
+  PV_RETURN_IF_ERROR(WvwvSchema().Validate(options, "voter/wvwv"));
+  return std::unique_ptr<WvwvVoter>(new WvwvVoter(options));
+}
+
+WvwvVoter::WvwvVoter(const WvwvOptions& options) : options_(options) {
+  robust_.loss = options_.robust.loss;
+  robust_.scale_m = options_.robust.scale_m;
+  robust_.iterations = options_.robust.iterations;
 }
 
 std::vector<std::string> WvwvVoter::Requires() const { return {std::string(plugin::capability::kOffsets)}; }
@@ -74,7 +51,6 @@ std::vector<std::string> WvwvVoter::Provides() const {
 }
 
 util::Result<pipeline::Keypoints> WvwvVoter::Vote(const pipeline::VoteInput& input) const {
-  PV_RETURN_IF_ERROR(options_status_);
   PV_RETURN_IF_ERROR(CheckVoteInput(input, "voter/wvwv"));
   const int num_points = input.num_points();
   const int num_fields = input.num_fields();

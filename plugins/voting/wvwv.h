@@ -27,6 +27,7 @@
 // buffer is allocated once per call, nothing per field.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -38,7 +39,7 @@
 namespace posevote::voting {
 
 struct WvwvRobustOptions {
-  std::string loss = "none";  // none | huber | cauchy
+  RobustLoss loss = RobustLoss::kNone;  // none | huber | cauchy
   double scale_m = 0.01;      // s of the loss (m): residuals above it are down-weighted
   int iterations = 10;        // IRLS reweightings at most
 };
@@ -46,27 +47,23 @@ struct WvwvRobustOptions {
 struct WvwvOptions {
   int top_k = 80;  // most confident votes per field; 0 = all (80 as in [DFTr]'s code)
   WvwvRobustOptions robust;
-  // kInvalidArgument naming the first bad value (for Options built in code, not from YAML).
-  util::Status Validate() const;
 };
 
 config::OptionsSchema<WvwvOptions> WvwvSchema();
 
 class WvwvVoter final : public pipeline::Voter {
  public:
-  explicit WvwvVoter(const WvwvOptions& options);
+  // kInvalidArgument with WvwvSchema()'s message for options it refuses.
+  static util::Result<std::unique_ptr<WvwvVoter>> Create(const WvwvOptions& options);
   util::Result<pipeline::Keypoints> Vote(const pipeline::VoteInput& input) const override;
   std::vector<std::string> Requires() const override;  // offsets (directions suffice)
   std::vector<std::string> Provides() const override;  // keypoints, keypoint_covariance
   const WvwvOptions& options() const { return options_; }
 
  private:
+  explicit WvwvVoter(const WvwvOptions& options);
   WvwvOptions options_;
-  util::Status options_status_;
   RobustSettings robust_;
 };
-
-// "none" / "huber" / "cauchy" → RobustLoss; false for another word.
-bool ParseRobustLoss(const std::string& word, RobustLoss* loss);
 
 }  // namespace posevote::voting

@@ -1,6 +1,6 @@
 // Metrics (eval/metrics.h, eval/bop_errors.h), dataset scoring (eval/evaluation.h), the BOP
 // reader (io/bop.h), BOP result CSVs (io/results.h) and synthetic scenes
-// (pipeline/synthetic*.h).
+// (synth/*.h).
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
@@ -13,8 +13,8 @@
 #include "posevote/eval/metrics.h"
 #include "posevote/io/bop.h"
 #include "posevote/io/results.h"
-#include "posevote/pipeline/synthetic.h"
-#include "posevote/pipeline/synthetic_dataset.h"
+#include "posevote/synth/scene.h"
+#include "posevote/synth/dataset.h"
 
 namespace posevote::python {
 
@@ -537,7 +537,7 @@ void BindData(py::module_& m) {
       [](const std::string& out, int scenes, int frames, std::uint64_t seed, int width, int height,
          const py::object& min_objects, const py::object& max_objects, int num_threads, const std::string& models_dir,
          const std::vector<int>& objects, bool builtin, int instances) {
-        pipeline::SyntheticDatasetOptions o;
+        synth::SyntheticDatasetOptions o;
         o.num_scenes = scenes;
         o.frames_per_scene = frames;
         o.seed = seed;
@@ -561,10 +561,10 @@ void BindData(py::module_& m) {
         o.instances = instances;
         std::vector<std::string> warnings;  // collected without the GIL, raised as Python warnings after
         o.warning = [&warnings](const std::string& line) { warnings.push_back(line); };
-        util::Result<pipeline::SyntheticDatasetSummary> summary = util::Internal("not run");
+        util::Result<synth::SyntheticDatasetSummary> summary = util::Internal("not run");
         {
           py::gil_scoped_release release;
-          summary = pipeline::GenerateSyntheticDataset(out, o);
+          summary = synth::GenerateSyntheticDataset(out, o);
         }
         const py::object warn = py::module_::import("warnings").attr("warn");
         for (const std::string& line : warnings) warn(line, py::module_::import("builtins").attr("UserWarning"), 2);
@@ -592,13 +592,13 @@ void BindData(py::module_& m) {
       [](const py::handle& objects, std::uint64_t seed, int width, int height, int objects_per_frame,
          double depth_noise_m) {
         auto set = ObjectsOf(objects);
-        pipeline::SyntheticSceneOptions options = pipeline::SceneOptionsForImage(width, height);
+        synth::SyntheticSceneOptions options = synth::SceneOptionsForImage(width, height);
         options.objects_per_frame = objects_per_frame;
         options.depth_noise_m = depth_noise_m;
         util::Result<pipeline::Frame> frame = util::Internal("not run");
         {
           py::gil_scoped_release release;
-          frame = pipeline::RenderSyntheticFrame(*set, options, seed);
+          frame = synth::RenderSyntheticFrame(*set, options, seed);
         }
         return FrameDict(ValueOrThrow(std::move(frame)));
       },

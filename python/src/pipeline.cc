@@ -7,7 +7,7 @@
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/util/timer.h"
 
 namespace posevote::python {
@@ -235,12 +235,12 @@ void BindPipeline(py::module_& m) {
       .def_static(
           "synthetic",
           [](int num_objects, int num_keypoints) {
-            pipeline::SyntheticObjectsOptions options;
+            synth::SyntheticObjectsOptions options;
             options.num_keypoints = num_keypoints;
             util::Result<pipeline::ObjectSet> made = util::Internal("not run");
             {
               py::gil_scoped_release release;
-              made = pipeline::MakeSyntheticObjects(num_objects, options);
+              made = synth::MakeSyntheticObjects(num_objects, options);
             }
             return PyObjectSet{std::make_shared<pipeline::ObjectSet>(ValueOrThrow(std::move(made)))};
           },

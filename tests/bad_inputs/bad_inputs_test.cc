@@ -35,7 +35,7 @@
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/dataset.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
 
 namespace posevote {
@@ -429,12 +429,12 @@ struct SceneFixture {
 const SceneFixture& Scene() {
   static const SceneFixture* scene = [] {
     auto* s = new SceneFixture();
-    auto objects = pipeline::MakeSyntheticObjects(3);
+    auto objects = synth::MakeSyntheticObjects(3);
     PV_CHECK_MSG(objects.ok(), objects.status().ToString());
     s->objects = std::move(objects).value();
-    pipeline::SyntheticSceneOptions options = pipeline::SceneOptionsForImage(320, 240);
+    synth::SyntheticSceneOptions options = synth::SceneOptionsForImage(320, 240);
     options.objects_per_frame = 1;
-    auto frame = pipeline::RenderSyntheticFrame(s->objects, options, 7);
+    auto frame = synth::RenderSyntheticFrame(s->objects, options, 7);
     PV_CHECK_MSG(frame.ok(), frame.status().ToString());
     s->frame = std::move(frame).value();
     return s;

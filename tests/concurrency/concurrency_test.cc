@@ -17,7 +17,7 @@
 
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/util/parallel_for.h"
 
 #if defined(__SANITIZE_THREAD__)
@@ -75,10 +75,10 @@ void ExpectSameResult(const FrameResult& a, const FrameResult& b, const std::str
 class ConcurrencyTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    auto objects = MakeSyntheticObjects(3);
+    auto objects = synth::MakeSyntheticObjects(3);
     ASSERT_TRUE(objects.ok()) << objects.status().ToString();
     objects_ = new ObjectSet(std::move(objects).value());
-    SyntheticSceneOptions scene;
+    synth::SyntheticSceneOptions scene;
     scene.width = 320;
     scene.height = 240;
     scene.fx = scene.fy = 533.0;
@@ -86,7 +86,7 @@ class ConcurrencyTest : public ::testing::Test {
     scene.cy = 120.0;
     frames_ = new std::vector<Frame>();
     for (int f = 0; f < kFrames; ++f) {
-      auto frame = RenderSyntheticFrame(*objects_, scene, 100 + static_cast<std::uint64_t>(f));
+      auto frame = synth::RenderSyntheticFrame(*objects_, scene, 100 + static_cast<std::uint64_t>(f));
       ASSERT_TRUE(frame.ok()) << frame.status().ToString();
       frames_->push_back(std::move(frame).value());
     }

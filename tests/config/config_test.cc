@@ -1060,5 +1060,139 @@ TEST_F(ConfigTest, MangledConfigsNeverCrash) {
   Exercise(dashes + "x", pipeline_.schema(), registry_);
 }
 
+// --- Cross-field rules and typed enums --------------------------------------------------------
+
+enum class Weighting { kUniform, kSpread };
+struct RansacOptions {
+  int hypotheses = 128;
+  int min_inliers = 3;
+  Weighting weighting = Weighting::kUniform;
+};
+OptionsSchema<RansacOptions> RansacSchema() {
+  OptionsSchema<RansacOptions> s;
+  s.Add("hypotheses", &RansacOptions::hypotheses).Min(1).Help("hypotheses per round");
+  s.Add("min_inliers", &RansacOptions::min_inliers).Min(1).Help("votes a hypothesis needs");
+  s.Add("weighting", &RansacOptions::weighting)
+      .Choices({{"uniform", Weighting::kUniform}, {"spread", Weighting::kSpread}})
+      .Help("vote weights");
+  s.Rule("min_inliers <= hypotheses", {"min_inliers", "hypotheses"}, [](const RansacOptions& o) {
+    return o.min_inliers <= o.hypotheses ? std::string()
+                                         : "min_inliers (" + std::to_string(o.min_inliers) +
+                                               ") must not exceed hypotheses (" + std::to_string(o.hypotheses) + ")";
+  });
+  return s;
+}
+
+struct RuleTestConfig {
+  ComponentConfig voter;
+};
+
+class RuleTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(registry_.Add(plugin::MakePluginInfo<TestPlugin<RansacOptions>, RansacOptions>(
+                                  "voter/ransac", "test plugin", RansacSchema()))
+                    .ok());
+    config_.Add("voter", &RuleTestConfig::voter).Kind("voter").Required();
+  }
+  ConfigNode Parse(const std::string& text) {
+    Diagnostics d;
+    std::optional<ConfigNode> node = ParseYamlString(text, "test.yaml", d);
+    EXPECT_TRUE(node.has_value() && d.empty()) << d.ToString();
+    return node ? *node : ConfigNode::Null();
+  }
+  std::string ResolveErrors(const ConfigNode& root) const {
+    Diagnostics d;
+    config_.schema().Resolve(root, "", &registry_, d);
+    return d.ToString();
+  }
+  plugin::Registry registry_;
+  OptionsSchema<RuleTestConfig> config_;
+};
+
+// A cross-field rule is written once, in the schema, and refuses the same params with the same
+// message from a file, from --set, when the plugin is made through the registry, and for an
+// Options struct built in code; each at its own FILE:LINE:COL (the first param the rule names).
+TEST_F(RuleTest, CrossFieldRuleRefusesAlikeFromYamlSetAndCreation) {
+  const std::string message = "min_inliers (5) must not exceed hypotheses (4)";
+  const ConfigNode file = Parse("voter:\n  type: voter/ransac\n  params: {hypotheses: 4, min_inliers: 5}\n");
+  EXPECT_EQ(ResolveErrors(file), "test.yaml:3:40: error: voter.params.min_inliers: " + message + "\n");
+
+  ConfigNode set = Parse("voter:\n  type: voter/ransac\n  params: {hypotheses: 4}\n");
+  Diagnostics d;
+  ASSERT_TRUE(ApplyOverride(set, "voter.params.min_inliers=5", 1, d));
+  EXPECT_EQ(ResolveErrors(set), "--set:1:26: error: voter.params.min_inliers: " + message + "\n");
+
+  // Creation through the registry from the written params (never resolved by the caller).
+  const ConfigNode& params = *file.Find("voter")->Find("params");
+  auto created = registry_.CreatePlugin("voter/ransac", params, "voter.params");
+  ASSERT_FALSE(created.ok());
+  EXPECT_EQ(created.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(created.status().message(),
+            "creating 'voter/ransac': test.yaml:3:40: error: voter.params.min_inliers: " + message);
+  // Without a path the registry names the plugin key.
+  EXPECT_EQ(registry_.CreatePlugin("voter/ransac", params).status().message(),
+            "creating 'voter/ransac': test.yaml:3:40: error: voter/ransac.min_inliers: " + message);
+  // The params that pass create the plugin, defaults filled.
+  ASSERT_TRUE(registry_.CreatePlugin("voter/ransac", Parse("min_inliers: 4\nhypotheses: 4\n")).ok());
+
+  // A struct built in code: the same check, no file to point at.
+  RansacOptions options;
+  options.hypotheses = 4;
+  options.min_inliers = 5;
+  EXPECT_EQ(RansacSchema().Validate(options, "voter/ransac").message(), "voter/ransac.min_inliers: " + message);
+  options.min_inliers = 4;
+  EXPECT_TRUE(RansacSchema().Validate(options, "voter/ransac").ok());
+  // Rules run only on params that passed their own checks (no second error for the same value).
+  EXPECT_EQ(ResolveErrors(Parse("voter:\n  type: voter/ransac\n  params: {hypotheses: 0, min_inliers: 5}\n")),
+            "test.yaml:3:24: error: voter.params.hypotheses: 0 is out of range: expected a value >= 1\n");
+  // `plugins --params` lists the rule, as a last row.
+  const std::string described = RansacSchema().schema().Describe();
+  const std::size_t last_row = described.rfind('\n', described.size() - 2) + 1;
+  EXPECT_TRUE(described.compare(last_row, 5, "rule ") == 0 && described.ends_with(" min_inliers <= hypotheses\n"))
+      << described;
+}
+
+// An enum option is typed in C++ and read, written, dumped and listed as its string.
+TEST_F(RuleTest, TypedEnumReadsWritesAndListsAsItsString) {
+  const OptionsSchema<RansacOptions> schema = RansacSchema();
+  const ParamSpec* spec = schema.schema().Find("weighting");
+  ASSERT_NE(spec, nullptr);
+  EXPECT_EQ(spec->type, ParamType::kEnum);
+  EXPECT_EQ(spec->choices, (std::vector<std::string>{"uniform", "spread"}));
+  EXPECT_EQ(EmitYamlInline(spec->default_value), "uniform");
+  EXPECT_NE(schema.schema().Describe().find("enum(uniform|spread)  uniform"), std::string::npos)
+      << schema.schema().Describe();
+
+  Diagnostics d;
+  const ConfigNode resolved = schema.schema().Resolve(Parse("weighting: spread\n"), "voter.params", nullptr, d);
+  ASSERT_TRUE(d.empty()) << d.ToString();
+  const RansacOptions options = schema.Read(resolved);
+  EXPECT_EQ(options.weighting, Weighting::kSpread);
+  // dump-config writes the resolved node; the struct writes back to the same text.
+  EXPECT_EQ(EmitYamlInline(resolved), "{hypotheses: 128, min_inliers: 3, weighting: spread}");
+  EXPECT_EQ(EmitYamlInline(schema.Write(options)), EmitYamlInline(resolved));
+  EXPECT_EQ(EmitYamlInline(schema.DefaultsNode()), "{hypotheses: 128, min_inliers: 3, weighting: uniform}");
+
+  EXPECT_EQ(ResolveErrors(Parse("voter:\n  type: voter/ransac\n  params: {weighting: sprad}\n")),
+            "test.yaml:3:23: error: voter.params.weighting: unknown choice 'sprad' (did you mean 'spread'?); "
+            "expected one of uniform, spread\n");
+  RansacOptions bad;
+  bad.weighting = static_cast<Weighting>(7);
+  EXPECT_EQ(schema.Validate(bad, "voter/ransac").message(),
+            "voter/ransac.weighting: unknown choice '7'; expected one of uniform, spread");
+}
+
+// One function gives the defaults: OptionsSchema::DefaultsNode, and the params the capability
+// rules read (ParamSchema::WithDefaults of a partial map).
+TEST_F(RuleTest, DefaultsComeFromOneFunction) {
+  const OptionsSchema<RansacOptions> options_schema = RansacSchema();
+  const ParamSchema& schema = options_schema.schema();
+  EXPECT_EQ(EmitYamlInline(schema.Defaults()), EmitYamlInline(options_schema.DefaultsNode()));
+  EXPECT_EQ(EmitYamlInline(schema.WithDefaults(Parse("min_inliers: 7\n"))),
+            "{min_inliers: 7, hypotheses: 128, weighting: uniform}");
+  EXPECT_EQ(EmitYamlInline(schema.WithDefaults(ConfigNode::Null())), EmitYamlInline(schema.Defaults()));
+}
+
 }  // namespace
 }  // namespace posevote::config

@@ -2,24 +2,35 @@
 """Fails when a source file breaks the module layers (issue 17, item 5; docs/architecture.md §5).
 
 Usage: check_layers.py SOURCE_DIR   (or --self-test: the checker on a small tree of known breaks)
+       check_layers.py --include-roots COMPILE_COMMANDS_JSON
 
-The core modules, lowest first: util, geometry, config, plugin, io, render, eval, pipeline, nn.
+The core modules, lowest first: util, geometry, config, plugin, io, render, eval, pipeline, synth, nn.
 Checked in every file under core/include/posevote/<module>/ and core/src/<module>/:
   1. an include of a higher module's header ("posevote/<higher>/..."), an upward include;
   2. an include of another module's private header (a relative path into core/src, such as
      "../geometry/x.h"): core/src/<module>/*.h is private to its module;
-  3. a LibTorch header (<torch/...>, <ATen/...>, <c10/...>) outside nn: util ... pipeline form
+  3. a LibTorch header (<torch/...>, <ATen/...>, <c10/...>) outside nn: util ... synth form
      the torch-free libposevote_core.
 Checked everywhere else (plugins, apps, python, tests, benchmarks, fuzz):
   4. an include of a private core header (a path into core/src).
 Prints every finding as FILE:LINE: message and exits 1 if there is one, 0 otherwise.
+
+--include-roots checks the build instead of the text: core/CMakeLists.txt compiles each module
+against an include root that holds only its own and the lower modules' headers. With the flags
+of each module's own compile command (from the build tree's compile_commands.json), a file that
+includes one header of every module up to it must preprocess, and one that includes a header of
+any higher module must fail with "No such file": an upward include does not build.
 """
+import concurrent.futures
+import json
 import os
 import re
+import shlex
+import subprocess
 import sys
 import tempfile
 
-MODULES = ["util", "geometry", "config", "plugin", "io", "render", "eval", "pipeline", "nn"]
+MODULES = ["util", "geometry", "config", "plugin", "io", "render", "eval", "pipeline", "synth", "nn"]
 RANK = {m: i for i, m in enumerate(MODULES)}
 INCLUDE = re.compile(r'^\s*#\s*include\s*([<"])([^>"]+)[>"]')
 TORCH = re.compile(r"^(torch|ATen|c10)/")
@@ -94,6 +105,8 @@ def self_test():
         "core/src/render/c.cc": '#include "../geometry/private.h"\n#include "posevote/eval/x.h"\n',
         "core/src/pipeline/d.cc": "#include <torch/torch.h>\n#include <vector>\n",
         "core/src/nn/e.cc": "#include <torch/torch.h>\n#include \"posevote/pipeline/x.h\"\n",
+        "core/src/synth/h.cc": '#include "posevote/pipeline/x.h"\n#include "posevote/nn/x.h"\n',
+        "core/src/pipeline/i.cc": '#include "posevote/synth/x.h"\n',
         "plugins/voting/f.cc": '#include "../../core/src/geometry/private.h"\n#include "posevote/util/x.h"\n',
         "tests/g/g.cc": '#include "core/src/io/y.h"\n',
     }
@@ -104,6 +117,8 @@ def self_test():
         "core/src/pipeline/d.cc:1",              # torch outside nn
         "plugins/voting/f.cc:1",                 # private core header from a plugin
         "tests/g/g.cc:1",
+        "core/src/synth/h.cc:2",                 # synth includes nn
+        "core/src/pipeline/i.cc:1",              # pipeline includes synth
     }
     with tempfile.TemporaryDirectory() as root:
         for rel, text in cases.items():
@@ -121,7 +136,79 @@ def self_test():
     return 0
 
 
+def module_commands(compile_commands):
+    """The compile command (as an argument list without -o, -c, the source and the depfile
+    flags) of one source of each core module target, keyed by module."""
+    with open(compile_commands, encoding="utf-8") as f:
+        entries = json.load(f)
+    commands = {}
+    for entry in entries:
+        args = entry["arguments"] if "arguments" in entry else shlex.split(entry["command"])
+        for module in MODULES:
+            if module in commands or f"posevote_{module}.dir/" not in " ".join(args):
+                continue
+            kept, skip = [], False
+            for arg in args:
+                if skip:
+                    skip = False
+                elif arg in ("-o", "-c", "-MT", "-MF"):
+                    skip = True
+                elif arg != "-MD" and arg != entry["file"]:
+                    kept.append(arg)
+            commands[module] = (entry["directory"], kept)
+    return commands
+
+
+def check_include_roots(compile_commands):
+    source = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    include = os.path.join(source, "core", "include", "posevote")
+    first_header = {}
+    for module in MODULES:
+        headers = sorted(h for h in os.listdir(os.path.join(include, module)) if h.endswith(".h"))
+        first_header[module] = f"posevote/{module}/{headers[0]}"
+    commands = module_commands(compile_commands)
+    def preprocess(module, headers):
+        directory, args = commands[module]
+        text = "".join(f'#include "{h}"\n' for h in headers)
+        run = subprocess.run(args + ["-M", "-x", "c++", "-", "-o", os.devnull], cwd=directory, input=text,
+                             capture_output=True, text=True)
+        return run.returncode, run.stderr
+
+    findings = []
+    probes = {}  # (module, higher module or None) → future of preprocess
+    with concurrent.futures.ThreadPoolExecutor(max_workers=4) as pool:
+        for module in MODULES:
+            if module not in commands:
+                if module != "nn":  # nn is built only in LibTorch trees
+                    findings.append(f"{compile_commands}: no compile command of the target posevote_{module}")
+                continue
+            allowed = [first_header[m] for m in MODULES[:RANK[module] + 1]]
+            probes[(module, None)] = pool.submit(preprocess, module, allowed)
+            for higher in MODULES[RANK[module] + 1:]:
+                probes[(module, higher)] = pool.submit(preprocess, module, [first_header[higher]])
+    for (module, higher), probe in probes.items():
+        code, err = probe.result()
+        if higher is None:
+            if code != 0:
+                findings.append(f"{module}: its own and lower modules' headers do not preprocess with its flags:\n{err}")
+        elif code == 0:
+            findings.append(f"{module}: {first_header[higher]}, a header of the higher module {higher}, is "
+                            f"visible to it (core/CMakeLists.txt's include roots do not hold)")
+        elif "No such file" not in err:
+            findings.append(f"{module}: including {first_header[higher]} failed for another reason than a "
+                            f"missing file:\n{err}")
+    for finding in findings:
+        print(finding)
+    if findings:
+        print(f"check_layers --include-roots: {len(findings)} finding(s)")
+        return 1
+    print(f"check_layers --include-roots: {len(commands)} modules see their own and lower headers and no higher one")
+    return 0
+
+
 def main():
+    if len(sys.argv) == 3 and sys.argv[1] == "--include-roots":
+        return check_include_roots(sys.argv[2])
     if len(sys.argv) != 2:
         print(__doc__)
         return 2

@@ -13,6 +13,7 @@
 
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 
 namespace posevote::eval {
 namespace {
@@ -82,7 +83,7 @@ TEST(SymmetryTransformationsTest, IdentityDiscreteAndDiscretisedContinuous) {
 
 TEST(MssdMspdTest, EqualBruteForceOverSymmetries) {
   std::mt19937_64 rng(11);
-  const Points3f points = geometry::SampleSurface(geometry::MakeCylinder(0.03, 0.06, 32), 300, 5).value();
+  const Points3f points = geometry::SampleSurface(synth::MakeCylinder(0.03, 0.06, 32), 300, 5).value();
   const std::vector<Rigid3d> symmetries = SymmetryTransformations(CylinderInfo(), 0.05);
   for (int trial = 0; trial < 12; ++trial) {
     const Rigid3d truth = RandomPoseNear(rng);
@@ -102,7 +103,7 @@ TEST(MssdMspdTest, EqualBruteForceOverSymmetries) {
 
 TEST(MssdMspdTest, ClosedForms) {
   std::mt19937_64 rng(12);
-  const Points3f points = geometry::SampleSurface(geometry::MakeLBlock(0.1, 0.06, 0.03, 0.04), 500, 6).value();
+  const Points3f points = geometry::SampleSurface(synth::MakeLBlock(0.1, 0.06, 0.03, 0.04), 500, 6).value();
   const std::vector<Rigid3d> identity = {Rigid3d()};
   const Rigid3d truth = RandomPoseNear(rng);
   // A pure translation moves every point by Δ: MSSD = ‖Δ‖.
@@ -122,7 +123,7 @@ TEST(MssdMspdTest, ClosedForms) {
 
   // The estimate rotated about the symmetry axis by an exact step of the set: 0. Between steps:
   // at most the chord a point at radius r travels over half a step, 2·r·sin(step/4).
-  const Points3f cylinder = geometry::SampleSurface(geometry::MakeCylinder(0.03, 0.06, 64), 400, 7).value();
+  const Points3f cylinder = geometry::SampleSurface(synth::MakeCylinder(0.03, 0.06, 64), 400, 7).value();
   const io::BopModelInfo info = CylinderInfo();
   const std::vector<Rigid3d> symmetries = SymmetryTransformations(info);
   const double step = 2 * std::numbers::pi / 315;
@@ -217,7 +218,7 @@ TEST(VsdTest, RenderedPlaneShiftedInDepth) {
   // A 2 m × 2 m plate 1 m away fills the 64×48 image (the rays leave the axis by ≤ 1.2 %), so
   // U = I = every pixel and d = shift × ray factor ∈ [shift, 1.02·shift].
   const geometry::CameraIntrinsics camera{200, 200, 31.5, 23.5, 64, 48};
-  const geometry::TriangleMesh plate = geometry::MakeBox(2.0, 2.0, 0.01);
+  const geometry::TriangleMesh plate = synth::MakeBox(2.0, 2.0, 0.01);
   Rigid3d truth;
   truth.translation = Eigen::Vector3d(0, 0, 1.0);
   const cv::Mat test = render::RenderDepth(plate, truth, camera).value();
@@ -233,7 +234,7 @@ TEST(VsdTest, RenderedPlaneShiftedInDepth) {
     for (std::size_t k = 0; k < expected.size(); ++k) EXPECT_EQ(e[k], expected[k]) << shift << " τ#" << k;
   }
   // Disjoint silhouettes (a small object moved out of its own footprint): every e_τ = 1.
-  const geometry::TriangleMesh box = geometry::MakeBox(0.05, 0.05, 0.05);
+  const geometry::TriangleMesh box = synth::MakeBox(0.05, 0.05, 0.05);
   Rigid3d near = truth, aside = truth;
   near.translation.z() = 0.8;
   aside.translation = Eigen::Vector3d(0.15, 0, 0.8);
@@ -269,7 +270,7 @@ namespace {
 // against a direct computation of each point's projection.
 TEST(ProjTest, MeanProjectedDistanceAgainstADirectComputation) {
   std::mt19937_64 rng(21);
-  const Points3f points = geometry::SampleSurface(geometry::MakeLBlock(0.1, 0.06, 0.03, 0.04), 400, 7).value();
+  const Points3f points = geometry::SampleSurface(synth::MakeLBlock(0.1, 0.06, 0.03, 0.04), 400, 7).value();
   for (int trial = 0; trial < 8; ++trial) {
     const geometry::Rigid3d truth = RandomPoseNear(rng);
     geometry::Rigid3d estimate = RandomPoseNear(rng);

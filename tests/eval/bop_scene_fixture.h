@@ -26,6 +26,7 @@
 #include "posevote/io/bop_writer.h"
 #include "posevote/io/results.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 
 namespace posevote::eval::testing {
 
@@ -46,9 +47,9 @@ class BopSceneFixture {
 
   explicit BopSceneFixture(const std::filesystem::path& root, bool write_targets = true) : root_(root) {
     camera_ = {180.0, 180.0, 79.5, 59.5, kWidth, kHeight};
-    meshes_[1] = geometry::MakeLBlock(0.08, 0.05, 0.025, 0.03, 0.008);
-    meshes_[2] = geometry::MakeBox(0.06, 0.04, 0.03, 0.008);
-    meshes_[3] = geometry::MakeCylinder(0.022, 0.06, 24, 0.008);
+    meshes_[1] = synth::MakeLBlock(0.08, 0.05, 0.025, 0.03, 0.008);
+    meshes_[2] = synth::MakeBox(0.06, 0.04, 0.03, 0.008);
+    meshes_[3] = synth::MakeCylinder(0.022, 0.06, 24, 0.008);
     auto pose = [](double rx, double ry, double rz, double x, double y, double z) {
       geometry::Rigid3d p;
       p.rotation = (Eigen::AngleAxisd(rz, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(ry, Eigen::Vector3d::UnitY()) *

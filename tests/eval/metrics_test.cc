@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "posevote/geometry/mesh.h"
+#include "posevote/synth/shapes.h"
 
 #include "eval_test_constants.h"
 
@@ -31,7 +32,7 @@ Rigid3d RandomPose(std::mt19937_64& rng) {
 }
 
 Points3f ModelPoints() {
-  return geometry::SampleSurface(geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05), 2000, 3).value();
+  return geometry::SampleSurface(synth::MakeLBlock(0.12, 0.08, 0.04, 0.05), 2000, 3).value();
 }
 
 TEST(MetricsTest, AddOfIdenticalPosesIsZero) {
@@ -133,7 +134,7 @@ TEST(MetricsTest, OneCallAddSReusesTreesPerModelAndNoticesChangedPoints) {
   std::mt19937_64 rng(8);
   std::vector<Points3f> models;
   for (int m = 0; m < 20; ++m) {
-    models.push_back(geometry::SampleSurface(geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05), 300 + 7 * m,
+    models.push_back(geometry::SampleSurface(synth::MakeLBlock(0.12, 0.08, 0.04, 0.05), 300 + 7 * m,
                                              static_cast<std::uint64_t>(m))
                          .value());
   }
@@ -159,7 +160,7 @@ TEST(MetricsTest, OneCallAddSReusesTreesPerModelAndNoticesChangedPoints) {
 TEST(MetricsTest, AddSOfASymmetryRotationIsZero) {
   // The cylinder's vertices are mapped onto themselves by rotations of 2πk/32 about z: ADD-S is
   // zero up to float rounding of the vertices, while ADD is large.
-  const geometry::TriangleMesh cylinder = geometry::MakeCylinder(0.04, 0.1, 32, 0.01);
+  const geometry::TriangleMesh cylinder = synth::MakeCylinder(0.04, 0.1, 32, 0.01);
   std::mt19937_64 rng(4);
   const Rigid3d truth = RandomPose(rng);
   for (const int k : {1, 5, 16}) {

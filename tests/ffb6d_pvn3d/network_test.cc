@@ -22,7 +22,7 @@
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
 #include "../network/network_test_util.h"
 

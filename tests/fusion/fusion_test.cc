@@ -133,7 +133,8 @@ TEST(DftrFusion, TinyStageShapes) {
   DftrOptions options;
   options.dim = 16;
   options.attention_chunk = 7;
-  DftrFusion block(options);
+  const auto block_owner = DftrFusion::Create(options).value();
+  DftrFusion& block = *block_owner;
   const nn::StageShape stage = Stage("ds3", 8, 5, 6, 6, 7);
   auto bound = block.Bind(stage);
   ASSERT_TRUE(bound.ok()) << bound.status().ToString();
@@ -149,7 +150,8 @@ TEST(DftrFusion, TinyStageShapes) {
 TEST(DftrFusion, TokenCountMismatchIsAnErrorNamingTheStage) {
   DftrOptions options;
   options.dim = 16;
-  DftrFusion block(options);
+  const auto block_owner = DftrFusion::Create(options).value();
+  DftrFusion& block = *block_owner;
   ASSERT_TRUE(block.Bind(Stage("up0", 8, 5, 6, 6, 7)).ok());
   const std::string image_message = ThrownMessage([&] {
     block.Fuse(torch::randn({1, 8, 6, 6}), torch::randn({1, 6, 7}), nn::NetworkInput{});
@@ -163,17 +165,22 @@ TEST(DftrFusion, TokenCountMismatchIsAnErrorNamingTheStage) {
 }
 
 TEST(DftrFusion, BindErrorsNameTheStage) {
+  // heads must divide dim: a cross-field rule of the schema, refused when the block is made
+  // (a Status, no exception), with the message Resolve gives for the same params in a file.
   DftrOptions options;
   options.dim = 10;
   options.heads = 3;
-  DftrFusion bad_heads(options);
-  const auto heads_result = bad_heads.Bind(Stage("ds3", 8, 5, 6, 6, 7));
-  ASSERT_FALSE(heads_result.ok());
-  EXPECT_EQ(heads_result.status().code(), util::StatusCode::kInvalidArgument);
-  EXPECT_NE(heads_result.status().message().find("'ds3'"), std::string::npos);
-  EXPECT_NE(heads_result.status().message().find("heads"), std::string::npos);
+  const auto bad_heads = DftrFusion::Create(options);
+  ASSERT_FALSE(bad_heads.ok());
+  EXPECT_EQ(bad_heads.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad_heads.status().message(), "fusion/dftr.heads: heads (3) must divide dim (10)");
+  util::Diagnostics diagnostics;
+  fusion::DftrSchema().schema().Resolve(*config::ParseYamlString("dim: 10\nheads: 3\n", "dftr.yaml", diagnostics),
+                                        "fusion.params", nullptr, diagnostics);
+  EXPECT_EQ(diagnostics.ToString(), "dftr.yaml:2:8: error: fusion.params.heads: heads (3) must divide dim (10)\n");
 
-  DftrFusion no_points(DftrOptions{});
+  const auto no_points_owner = DftrFusion::Create(DftrOptions{}).value();
+  DftrFusion& no_points = *no_points_owner;
   const auto points_result = no_points.Bind(Stage("up0", 8, 5, 6, 0, 0));
   ASSERT_FALSE(points_result.ok());
   EXPECT_EQ(points_result.status().code(), util::StatusCode::kFailedPrecondition);
@@ -194,7 +201,8 @@ std::int64_t WrapperParameters(std::int64_t image_c, std::int64_t point_c, std::
 TEST(DftrFusion, ParameterCountsAtPaperSizesMatchTheAnchors) {
   DftrOptions ds3_options;
   ds3_options.dim = 2048;
-  DftrFusion ds3(ds3_options);
+  const auto ds3_owner = DftrFusion::Create(ds3_options).value();
+  DftrFusion& ds3 = *ds3_owner;
   ASSERT_TRUE(ds3.Bind(Stage("ds3", 1024, 60, 80, 512, 50)).ok());
   const std::int64_t ds3_block = CountParameters(*ds3.wrapper()->block());
   const std::int64_t ds3_total = CountParameters(*ds3.module());
@@ -203,7 +211,9 @@ TEST(DftrFusion, ParameterCountsAtPaperSizesMatchTheAnchors) {
   EXPECT_NEAR(ds3_block / 1e6, 77.1, 0.05);               // docs/references.md §1.4: ≈ 77.1 M
   EXPECT_NEAR((ds3_total - ds3_block) / 1e6, 6.3, 0.05);  // docs/references.md §1.4: + 6.3 M
 
-  DftrFusion up0(DftrOptions{});  // dim 512
+  const auto up0_owner = DftrFusion::Create(DftrOptions{}).value();
+
+  DftrFusion& up0 = *up0_owner;  // dim 512
   ASSERT_TRUE(up0.Bind(Stage("up0", 256, 120, 160, 256, 200)).ok());
   const std::int64_t up0_block = CountParameters(*up0.wrapper()->block());
   const std::int64_t up0_total = CountParameters(*up0.module());
@@ -218,7 +228,8 @@ TEST(DftrFusion, ParameterCountsAtPaperSizesMatchTheAnchors) {
 
 TEST(DftrFusion, Up0FullSizeForwardInEval) {
   torch::manual_seed(2);
-  DftrFusion up0(DftrOptions{});  // dim 512, 2 heads, 1 layer, chunks of 1024 query rows
+  const auto up0_owner = DftrFusion::Create(DftrOptions{}).value();
+  DftrFusion& up0 = *up0_owner;  // dim 512, 2 heads, 1 layer, chunks of 1024 query rows
   ASSERT_TRUE(up0.Bind(Stage("up0", 256, 120, 160, 256, 200)).ok());
   up0.module()->eval();
   torch::NoGradGuard no_grad;
@@ -234,7 +245,8 @@ TEST(DftrFusion, Up0FullSizeForwardInEval) {
 TEST(DftrFusion, Ds3FullSizeShapes) {
   DftrOptions options;
   options.dim = 2048;
-  DftrFusion ds3(options);
+  const auto ds3_owner = DftrFusion::Create(options).value();
+  DftrFusion& ds3 = *ds3_owner;
   const auto bound = ds3.Bind(Stage("ds3", 1024, 60, 80, 512, 50));
   ASSERT_TRUE(bound.ok());
   EXPECT_EQ(bound.value().image_channels, 1024);
@@ -246,8 +258,9 @@ void ExpectGradientOnEveryParameter(DftrVariant variant) {
   DftrOptions options;
   options.dim = 16;
   options.attention_chunk = 6;
-  options.variant = variant == DftrVariant::kReleased ? "released" : "paper";
-  DftrFusion block(options);
+  options.variant = variant;
+  const auto block_owner = DftrFusion::Create(options).value();
+  DftrFusion& block = *block_owner;
   ASSERT_TRUE(block.Bind(Stage("ds3", 8, 5, 6, 6, 7)).ok());
   block.module()->train();
   const auto [image, points] = block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{});
@@ -256,7 +269,7 @@ void ExpectGradientOnEveryParameter(DftrVariant variant) {
   loss.backward();
   for (const auto& item : block.module()->named_parameters()) {
     ASSERT_TRUE(item.value().grad().defined()) << item.key();
-    EXPECT_GT(item.value().grad().abs().sum().item<double>(), 0.0) << options.variant << ": " << item.key();
+    EXPECT_GT(item.value().grad().abs().sum().item<double>(), 0.0) << (variant == DftrVariant::kReleased ? "released" : "paper") << ": " << item.key();
   }
 }
 
@@ -269,7 +282,8 @@ at::Tensor RunSeeded(std::uint64_t seed) {
   torch::manual_seed(seed);
   DftrOptions options;
   options.dim = 16;
-  DftrFusion block(options);
+  const auto block_owner = DftrFusion::Create(options).value();
+  DftrFusion& block = *block_owner;
   EXPECT_TRUE(block.Bind(Stage("up0", 8, 5, 6, 6, 7)).ok());
   block.module()->train();  // dropout active: the seed must fix its masks too
   const auto [image, points] = block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{});
@@ -393,7 +407,8 @@ TEST(KeypointOffsetsHead, ShapesLayoutAndSigmoidRange) {
   heads::KeypointOffsetsOptions options;
   options.keypoints = 4;
   options.widths = {16, 8};
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(32, 3).ok());
   head.module()->eval();
   torch::NoGradGuard no_grad;
@@ -444,7 +459,8 @@ void RandomiseBatchNorms(torch::nn::Module& module) {
 }
 
 void ExpectFusedEqualsPerBranch(const heads::KeypointOffsetsOptions& options, const at::Tensor& x, int classes) {
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(static_cast<int>(x.size(1)), classes).ok());
   RandomiseBatchNorms(*head.module());
   head.module()->eval();
@@ -494,7 +510,8 @@ TEST(KeypointOffsetsHead, PerHeadWidthsGiveTheLayersAndTheFusedPathStillMatches)
   options.keypoints = 8;
   options.widths = {32, 16, 8};
   options.kp_widths = {32, 16, 12};  // PVN3D's pattern: only the keypoint head's last layer wider
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(40, 5).ok());
   EXPECT_EQ(head.head()->keypoint_offsets()->ptr(6)->as<torch::nn::Conv1dImpl>()->weight.sizes(),
             (c10::IntArrayRef{12, 16, 1}));
@@ -517,9 +534,10 @@ TEST(KeypointOffsetsHead, PerHeadWidthsGiveTheLayersAndTheFusedPathStillMatches)
   ExpectFusedEqualsPerBranch(options, x, 3);
   // Bad per-head widths are named.
   options.ctr_widths = {4, 0};
-  const util::Status bad = heads::KeypointOffsetsHead(options).Bind(40, 5);
-  EXPECT_FALSE(bad.ok());
-  EXPECT_NE(bad.message().find("ctr_widths[1]"), std::string::npos) << bad.message();
+  const auto bad = heads::KeypointOffsetsHead::Create(options);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().message(),
+            "head/keypoint_offsets.ctr_widths[1]: 0 is out of range: expected a value >= 1");
 }
 
 TEST(KeypointOffsetsHead, TrainingAndGradModeUseThePerBranchPath) {
@@ -527,7 +545,8 @@ TEST(KeypointOffsetsHead, TrainingAndGradModeUseThePerBranchPath) {
   heads::KeypointOffsetsOptions options;
   options.keypoints = 2;
   options.widths = {8, 4};
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(6, 3).ok());
   RandomiseBatchNorms(*head.module());
   head.module()->eval();
@@ -543,7 +562,8 @@ TEST(KeypointOffsetsHead, WithoutCenterAndConfidence) {
   options.center = false;
   options.confidence = false;
   options.widths = {8};
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(6, 2).ok());
   const auto out = head.Forward(torch::randn({1, 6, 5}));
   EXPECT_EQ(out.offsets.sizes(), (std::vector<std::int64_t>{1, 3, 5, 3}));
@@ -552,7 +572,7 @@ TEST(KeypointOffsetsHead, WithoutCenterAndConfidence) {
   EXPECT_THROW(head.Forward(torch::randn({1, 7, 5})), std::invalid_argument);
   heads::KeypointOffsetsOptions bad;
   bad.keypoints = 0;
-  EXPECT_EQ(heads::KeypointOffsetsHead(bad).Bind(6, 2).code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(heads::KeypointOffsetsHead::Create(bad).status().code(), util::StatusCode::kInvalidArgument);
 }
 
 TEST(KeypointOffsetsHead, GradientsReachEveryParameter) {
@@ -560,7 +580,8 @@ TEST(KeypointOffsetsHead, GradientsReachEveryParameter) {
   heads::KeypointOffsetsOptions options;
   options.keypoints = 2;
   options.widths = {8, 4};
-  heads::KeypointOffsetsHead head(options);
+  const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
+  heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(6, 3).ok());
   head.module()->train();
   const auto out = head.Forward(torch::randn({2, 6, 9}));
@@ -584,10 +605,12 @@ TEST(KeypointOffsetsHead, FinalInitGainScalesEveryFinalConvAndOnlyIt) {
   heads::KeypointOffsetsOptions small = reference;
   small.final_init_gain = 0.01;
   torch::manual_seed(3);
-  heads::KeypointOffsetsHead a(reference);
+  const auto a_owner = heads::KeypointOffsetsHead::Create(reference).value();
+  heads::KeypointOffsetsHead& a = *a_owner;
   ASSERT_TRUE(a.Bind(6, 3).ok());
   torch::manual_seed(3);
-  heads::KeypointOffsetsHead b(small);
+  const auto b_owner = heads::KeypointOffsetsHead::Create(small).value();
+  heads::KeypointOffsetsHead& b = *b_owner;
   ASSERT_TRUE(b.Bind(6, 3).ok());
   const auto pa = a.module()->named_parameters(), pb = b.module()->named_parameters();
   ASSERT_EQ(pa.size(), pb.size());
@@ -606,7 +629,7 @@ TEST(KeypointOffsetsHead, FinalInitGainScalesEveryFinalConvAndOnlyIt) {
   EXPECT_EQ(scaled, 5);  // seg, kp, ctr, kp score, ctr score
   heads::KeypointOffsetsOptions bad = reference;
   bad.final_init_gain = -1;
-  EXPECT_EQ(heads::KeypointOffsetsHead(bad).Bind(6, 3).code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(heads::KeypointOffsetsHead::Create(bad).status().code(), util::StatusCode::kInvalidArgument);
 }
 
 // --- through the real plugin loader -------------------------------------------------------------

@@ -10,9 +10,12 @@
 #include <set>
 
 #include "posevote/geometry/mesh.h"
+#include "posevote/synth/shapes.h"
 
 namespace posevote::geometry {
 namespace {
+
+using synth::MakeBox;
 
 // FPS by definition: at each step, over the points not yet chosen, the one whose distance to the
 // nearest of {seed} ∪ chosen is largest (lowest index on a tie), recomputed from scratch.

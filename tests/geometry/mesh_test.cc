@@ -1,4 +1,4 @@
-// Procedural meshes, model statistics and surface sampling (geometry/mesh.h).
+// Procedural meshes (synth/shapes.h), model statistics and surface sampling (geometry/mesh.h).
 #include "posevote/geometry/mesh.h"
 
 #include <gtest/gtest.h>
@@ -12,8 +12,15 @@
 #include <vector>
 #include <utility>
 
+#include "posevote/synth/shapes.h"
+
 namespace posevote::geometry {
 namespace {
+
+using synth::MakeBox;
+using synth::MakeBoxWithHandle;
+using synth::MakeCylinder;
+using synth::MakeLBlock;
 
 // Every directed edge appears exactly once and its reverse exactly once: a closed, consistently
 // oriented 2-manifold (no holes, no T-junctions, no flipped face).

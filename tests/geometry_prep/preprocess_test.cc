@@ -66,6 +66,53 @@ std::unique_ptr<Pipeline> Compose(const PreprocessOptions& preprocess) {
   return pipeline;
 }
 
+// A block nested in a stage's params that declares a requirement of the preprocess (as
+// fusion/ffb6d declares fusion_indices): CheckStages finds it by its plugin's declaration, names
+// the block and where it is, and accepts it once the preprocess builds it. (Compose adds the same
+// needs to the created stages: tests/ffb6d_pvn3d/network_test.cc, with the real fusion/ffb6d.)
+TEST(PreprocessFit, ANestedBlockRequiringFusionIndicesNeedsThemBuilt) {
+  plugin::Registry registry;
+  const config::OptionsSchema<NoOptions> none;
+  ASSERT_TRUE(registry.Add(plugin::MakePluginInfo<StubPredictor, NoOptions>(
+      "predictor/nesting", "stub", none, plugin::Capabilities::Of({}, {}))).ok());
+  ASSERT_TRUE(registry.Add(plugin::MakePluginInfo<StubVoter, NoOptions>("voter/stub", "stub", none)).ok());
+  ASSERT_TRUE(registry.Add(plugin::MakePluginInfo<StubSolver, NoOptions>("solver/stub", "stub", none)).ok());
+  ASSERT_TRUE(registry.Add(plugin::MakePluginInfo<StubVoter, NoOptions>(
+      "block/needy", "stub", none, plugin::Capabilities::Of({plugin::capability::kFusionIndices}, {}))).ok());
+  ASSERT_TRUE(registry.Add(plugin::MakePluginInfo<StubVoter, NoOptions>("block/plain", "stub", none)).ok());
+
+  PipelineOptions options;
+  options.predictor.type = "predictor/nesting";
+  options.voter.type = "voter/stub";
+  options.solver.type = "solver/stub";
+  for (config::ComponentConfig* c : {&options.predictor, &options.voter, &options.solver}) {
+    c->params = config::ConfigNode::Map();
+  }
+  config::ConfigNode blocks = config::ConfigNode::Sequence();
+  for (const char* type : {"block/plain", "block/needy", "block/needy"}) {
+    config::ConfigNode block = config::ConfigNode::Map();
+    block.Set("type", config::ConfigNode::Scalar(type));
+    blocks.Append(std::move(block));
+  }
+  options.predictor.params.Set("blocks", std::move(blocks));
+
+  options.preprocess.pyramid.fusion_indices = false;
+  util::Diagnostics refused;
+  CheckStages(options, registry, refused);
+  const std::string text = refused.ToString();
+  EXPECT_EQ(refused.num_errors(), 1u) << text;  // one error per missing word, at its first block
+  EXPECT_NE(text.find("'predictor/nesting' (predictor) has a block 'block/needy' (predictor.params.blocks[1]), "
+                      "which requires 'fusion_indices'"),
+            std::string::npos)
+      << text;
+  EXPECT_NE(text.find("set preprocess.pyramid.fusion_indices: true"), std::string::npos) << text;
+
+  options.preprocess.pyramid.fusion_indices = true;
+  util::Diagnostics fits;
+  CheckStages(options, registry, fits);
+  EXPECT_EQ(fits.num_errors(), 0u) << fits.ToString();
+}
+
 // A 640×480 frame of a tilted plane at ≈ 1 m with a 20×20 hole and no depth above row 40.
 Frame PlaneFrame() {
   Frame frame;

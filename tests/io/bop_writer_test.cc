@@ -12,6 +12,7 @@
 
 #include "io_test_util.h"
 #include "posevote/geometry/mesh.h"
+#include "posevote/synth/shapes.h"
 
 namespace posevote::io {
 namespace {
@@ -60,9 +61,9 @@ Written WriteDataset(const fs::path& root) {
 
   // Object 1: a box with normals and colours, a discrete symmetry. Object 5: a cylinder with
   // texture coordinates and a texture, a continuous symmetry. Object 9: no symmetry.
-  const geometry::TriangleMesh box = geometry::MakeBox(0.1, 0.06, 0.04, 0.02);
-  const geometry::TriangleMesh can = geometry::MakeCylinder(0.03, 0.1, 12);
-  const geometry::TriangleMesh block = geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05);
+  const geometry::TriangleMesh box = synth::MakeBox(0.1, 0.06, 0.04, 0.02);
+  const geometry::TriangleMesh can = synth::MakeCylinder(0.03, 0.1, 12);
+  const geometry::TriangleMesh block = synth::MakeLBlock(0.12, 0.08, 0.04, 0.05);
   for (auto [id, mesh] : {std::pair{1, &box}, std::pair{5, &can}, std::pair{9, &block}}) {
     MeshData m;
     m.vertices = mesh->vertices;

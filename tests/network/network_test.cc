@@ -20,7 +20,7 @@
 #include "posevote/nn/runtime.h"
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
 #include "network_test_util.h"
 
@@ -137,18 +137,17 @@ TEST(NetworkComposition, TwoBlocksAtOneStageAreRefused) {
   EXPECT_NE(net.status().message().find("already has a fusion block"), std::string::npos) << net.status().message();
 }
 
-TEST(NetworkComposition, BlockBindErrorNamesTheBlockAndBothBranchShapes) {
-  // dim not divisible by heads: the block refuses at Bind; the message names the block, the
-  // stage and both branches' shapes there.
+TEST(NetworkComposition, ABlockWithBadOptionsIsRefusedWhenMadeNamingTheBlock) {
+  // dim not divisible by heads: fusion/dftr's schema rule refuses the block when the registry
+  // makes it, before any stage is bound; the message names the block and the rule.
   NetworkConfig c = NetConfig("dftr-tiny.yaml");
   ASSERT_EQ(c.fusion.size(), 2u);
   c.fusion[1].params.Set("heads", config::ConfigNode::Scalar("3"));
   auto net = Network::Create(c, GetPlugins().registry);
   ASSERT_FALSE(net.ok());
   const std::string m = net.status().message();
-  EXPECT_NE(m.find("fusion[1] (fusion/dftr at up0)"), std::string::npos) << m;
-  EXPECT_NE(m.find("rgb_backbone up0 gives"), std::string::npos) << m;
-  EXPECT_NE(m.find("point_backbone up0 gives"), std::string::npos) << m;
+  EXPECT_NE(m.find("fusion[1]"), std::string::npos) << m;
+  EXPECT_NE(m.find("fusion/dftr.heads: heads (3) must divide dim (64)"), std::string::npos) << m;
 }
 
 TEST(NetworkComposition, SwappedBackbonesAreRefused) {
@@ -563,47 +562,46 @@ TEST(LearnedPredictor, ProducesAValidFieldPredictionThroughTheRealLoader) {
   }
 }
 
+// predictor/learned on the tiny sample through the real plugin, with `overrides` on
+// configs/dftr-tiny.yaml; nullopt and `*error` set when composing or predicting fails.
+std::optional<pipeline::FieldPrediction> PredictTiny(const std::vector<std::string>& overrides, std::string* error) {
+  const Sample& s = TinySample();
+  const pipeline::LoadedConfig loaded = LoadConfig("dftr-tiny.yaml", overrides);
+  util::Diagnostics diagnostics;
+  auto composed = pipeline::Pipeline::Compose(loaded.options, GetPlugins().registry, diagnostics);
+  if (composed == nullptr) {
+    *error = diagnostics.ToString();
+    return std::nullopt;
+  }
+  auto prediction = composed->predictor().Predict(s.frame, s.observation, {});
+  if (!prediction.ok()) {
+    *error = prediction.status().message();
+    return std::nullopt;
+  }
+  return std::move(prediction).value();
+}
+
 // precision: bf16 (torch's CPU autocast in bfloat16) against float32, the shipped weights on the
 // same observation through the real plugin: the labels agree almost everywhere and the offsets
 // move by millimetres (bfloat16 keeps 8 significant bits; the bounds are loose on purpose: they
-// catch a broken cast, e.g. offsets left in bfloat16 layout or a wrong head, not rounding). On a
-// CPU without AVX-512 BF16 the option is refused with a message saying so.
-TEST(LearnedPredictor, Bf16IsCloseToFloat32OrRefusedWithoutAvx512Bf16) {
+// catch a broken cast, e.g. offsets left in bfloat16 layout or a wrong head, not rounding).
+TEST(LearnedPredictor, Bf16IsCloseToFloat32) {
   ASSERT_TRUE(TinySample().ok) << kNoSample;
-  const Sample& s = TinySample();
-  const auto predict = [&](const std::string& precision, std::string* error) -> std::optional<pipeline::FieldPrediction> {
-    const pipeline::LoadedConfig loaded = LoadConfig("dftr-tiny.yaml", {"predictor.params.precision=" + precision});
-    util::Diagnostics diagnostics;
-    auto composed = pipeline::Pipeline::Compose(loaded.options, GetPlugins().registry, diagnostics);
-    if (composed == nullptr) {
-      *error = diagnostics.ToString();
-      return std::nullopt;
-    }
-    auto prediction = composed->predictor().Predict(s.frame, s.observation, {});
-    if (!prediction.ok()) {
-      *error = prediction.status().message();
-      return std::nullopt;
-    }
-    return std::move(prediction).value();
-  };
+  if (const std::string why = nn::Bf16Unavailable(); !why.empty()) GTEST_SKIP() << why;
   std::string error;
-  const auto f32 = predict("float32", &error);
+  const auto f32 = PredictTiny({"predictor.params.precision=float32"}, &error);
   ASSERT_TRUE(f32.has_value()) << error;
-  const auto b16 = predict("bf16", &error);
-  if (!nn::CpuSupportsBf16()) {
-    ASSERT_FALSE(b16.has_value());
-    EXPECT_NE(error.find("AVX-512 BF16"), std::string::npos) << error;
-    GTEST_SKIP() << "no AVX-512 BF16 here: only the refusal is tested";
-  }
+  const auto b16 = PredictTiny({"predictor.params.precision=bf16"}, &error);
   ASSERT_TRUE(b16.has_value()) << error;
   const int n = f32->num_points();
   ASSERT_EQ(b16->num_points(), n);
   int same = 0;
   for (int i = 0; i < n; ++i) same += f32->labels[i] == b16->labels[i] ? 1 : 0;
   EXPECT_GE(same, 0.95 * n) << "labels agree on " << same << " of " << n << " points";
-  std::printf("bf16 vs float32: labels agree on %d of %d points; mean offset change per field (mm):", same, n);
+  std::printf("bf16 vs float32: labels agree on %d of %d points; per field, offset change mean / max (mm):", same, n);
   for (int f = 0; f < f32->num_fields(); ++f) {
-    std::printf(" %.2f", 1e3 * (f32->offsets[f] - b16->offsets[f]).rowwise().norm().mean());
+    const Eigen::VectorXf change = (f32->offsets[f] - b16->offsets[f]).rowwise().norm();
+    std::printf(" %.2f/%.1f", 1e3 * change.mean(), 1e3 * change.maxCoeff());
   }
   std::printf("\n");
   for (int f = 0; f < f32->num_fields(); ++f) {
@@ -612,6 +610,25 @@ TEST(LearnedPredictor, Bf16IsCloseToFloat32OrRefusedWithoutAvx512Bf16) {
     EXPECT_GT(mean_mm, 0.0) << "field " << f << ": bf16 gave float32's offsets exactly (autocast not active?)";
     EXPECT_LT((f32->confidences[f] - b16->confidences[f]).cwiseAbs().mean(), 0.02) << "field " << f;
   }
+}
+
+// Without AVX-512 BF16 (forced here with POSEVOTE_ASSUME_NO_BF16, nn::Bf16Unavailable's test hook)
+// precision: bf16 is refused when the pipeline is composed (the CLI's exit 2), naming the option,
+// what is missing and the way out; float32 still composes.
+TEST(LearnedPredictor, Bf16IsRefusedWithoutAvx512Bf16) {
+  ASSERT_TRUE(TinySample().ok) << kNoSample;
+  ASSERT_EQ(setenv("POSEVOTE_ASSUME_NO_BF16", "1", 1), 0);
+  EXPECT_NE(nn::Bf16Unavailable().find("AVX-512 BF16"), std::string::npos);
+  std::string error;
+  const auto b16 = PredictTiny({"predictor.params.precision=bf16"}, &error);
+  std::string f32_error;
+  const auto f32 = PredictTiny({"predictor.params.precision=float32"}, &f32_error);
+  ASSERT_EQ(unsetenv("POSEVOTE_ASSUME_NO_BF16"), 0);
+  EXPECT_FALSE(b16.has_value());
+  for (const char* word : {"precision bf16", "AVX-512 BF16", "avx512_bf16", "use precision: float32"}) {
+    EXPECT_NE(error.find(word), std::string::npos) << word << " not in: " << error;
+  }
+  EXPECT_TRUE(f32.has_value()) << f32_error;
 }
 
 // batchnorm: frame normalises every BatchNorm layer with the frame's own statistics: the

@@ -17,7 +17,7 @@
 #include "posevote/nn/network.h"
 #include "posevote/pipeline/config.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
 
 namespace posevote::nn_test {
@@ -75,10 +75,10 @@ inline void MakeSample(const std::string& config_name, std::uint64_t seed, Sampl
   auto c = nn::NetworkConfigFromParams(loaded.options.predictor.params);
   ASSERT_TRUE(c.ok()) << c.status().message();
   // One object per non-background class (class c is object id c), at most the 6 built-in ones.
-  auto objects = pipeline::MakeSyntheticObjects(std::min(c->num_classes - 1, 6));
+  auto objects = synth::MakeSyntheticObjects(std::min(c->num_classes - 1, 6));
   ASSERT_TRUE(objects.ok()) << objects.status().message();
   s.objects = std::move(objects).value();
-  auto frame = pipeline::RenderSyntheticFrame(s.objects, pipeline::SceneOptionsForImage(c->image_width, c->image_height),
+  auto frame = synth::RenderSyntheticFrame(s.objects, synth::SceneOptionsForImage(c->image_width, c->image_height),
                                               seed);
   ASSERT_TRUE(frame.ok()) << frame.status().message();
   s.frame = std::move(frame).value();

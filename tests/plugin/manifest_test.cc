@@ -145,11 +145,13 @@ TEST(ManifestTest, EveryBuildTreeLibraryIsDescribedByItsManifest) {
       EXPECT_EQ(from_manifest->schema->Describe(), info->schema->Describe()) << info->key;
       EXPECT_EQ(config::EmitYaml(SchemaToNode(*from_manifest->schema)), config::EmitYaml(SchemaToNode(*info->schema)))
           << info->key;
-      // Every stage declares its capabilities, and the manifest records them as registered.
+      // Every stage declares its capabilities (and a block may: fusion/ffb6d requires the
+      // preprocess's fusion indices), and the manifest records them as registered.
       const bool stage = info->kind() == "predictor" || info->kind() == "voter" || info->kind() == "solver" ||
                          info->kind() == "refiner";
-      EXPECT_EQ(info->capabilities.declared, stage) << info->key;
-      EXPECT_EQ(from_manifest->capabilities.declared, stage) << info->key;
+      if (stage) EXPECT_TRUE(info->capabilities.declared) << info->key;
+      EXPECT_EQ(info->key == "fusion/ffb6d" || stage, info->capabilities.declared) << info->key;
+      EXPECT_EQ(from_manifest->capabilities.declared, info->capabilities.declared) << info->key;
       EXPECT_EQ(config::EmitYaml(CapabilitiesToNode(from_manifest->capabilities)),
                 config::EmitYaml(CapabilitiesToNode(info->capabilities)))
           << info->key;

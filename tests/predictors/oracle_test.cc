@@ -78,7 +78,8 @@ std::pair<double, double> AngularErrors(const Scene& s, const pipeline::FieldPre
 
 TEST(OraclePredictor, ZeroNoiseGivesExactOffsetsAndBackgroundIsZero) {
   const Scene s = MakeScene();
-  OraclePredictor oracle(OraclePredictor::Options{});
+  const auto oracle_owner = OraclePredictor::Create(OraclePredictor::Options{}).value();
+  const OraclePredictor& oracle = *oracle_owner;
   auto pred = oracle.Predict(s.frame, s.observation, s.objects);
   ASSERT_TRUE(pred.ok()) << pred.status().ToString();
   ASSERT_EQ(pred->num_keypoints, 8);
@@ -104,7 +105,7 @@ TEST(OraclePredictor, AngularNoiseHasTheRequestedSpread) {
   const Scene s = MakeScene(2000, 0);
   OraclePredictor::Options o;
   o.angular_noise_deg = 5.0;
-  auto pred = OraclePredictor(o).Predict(s.frame, s.observation, s.objects);
+  auto pred = OraclePredictor::Create(o).value()->Predict(s.frame, s.observation, s.objects);
   ASSERT_TRUE(pred.ok());
   // The angle is |N(0, σ)|, whose mean is σ·sqrt(2/π) = 3.989°; with 18 000 samples the standard
   // error is ~0.02°, so 3 % is a > 5σ band.
@@ -118,7 +119,7 @@ TEST(OraclePredictor, OutlierFractionIsRespected) {
   const Scene s = MakeScene(2000, 0);
   OraclePredictor::Options o;
   o.outlier_fraction = 0.3;
-  auto pred = OraclePredictor(o).Predict(s.frame, s.observation, s.objects);
+  auto pred = OraclePredictor::Create(o).value()->Predict(s.frame, s.observation, s.objects);
   ASSERT_TRUE(pred.ok());
   // A random direction is more than 30° off with probability (1 + cos 30°)/2 = 0.933; inliers are
   // exact. Expected fraction 0.3 · 0.933 = 0.280; binomial standard error over 18 000 is 0.0033.
@@ -129,7 +130,8 @@ TEST(OraclePredictor, DirectionsOnlyGivesUnitOffsetsAndNoMagnitudeCapability) {
   const Scene s = MakeScene();
   OraclePredictor::Options o;
   o.directions_only = true;
-  OraclePredictor oracle(o);
+  const auto oracle_owner = OraclePredictor::Create(o).value();
+  const OraclePredictor& oracle = *oracle_owner;
   auto pred = oracle.Predict(s.frame, s.observation, s.objects);
   ASSERT_TRUE(pred.ok());
   EXPECT_FALSE(pred->offsets_have_magnitude);
@@ -143,7 +145,7 @@ TEST(OraclePredictor, NoCenterField) {
   const Scene s = MakeScene();
   OraclePredictor::Options o;
   o.center = false;
-  auto pred = OraclePredictor(o).Predict(s.frame, s.observation, s.objects);
+  auto pred = OraclePredictor::Create(o).value()->Predict(s.frame, s.observation, s.objects);
   ASSERT_TRUE(pred.ok());
   EXPECT_FALSE(pred->has_center);
   EXPECT_EQ(pred->num_fields(), 8);
@@ -153,7 +155,8 @@ TEST(OraclePredictor, SeededPerFrame) {
   Scene s = MakeScene();
   OraclePredictor::Options o;
   o.angular_noise_deg = 3;
-  OraclePredictor oracle(o);
+  const auto oracle_owner = OraclePredictor::Create(o).value();
+  const OraclePredictor& oracle = *oracle_owner;
   auto a = oracle.Predict(s.frame, s.observation, s.objects);
   auto b = oracle.Predict(s.frame, s.observation, s.objects);
   s.frame.frame_id = "scene0/frame1";
@@ -166,7 +169,7 @@ TEST(OraclePredictor, SeededPerFrame) {
 TEST(OraclePredictor, MissingLabelsIsAFailedPrecondition) {
   Scene s = MakeScene();
   s.observation.gt_labels.clear();
-  auto pred = OraclePredictor({}).Predict(s.frame, s.observation, s.objects);
+  auto pred = OraclePredictor::Create({}).value()->Predict(s.frame, s.observation, s.objects);
   ASSERT_FALSE(pred.ok());
   EXPECT_EQ(pred.status().code(), util::StatusCode::kFailedPrecondition);
   EXPECT_NE(pred.status().message().find("scene0/frame0"), std::string::npos);
@@ -179,7 +182,7 @@ TEST(OraclePredictor, MismatchedKeypointCountsAreRejected) {
   other.keypoints = other.keypoints.topRows(4).eval();
   s.objects[4] = other;
   s.frame.ground_truth.push_back({4, s.frame.ground_truth[0].cam_from_obj});
-  auto pred = OraclePredictor({}).Predict(s.frame, s.observation, s.objects);
+  auto pred = OraclePredictor::Create({}).value()->Predict(s.frame, s.observation, s.objects);
   ASSERT_FALSE(pred.ok());
   EXPECT_EQ(pred.status().code(), util::StatusCode::kInvalidArgument);
 }

@@ -14,6 +14,7 @@
 
 #include "posevote/geometry/depth.h"
 #include "posevote/geometry/mesh.h"
+#include "posevote/synth/shapes.h"
 
 #include "render_test_util.h"
 
@@ -257,7 +258,7 @@ TEST(RasterizerTest, TiltedPlaneDepthIsTheRayPlaneIntersection) {
 
 TEST(RasterizerTest, NearestSurfaceWinsWhateverTheDrawOrder) {
   const CameraIntrinsics camera = YcbCamera();
-  const TriangleMesh box = geometry::MakeBox(0.1, 0.08, 0.06);
+  const TriangleMesh box = synth::MakeBox(0.1, 0.08, 0.06);
   Rigid3d near_pose = Translation(-0.01, 0.0, 0.6), far_pose = Translation(0.03, 0.02, 0.8);
   near_pose.rotation = Eigen::AngleAxisd(0.4, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
   far_pose.rotation = Eigen::AngleAxisd(-0.7, Eigen::Vector3d(1, 0.5, 0.3).normalized()).toRotationMatrix();
@@ -295,9 +296,9 @@ TEST(RasterizerTest, NearestSurfaceWinsWhateverTheDrawOrder) {
 // without it the error is the documented half-pixel mismatch (~0.25–0.5 mm here).
 TEST(RasterizerTest, BackProjectedDepthLiesOnTheMeshSurface) {
   const CameraIntrinsics camera = YcbCamera();
-  const std::vector<TriangleMesh> meshes = {geometry::MakeBox(0.1, 0.07, 0.035), geometry::MakeCylinder(0.04, 0.1, 16),
-                                            geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05),
-                                            geometry::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025)};
+  const std::vector<TriangleMesh> meshes = {synth::MakeBox(0.1, 0.07, 0.035), synth::MakeCylinder(0.04, 0.1, 16),
+                                            synth::MakeLBlock(0.12, 0.08, 0.04, 0.05),
+                                            synth::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025)};
   std::mt19937_64 rng(11);
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     for (int trial = 0; trial < 4; ++trial) {
@@ -331,9 +332,9 @@ TEST(RasterizerTest, BackProjectedDepthLiesOnTheMeshSurface) {
 
 TEST(RasterizerTest, ClosedConvexMeshesHaveNoCracks) {
   const CameraIntrinsics camera = YcbCamera();
-  const std::vector<TriangleMesh> meshes = {geometry::MakeBox(0.1, 0.07, 0.035),
-                                            geometry::MakeBox(0.1, 0.07, 0.035, 0.01),
-                                            geometry::MakeCylinder(0.04, 0.1, 24, 0.015)};
+  const std::vector<TriangleMesh> meshes = {synth::MakeBox(0.1, 0.07, 0.035),
+                                            synth::MakeBox(0.1, 0.07, 0.035, 0.01),
+                                            synth::MakeCylinder(0.04, 0.1, 24, 0.015)};
   std::mt19937_64 rng(5);
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     for (int trial = 0; trial < 60; ++trial) {
@@ -377,8 +378,8 @@ TEST(RasterizerTest, ClosedConvexMeshesHaveNoCracks) {
 TEST(RasterizerTest, NonConvexMeshesHaveNoIsolatedHoles) {
   // A crack shows up as an empty pixel whose four neighbours are all covered.
   const CameraIntrinsics camera = YcbCamera();
-  const std::vector<TriangleMesh> meshes = {geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.01),
-                                            geometry::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, 0.01)};
+  const std::vector<TriangleMesh> meshes = {synth::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.01),
+                                            synth::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, 0.01)};
   std::mt19937_64 rng(6);
   for (std::size_t m = 0; m < meshes.size(); ++m) {
     for (int trial = 0; trial < 40; ++trial) {
@@ -487,7 +488,7 @@ TEST(RasterizerTest, ShadingIsDeterministicLambert) {
 
 TEST(RasterizerTest, BackFaceCullingDoesNotChangeAClosedMesh) {
   const CameraIntrinsics camera = YcbCamera();
-  const TriangleMesh cylinder = geometry::MakeCylinder(0.04, 0.1, 24, 0.02);
+  const TriangleMesh cylinder = synth::MakeCylinder(0.04, 0.1, 24, 0.02);
   RasterizerOptions culling;
   culling.cull_back_faces = true;
   std::mt19937_64 rng(3);
@@ -518,7 +519,7 @@ TEST(RasterizerTest, RejectsInvalidInput) {
   EXPECT_EQ(Rasterizer::Create(YcbCamera(), options).status().code(), util::StatusCode::kInvalidArgument);
 
   Rasterizer rasterizer = MakeRasterizer(YcbCamera());
-  TriangleMesh broken = geometry::MakeBox(0.1, 0.1, 0.1);
+  TriangleMesh broken = synth::MakeBox(0.1, 0.1, 0.1);
   broken.faces(0, 0) = 100;
   EXPECT_EQ(rasterizer.Draw(broken, Translation(0, 0, 1), 1, cv::Vec3b(1, 2, 3)).code(),
             util::StatusCode::kInvalidArgument);

@@ -16,6 +16,7 @@
 
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 
 #include "render_test_util.h"
 
@@ -65,7 +66,7 @@ std::optional<BoxHit> RayBox(const Eigen::Vector3d& d, const Rigid3d& cam_from_o
 TEST(RayCastTest, BoxDepthIsTheAnalyticSlabIntersection) {
   const CameraIntrinsics camera = YcbCamera();
   const Eigen::Vector3d size(0.1, 0.07, 0.045);
-  const TriangleMesh box = geometry::MakeBox(size.x(), size.y(), size.z(), 0.02);
+  const TriangleMesh box = synth::MakeBox(size.x(), size.y(), size.z(), 0.02);
   std::mt19937_64 rng(21);
   for (int trial = 0; trial < 8; ++trial) {
     const Rigid3d pose = RandomPoseInView(rng, 0.4, 1.2);
@@ -223,8 +224,8 @@ TEST(RayCastTest, MeshesMatchABruteForceRayCastWithVertexColours) {
   // whose ray passes within 1e-6 (barycentric) of an edge, or whose two nearest surfaces are
   // within 1e-6 m (a tie), may go either way and are skipped.
   const CameraIntrinsics camera = {600, 600, 80.3, 60.7, 160, 120};
-  const std::vector<TriangleMesh> meshes = {geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.02),
-                                            geometry::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, 0.02)};
+  const std::vector<TriangleMesh> meshes = {synth::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.02),
+                                            synth::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, 0.02)};
   std::mt19937_64 rng(8);
   std::uniform_int_distribution<int> byte(0, 255);
   for (int trial = 0; trial < 4; ++trial) {
@@ -342,9 +343,9 @@ TEST(RayCastTest, OutputIsIdenticalForAnyThreadCount) {
   std::vector<Rigid3d> poses;
   std::mt19937_64 rng(13);
   for (int i = 0; i < 12; ++i) {
-    meshes.push_back(i % 3 == 0   ? geometry::MakeCylinder(0.04, 0.1, 24, 0.01)
-                     : i % 3 == 1 ? geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.01)
-                                  : geometry::MakeBox(0.1, 0.07, 0.035, 0.01));
+    meshes.push_back(i % 3 == 0   ? synth::MakeCylinder(0.04, 0.1, 24, 0.01)
+                     : i % 3 == 1 ? synth::MakeLBlock(0.12, 0.08, 0.04, 0.05, 0.01)
+                                  : synth::MakeBox(0.1, 0.07, 0.035, 0.01));
     poses.push_back(RandomPoseInView(rng, 0.3, 1.0));
   }
   std::vector<MeshAppearance> looks(meshes.size());
@@ -381,7 +382,7 @@ TEST(RayCastTest, OutputIsIdenticalForAnyThreadCount) {
 
 TEST(RayCastTest, RejectsMismatchedAppearance) {
   Rasterizer rasterizer = Rasterizer::Create(YcbCamera()).value();
-  const TriangleMesh box = geometry::MakeBox(0.1, 0.1, 0.1);
+  const TriangleMesh box = synth::MakeBox(0.1, 0.1, 0.1);
   MeshAppearance look;
   look.vertex_colors.resize(3, 3);
   EXPECT_EQ(rasterizer.Draw(box, Rigid3d(), 1, look).code(), util::StatusCode::kInvalidArgument);

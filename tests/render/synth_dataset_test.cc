@@ -1,9 +1,9 @@
-// pipeline/synthetic_dataset.h: the written dataset passes BopDataset's validation, its gt info
+// synth/dataset.h: the written dataset passes BopDataset's validation, its gt info
 // agrees with its masks, objects occlude each other, and the same seed gives byte-identical
 // files whatever the renderer's thread count. The output folder: a non-empty one is refused
 // unless --overwrite or --resume, a second writer is refused by the lock, a run resumed from
 // its record ends byte-identical to an uninterrupted one, and readers refuse an incomplete one.
-#include "posevote/pipeline/synthetic_dataset.h"
+#include "posevote/synth/dataset.h"
 
 #include <gtest/gtest.h>
 #include <stdlib.h>
@@ -22,7 +22,7 @@
 #include "posevote/util/check.h"
 #include "posevote/util/files.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
 namespace {
 namespace fs = std::filesystem;
 
@@ -301,4 +301,4 @@ TEST(SynthDatasetTest, BadRecordsAreNamed) {
 }
 
 }  // namespace
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth

@@ -1,5 +1,5 @@
-// Synthetic objects and frames (pipeline/synthetic.h).
-#include "posevote/pipeline/synthetic.h"
+// Synthetic objects and frames (synth/scene.h).
+#include "posevote/synth/scene.h"
 
 #include <gtest/gtest.h>
 
@@ -10,8 +10,13 @@
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
 namespace {
+
+using pipeline::Frame;
+using pipeline::ObjectGroundTruth;
+using pipeline::ObjectModel;
+using pipeline::ObjectSet;
 
 bool SameMat(const cv::Mat& a, const cv::Mat& b) {
   if (a.size() != b.size() || a.type() != b.type()) return false;
@@ -172,4 +177,4 @@ TEST(SyntheticTest, RejectsInvalidOptionsAndImpossibleScenes) {
 }
 
 }  // namespace
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth

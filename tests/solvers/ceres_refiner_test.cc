@@ -36,14 +36,15 @@ pipeline::RefineInput KeypointInput(const Scene& s, const geometry::Rigid3d& ini
 
 TEST(CeresRefinerTest, ConvergesToTruthWithExactKeypoints) {
   std::mt19937 rng(21);
-  for (const char* loss : {"huber", "cauchy", "none"}) {
+  for (const auto& [loss, loss_value] : {std::pair{"huber", CeresLoss::kHuber}, std::pair{"cauchy", CeresLoss::kCauchy},
+                                         std::pair{"none", CeresLoss::kNone}}) {
     CeresRefinerOptions options;
-    options.loss = loss;
-    const CeresRefiner refiner(options);
+    options.loss = loss_value;
+    const auto refiner = CeresRefiner::Create(options).value();
     for (int trial = 0; trial < 5; ++trial) {
       const Scene s = BoxScene(rng);
       const geometry::Rigid3d initial = Perturb(s.truth, 5 * kDegree, 0.05, rng);
-      const auto refined = refiner.Refine(KeypointInput(s, initial));
+      const auto refined = refiner->Refine(KeypointInput(s, initial));
       ASSERT_TRUE(refined.ok()) << refined.status().ToString();
       // Zero-residual problem: Levenberg–Marquardt converges quadratically, so it stops at
       // rounding level; 1e-6 is the contract.
@@ -65,16 +66,16 @@ TEST(CeresRefinerTest, RobustLossBeatsNoLossWithOutliers) {
     s.keypoints.positions.row(1) += 0.05 * testing::RandomUnitVector(rng).transpose();  // two gross outliers
     s.keypoints.positions.row(6) += 0.04 * testing::RandomUnitVector(rng).transpose();
     const geometry::Rigid3d initial = Perturb(s.truth, 3 * kDegree, 0.02, rng);
-    auto run = [&](const char* loss) {
+    auto run = [&](CeresLoss loss) {
       CeresRefinerOptions options;
       options.loss = loss;
-      const auto refined = CeresRefiner(options).Refine(KeypointInput(s, initial));
+      const auto refined = CeresRefiner::Create(options).value()->Refine(KeypointInput(s, initial));
       EXPECT_TRUE(refined.ok()) << refined.status().ToString();
       return refined.ok() ? TranslationError(refined->cam_from_obj, s.truth) : 1.0;
     };
-    error_none += run("none");
-    error_huber += run("huber");
-    error_cauchy += run("cauchy");
+    error_none += run(CeresLoss::kNone);
+    error_huber += run(CeresLoss::kHuber);
+    error_cauchy += run(CeresLoss::kCauchy);
   }
   EXPECT_LT(error_huber, 0.8 * error_none);
   EXPECT_LT(error_cauchy, 0.5 * error_none);
@@ -96,11 +97,11 @@ TEST(CeresRefinerTest, CovarianceWhiteningHelpsWithAnisotropicNoise) {
     }
     const geometry::Rigid3d initial = Perturb(s.truth, 2 * kDegree, 0.01, rng);
     CeresRefinerOptions options;
-    options.loss = "none";
+    options.loss = CeresLoss::kNone;
     options.covariance_floor_m = 1e-4;
-    const auto whitened = CeresRefiner(options).Refine(KeypointInput(s, initial));
+    const auto whitened = CeresRefiner::Create(options).value()->Refine(KeypointInput(s, initial));
     options.use_covariance = false;
-    const auto plain = CeresRefiner(options).Refine(KeypointInput(s, initial));
+    const auto plain = CeresRefiner::Create(options).value()->Refine(KeypointInput(s, initial));
     ASSERT_TRUE(whitened.ok() && plain.ok());
     error_whitened += TranslationError(whitened->cam_from_obj, s.truth);
     error_plain += TranslationError(plain->cam_from_obj, s.truth);
@@ -118,7 +119,7 @@ TEST(CeresRefinerTest, PointToPlaneImprovesPerturbedPose) {
     input.keypoints = nullptr;
     CeresRefinerOptions options;
     options.point_to_plane = true;
-    const auto refined = CeresRefiner(options).Refine(input);
+    const auto refined = CeresRefiner::Create(options).value()->Refine(input);
     ASSERT_TRUE(refined.ok()) << refined.status().ToString();
     // The default three correspondence searches: the first solve still sees pairs across
     // edges from the 5 mm offset, so it lands within a few tenths of a degree (measured
@@ -131,7 +132,7 @@ TEST(CeresRefinerTest, PointToPlaneImprovesPerturbedPose) {
     // the right face (see AppendBox), so the optimum is the truth: more searches reach it up
     // to the rounding of the float kd-tree queries (measured: 1e-9 m, 5e-8 rad).
     options.outer_iterations = 10;
-    const auto converged = CeresRefiner(options).Refine(input);
+    const auto converged = CeresRefiner::Create(options).value()->Refine(input);
     ASSERT_TRUE(converged.ok()) << converged.status().ToString();
     EXPECT_LT(TranslationError(converged->cam_from_obj, s.truth), 1e-6) << converged->report;
     EXPECT_LT(RotationError(converged->cam_from_obj, s.truth), 1e-6) << converged->report;
@@ -146,9 +147,9 @@ TEST(CeresRefinerTest, PointToPlaneSharpensNoisyKeypoints) {
     testing::AddNoise(s.keypoints, 0.004, rng);
     const geometry::Rigid3d initial = Perturb(s.truth, 2 * kDegree, 0.01, rng);
     CeresRefinerOptions options;
-    const auto keypoints_only = CeresRefiner(options).Refine(KeypointInput(s, initial));
+    const auto keypoints_only = CeresRefiner::Create(options).value()->Refine(KeypointInput(s, initial));
     options.point_to_plane = true;
-    const auto combined = CeresRefiner(options).Refine(KeypointInput(s, initial));
+    const auto combined = CeresRefiner::Create(options).value()->Refine(KeypointInput(s, initial));
     ASSERT_TRUE(keypoints_only.ok() && combined.ok());
     error_keypoints += TranslationError(keypoints_only->cam_from_obj, s.truth);
     error_combined += TranslationError(combined->cam_from_obj, s.truth);
@@ -179,7 +180,7 @@ TEST(CeresRefinerTest, NormalsFromModelNormalsOrEstimated) {
   for (const pipeline::ObjectModel* model : {&with_normals, &cloud_only}) {
     pipeline::RefineInput input = KeypointInput(s, initial);
     input.model = model;
-    const auto refined = CeresRefiner(options).Refine(input);
+    const auto refined = CeresRefiner::Create(options).value()->Refine(input);
     ASSERT_TRUE(refined.ok()) << refined.status().ToString();
     // Estimated normals tilt within a few cells of the box's edges, hence 1 mm here.
     EXPECT_LT(TranslationError(refined->cam_from_obj, s.truth), 1e-3) << refined->report;
@@ -189,70 +190,71 @@ TEST(CeresRefinerTest, NormalsFromModelNormalsOrEstimated) {
 TEST(CeresRefinerTest, BadInputIsAStatusNotAPose) {
   std::mt19937 rng(27);
   const Scene s = BoxScene(rng);
-  const CeresRefiner refiner({});
+  const auto refiner = CeresRefiner::Create({}).value();
   const pipeline::RefineInput good = KeypointInput(s, s.truth);
   auto code = [](const util::Result<pipeline::RefineResult>& r) { return r.status().code(); };
 
   pipeline::RefineInput no_keypoints = good;
   no_keypoints.keypoints = nullptr;
   no_keypoints.model_points = nullptr;
-  EXPECT_EQ(code(refiner.Refine(no_keypoints)), util::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(code(refiner->Refine(no_keypoints)), util::StatusCode::kFailedPrecondition);
   pipeline::RefineInput half = good;
   half.keypoints = nullptr;
-  EXPECT_EQ(code(refiner.Refine(half)), util::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(code(refiner->Refine(half)), util::StatusCode::kFailedPrecondition);
 
   pipeline::RefineInput bad_pose = good;
   bad_pose.cam_from_obj.rotation(0, 0) = 2;
-  EXPECT_EQ(code(refiner.Refine(bad_pose)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(refiner->Refine(bad_pose)), util::StatusCode::kInvalidArgument);
   bad_pose.cam_from_obj = s.truth;
   bad_pose.cam_from_obj.translation.x() = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_EQ(code(refiner.Refine(bad_pose)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(refiner->Refine(bad_pose)), util::StatusCode::kInvalidArgument);
 
   pipeline::Keypoints nan_keypoints = s.keypoints;
   nan_keypoints.positions(0, 0) = std::numeric_limits<double>::quiet_NaN();
   pipeline::RefineInput nan_input = good;
   nan_input.keypoints = &nan_keypoints;
-  EXPECT_EQ(code(refiner.Refine(nan_input)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(refiner->Refine(nan_input)), util::StatusCode::kInvalidArgument);
 
   pipeline::Keypoints bad_covariance = s.keypoints;
   bad_covariance.covariances.assign(9, Eigen::Matrix3d::Identity());
   bad_covariance.covariances[3] = -Eigen::Matrix3d::Identity();
   pipeline::RefineInput covariance_input = good;
   covariance_input.keypoints = &bad_covariance;
-  EXPECT_EQ(code(refiner.Refine(covariance_input)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(refiner->Refine(covariance_input)), util::StatusCode::kInvalidArgument);
 
   pipeline::Keypoints two_left = s.keypoints;
   for (std::size_t f = 2; f < two_left.field_status.size(); ++f) two_left.field_status[f] = util::Degenerate("x");
   pipeline::RefineInput two_input = good;
   two_input.keypoints = &two_left;
-  EXPECT_EQ(code(refiner.Refine(two_input)), util::StatusCode::kDegenerate);
+  EXPECT_EQ(code(refiner->Refine(two_input)), util::StatusCode::kDegenerate);
 
   CeresRefinerOptions plane;
   plane.point_to_plane = true;
   pipeline::RefineInput no_model = good;
   no_model.model = nullptr;
-  EXPECT_EQ(code(CeresRefiner(plane).Refine(no_model)), util::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(code(CeresRefiner::Create(plane).value()->Refine(no_model)), util::StatusCode::kFailedPrecondition);
   pipeline::RefineInput no_votes = good;
   no_votes.votes = nullptr;
-  EXPECT_EQ(code(CeresRefiner(plane).Refine(no_votes)), util::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(code(CeresRefiner::Create(plane).value()->Refine(no_votes)), util::StatusCode::kFailedPrecondition);
   pipeline::VoteInput nan_votes = s.votes;
   nan_votes.points(5, 2) = std::numeric_limits<float>::quiet_NaN();
   pipeline::RefineInput nan_points = good;
   nan_points.votes = &nan_votes;
-  EXPECT_EQ(code(CeresRefiner(plane).Refine(nan_points)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(CeresRefiner::Create(plane).value()->Refine(nan_points)), util::StatusCode::kInvalidArgument);
   pipeline::ObjectModel empty_model;
   pipeline::RefineInput empty = no_keypoints;
   empty.model = &empty_model;
-  EXPECT_EQ(code(CeresRefiner(plane).Refine(empty)), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(code(CeresRefiner::Create(plane).value()->Refine(empty)), util::StatusCode::kInvalidArgument);
 
   pipeline::RefineInput far = no_keypoints;  // every observed point beyond max_correspondence_m
   far.cam_from_obj.translation.z() += 0.5;
-  const auto too_far = CeresRefiner(plane).Refine(far);
+  const auto too_far = CeresRefiner::Create(plane).value()->Refine(far);
   EXPECT_EQ(code(too_far), util::StatusCode::kDegenerate) << too_far.status().ToString();
 
-  CeresRefinerOptions bad_loss;
-  bad_loss.loss = "hubber";
-  EXPECT_EQ(code(CeresRefiner(bad_loss).Refine(good)), util::StatusCode::kInvalidArgument);
+  CeresRefinerOptions bad_threads;
+  bad_threads.num_threads = 0;
+  EXPECT_EQ(CeresRefiner::Create(bad_threads).status().message(),
+            "refiner/ceres.num_threads: 0 is out of range: expected a value in [1, 256]");
 }
 
 }  // namespace

@@ -54,12 +54,12 @@ double MaxAbs(const Eigen::MatrixXd& m) { return m.cwiseAbs().maxCoeff(); }
 
 TEST(KabschTest, RecoversPoseWithoutNoise) {
   std::mt19937 rng(11);
-  const KabschSolver solver({});
+  const auto solver = KabschSolver::Create({}).value();
   for (int trial = 0; trial < 50; ++trial) {
     const int count = 3 + trial % 10;
     const Points3d model = RandomPoints(count, {0.1, 0.08, 0.05}, rng);
     const geometry::Rigid3d truth = RandomPose(rng);
-    const auto fit = solver.Solve(model, KeypointsAt(truth.Apply(model)));
+    const auto fit = solver->Solve(model, KeypointsAt(truth.Apply(model)));
     ASSERT_TRUE(fit.ok()) << fit.status().ToString();
     // Exact data: only rounding remains (~1e-15 relative); 1e-9 leaves ample room.
     EXPECT_LT(MaxAbs(fit->rotation - truth.rotation), 1e-9) << "trial " << trial;
@@ -104,7 +104,7 @@ TEST(KabschTest, ReflectionIsFixed) {
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
   ASSERT_LT((svd.matrixV() * svd.matrixU().transpose()).determinant(), 0) << "the case must need the fix";
 
-  const auto fit = KabschSolver({}).Solve(model, KeypointsAt(observed));
+  const auto fit = KabschSolver::Create({}).value()->Solve(model, KeypointsAt(observed));
   ASSERT_TRUE(fit.ok()) << fit.status().ToString();
   EXPECT_NEAR(fit->rotation.determinant(), 1.0, 1e-12);
   EXPECT_LT(MaxAbs(fit->rotation.transpose() * fit->rotation - Eigen::Matrix3d::Identity()), 1e-12);
@@ -117,7 +117,7 @@ TEST(KabschTest, ReflectionIsFixed) {
 // fix picks the proper rotation. Exact recovery either way.
 TEST(KabschTest, CoplanarPointsRecoverPose) {
   std::mt19937 rng(14);
-  const KabschSolver solver({});
+  const auto solver = KabschSolver::Create({}).value();
   int needed_fix = 0;
   for (int trial = 0; trial < 40; ++trial) {
     Points3d model = RandomPoints(3 + trial % 4, {0.1, 0.08, 0.05}, rng);
@@ -128,7 +128,7 @@ TEST(KabschTest, CoplanarPointsRecoverPose) {
         (model.rowwise() - model.colwise().mean()).transpose() * (observed.rowwise() - observed.colwise().mean());
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
     if ((svd.matrixV() * svd.matrixU().transpose()).determinant() < 0) ++needed_fix;
-    const auto fit = solver.Solve(model, KeypointsAt(observed));
+    const auto fit = solver->Solve(model, KeypointsAt(observed));
     ASSERT_TRUE(fit.ok()) << fit.status().ToString();
     EXPECT_LT(MaxAbs(fit->rotation - truth.rotation), 1e-9) << "trial " << trial;
     EXPECT_LT(MaxAbs(fit->translation - truth.translation), 1e-9) << "trial " << trial;
@@ -137,10 +137,10 @@ TEST(KabschTest, CoplanarPointsRecoverPose) {
 }
 
 TEST(KabschTest, TooFewPointsAreDegenerate) {
-  const KabschSolver solver({});
+  const auto solver = KabschSolver::Create({}).value();
   for (int count : {0, 1, 2}) {
     const Points3d model = Points3d::Random(count, 3);
-    const auto fit = solver.Solve(model, KeypointsAt(model));
+    const auto fit = solver->Solve(model, KeypointsAt(model));
     ASSERT_FALSE(fit.ok());
     EXPECT_EQ(fit.status().code(), util::StatusCode::kDegenerate) << fit.status().ToString();
   }
@@ -148,7 +148,7 @@ TEST(KabschTest, TooFewPointsAreDegenerate) {
 
 TEST(KabschTest, CollinearAndCoincidentPointsAreDegenerate) {
   std::mt19937 rng(15);
-  const KabschSolver solver({});
+  const auto solver = KabschSolver::Create({}).value();
   const geometry::Rigid3d truth = RandomPose(rng);
   Points3d line(6, 3);
   for (int i = 0; i < 6; ++i)
@@ -166,7 +166,7 @@ TEST(KabschTest, CollinearAndCoincidentPointsAreDegenerate) {
       {"coincident keypoints only", Points3d(RandomPoints(5, {0.1, 0.08, 0.05}, rng)), coincident},
   };
   for (const Case& c : cases) {
-    const auto fit = solver.Solve(c.model, KeypointsAt(c.observed));
+    const auto fit = solver->Solve(c.model, KeypointsAt(c.observed));
     ASSERT_FALSE(fit.ok()) << c.name;
     EXPECT_EQ(fit.status().code(), util::StatusCode::kDegenerate) << c.name << ": " << fit.status().ToString();
   }
@@ -181,13 +181,13 @@ TEST(KabschTest, FieldsThatAreNotOkAreLeftOut) {
   keypoints.positions.row(7) += Eigen::RowVector3d(0.5, -0.3, 0.2);
   keypoints.field_status[2] = util::Degenerate("parallel lines");
   keypoints.field_status[7] = util::Degenerate("no inliers");
-  const auto fit = KabschSolver({}).Solve(model, keypoints);
+  const auto fit = KabschSolver::Create({}).value()->Solve(model, keypoints);
   ASSERT_TRUE(fit.ok()) << fit.status().ToString();
   EXPECT_LT(MaxAbs(fit->rotation - truth.rotation), 1e-9);
   EXPECT_LT(MaxAbs(fit->translation - truth.translation), 1e-9);
 
   for (int f = 0; f < 7; ++f) keypoints.field_status[static_cast<std::size_t>(f)] = util::Degenerate("gone");
-  const auto too_few = KabschSolver({}).Solve(model, keypoints);
+  const auto too_few = KabschSolver::Create({}).value()->Solve(model, keypoints);
   ASSERT_FALSE(too_few.ok());
   EXPECT_EQ(too_few.status().code(), util::StatusCode::kDegenerate);
 }
@@ -202,9 +202,9 @@ TEST(KabschTest, SpreadWeightingDownweighsUncertainFields) {
   keypoints.spread_m[4] = 0.05;
 
   KabschOptions spread_options;
-  spread_options.weighting = "spread";
-  const auto plain = KabschSolver({}).Solve(model, keypoints);
-  const auto weighted = KabschSolver(spread_options).Solve(model, keypoints);
+  spread_options.weighting = KabschWeighting::kSpread;
+  const auto plain = KabschSolver::Create({}).value()->Solve(model, keypoints);
+  const auto weighted = KabschSolver::Create(spread_options).value()->Solve(model, keypoints);
   ASSERT_TRUE(plain.ok() && weighted.ok());
   EXPECT_LT(testing::TranslationError(*weighted, truth), 0.1 * testing::TranslationError(*plain, truth));
   EXPECT_LT(testing::RotationError(*weighted, truth), 0.1 * testing::RotationError(*plain, truth));
@@ -220,12 +220,12 @@ TEST(KabschTest, SpreadWeightingDownweighsUncertainFields) {
   pipeline::Keypoints with_covariances = keypoints;
   with_covariances.spread_m.clear();
   for (double s : keypoints.spread_m) with_covariances.covariances.push_back(s * s * Eigen::Matrix3d::Identity());
-  const auto from_covariances = KabschSolver(spread_options).Solve(model, with_covariances);
+  const auto from_covariances = KabschSolver::Create(spread_options).value()->Solve(model, with_covariances);
   ASSERT_TRUE(from_covariances.ok());
   EXPECT_LT(MaxAbs(from_covariances->rotation - weighted->rotation), 1e-12);
 
   with_covariances.covariances.clear();
-  const auto missing = KabschSolver(spread_options).Solve(model, with_covariances);
+  const auto missing = KabschSolver::Create(spread_options).value()->Solve(model, with_covariances);
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.status().code(), util::StatusCode::kFailedPrecondition);
 }
@@ -234,27 +234,27 @@ TEST(KabschTest, BadInputIsAStatusNotAPose) {
   std::mt19937 rng(18);
   const Points3d model = RandomPoints(9, {0.1, 0.08, 0.05}, rng);
   pipeline::Keypoints keypoints = KeypointsAt(model);
-  const KabschSolver solver({});
+  const auto solver = KabschSolver::Create({}).value();
 
   pipeline::Keypoints with_nan = keypoints;
   with_nan.positions(3, 1) = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_EQ(solver.Solve(model, with_nan).status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver->Solve(model, with_nan).status().code(), util::StatusCode::kInvalidArgument);
 
   Points3d model_with_inf = model;
   model_with_inf(0, 0) = std::numeric_limits<double>::infinity();
-  EXPECT_EQ(solver.Solve(model_with_inf, keypoints).status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver->Solve(model_with_inf, keypoints).status().code(), util::StatusCode::kInvalidArgument);
 
-  EXPECT_EQ(solver.Solve(model.topRows(8), keypoints).status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver->Solve(model.topRows(8), keypoints).status().code(), util::StatusCode::kInvalidArgument);
   pipeline::Keypoints short_status = keypoints;
   short_status.field_status.pop_back();
-  EXPECT_EQ(solver.Solve(model, short_status).status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(solver->Solve(model, short_status).status().code(), util::StatusCode::kInvalidArgument);
 
   KabschOptions bad;
-  bad.weighting = "sprad";
-  const auto bad_options = KabschSolver(bad).Solve(model, keypoints);
+  bad.collinear_tolerance = 0.75;
+  const auto bad_options = KabschSolver::Create(bad);
   EXPECT_EQ(bad_options.status().code(), util::StatusCode::kInvalidArgument);
-  EXPECT_NE(bad_options.status().message().find("did you mean 'spread'"), std::string::npos)
-      << bad_options.status().message();
+  EXPECT_EQ(bad_options.status().message(),
+            "solver/kabsch.collinear_tolerance: 0.75 is out of range: expected a value in [0, 0.5]");
 
   Eigen::VectorXd weights = Eigen::VectorXd::Ones(9);
   weights(1) = -1;

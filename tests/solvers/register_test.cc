@@ -80,15 +80,15 @@ TEST(RegisterSolverPluginsTest, ParamsReachTheOptions) {
   EXPECT_EQ((*solver)->Solve(model, keypoints).status().code(), util::StatusCode::kFailedPrecondition);
 
   const KabschOptions read = KabschSchema().Read(params);
-  EXPECT_EQ(read.weighting, "spread");
+  EXPECT_EQ(read.weighting, KabschWeighting::kSpread);
   config::ConfigNode icp = IcpRefinerSchema().DefaultsNode();
   icp.Set("method", config::ConfigNode::Scalar("point_to_plane", {}, true));
   icp.Set("max_iterations", config::ConfigNode::Scalar("40"));
   const IcpRefinerOptions icp_read = IcpRefinerSchema().Read(icp);
-  EXPECT_EQ(icp_read.method, "point_to_plane");
+  EXPECT_EQ(icp_read.method, IcpMethod::kPointToPlane);
   EXPECT_EQ(icp_read.max_iterations, 40);
   const CeresRefinerOptions ceres_defaults = CeresRefinerSchema().Read(CeresRefinerSchema().DefaultsNode());
-  EXPECT_EQ(ceres_defaults.loss, "huber");
+  EXPECT_EQ(ceres_defaults.loss, CeresLoss::kHuber);
   EXPECT_DOUBLE_EQ(ceres_defaults.scale_m, 0.005);
   EXPECT_EQ(ceres_defaults.outer_iterations, 3);
   EXPECT_EQ(ceres_defaults.num_threads, 1);

@@ -12,12 +12,12 @@
 #include "posevote/nn/input.h"
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/nn/trainer.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 
 namespace posevote::nn {
 
-inline pipeline::SyntheticSceneOptions SmallScene() {
-  pipeline::SyntheticSceneOptions s;
+inline synth::SyntheticSceneOptions SmallScene() {
+  synth::SyntheticSceneOptions s;
   s.width = 128, s.height = 96;
   s.fx = s.fy = 1066.778 / 5, s.cx = 64, s.cy = 48;
   return s;
@@ -34,10 +34,10 @@ inline pipeline::PreprocessOptions SmallPreprocess() {
 
 // `frames` frames rendered with seeds first_seed, first_seed + 1, ...
 inline TrainingSet SmallSet(int frames, int first_seed = 100) {
-  pipeline::ObjectSet objects = pipeline::MakeSyntheticObjects(2).value();
+  pipeline::ObjectSet objects = synth::MakeSyntheticObjects(2).value();
   std::vector<pipeline::Frame> list;
   for (int i = 0; i < frames; ++i) {
-    list.push_back(pipeline::RenderSyntheticFrame(objects, SmallScene(), first_seed + i).value());
+    list.push_back(synth::RenderSyntheticFrame(objects, SmallScene(), first_seed + i).value());
   }
   return TrainingSet::FromFrames(std::move(list), std::move(objects));
 }

@@ -16,7 +16,7 @@
 #include "posevote/nn/targets.h"
 #include "posevote/nn/trainer.h"
 #include "posevote/pipeline/pipeline.h"
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 #include "small_world.h"
 
 namespace posevote::nn {

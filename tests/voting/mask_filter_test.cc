@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <memory>
 #include <random>
 #include <span>
 #include <vector>
@@ -73,16 +74,16 @@ Scene MakeScene() {
   return scene;
 }
 
-voting::WvwvVoter AllPointsWvwv() {
+std::unique_ptr<voting::WvwvVoter> AllPointsWvwv() {
   voting::WvwvOptions options;
   options.top_k = 0;  // DFTr votes the filter's centers with every point of the class
-  return voting::WvwvVoter(options);
+  return voting::WvwvVoter::Create(options).value();
 }
 
 TEST(MaskFilterTest, RecoversTheTrueMasksOfTwoObjects) {
   const Scene scene = MakeScene();
-  const voting::WvwvVoter wvwv = AllPointsWvwv();
-  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, wvwv);
+  const std::unique_ptr<voting::WvwvVoter> wvwv = AllPointsWvwv();
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, *wvwv);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
   EXPECT_EQ(result->labels, scene.truth);
   EXPECT_EQ(result->num_relabelled, 25);
@@ -95,8 +96,8 @@ TEST(MaskFilterTest, RecoversTheTrueMasksOfTwoObjects) {
 
 TEST(MaskFilterTest, WorksWithAnyVoter) {
   const Scene scene = MakeScene();
-  const voting::MeanShiftVoter meanshift{voting::MeanShiftOptions{}};
-  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, meanshift);
+  const auto meanshift = voting::MeanShiftVoter::Create(voting::MeanShiftOptions{}).value();
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, *meanshift);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
   EXPECT_EQ(result->labels, scene.truth);
   // MeanShift finds the dense mode exactly despite the mislabelled votes.
@@ -108,8 +109,8 @@ TEST(MaskFilterTest, WorksWithAnyVoter) {
 TEST(MaskFilterTest, RelabelsOnlyWithinTheRadiusOfTheNearestClass) {
   Scene scene = MakeScene();
   scene.radius_m[2] = 0.02;  // limit 16 mm: most of class 2's votes now fall outside
-  const voting::WvwvVoter wvwv = AllPointsWvwv();
-  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, wvwv);
+  const std::unique_ptr<voting::WvwvVoter> wvwv = AllPointsWvwv();
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, *wvwv);
   ASSERT_TRUE(result.ok());
   for (int i = 0; i < scene.prediction.num_points(); ++i) {
     const int label = scene.prediction.labels[i];
@@ -134,8 +135,8 @@ TEST(MaskFilterTest, AClassWithoutACenterIsSkipped) {
     scene.prediction.offsets[1].row(n - 1 - k).setConstant(std::numeric_limits<float>::quiet_NaN());  // ... no center
   }
   scene.radius_m[3] = 0.05;
-  const voting::WvwvVoter wvwv = AllPointsWvwv();
-  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, wvwv);
+  const std::unique_ptr<voting::WvwvVoter> wvwv = AllPointsWvwv();
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, scene.radius_m, 0.8, *wvwv);
   ASSERT_TRUE(result.ok());
   ASSERT_EQ(result->skipped.count(3), 1u);
   EXPECT_EQ(result->skipped.at(3).code(), util::StatusCode::kDegenerate);
@@ -147,16 +148,16 @@ TEST(MaskFilterTest, AClassWithoutAModelBecomesBackground) {
   // classes on a 6-object dataset): class 2 has no radius, so its points become background, it
   // is reported as skipped, and class 1 is filtered exactly as with class 2's points unlabelled.
   const Scene scene = MakeScene();
-  const voting::WvwvVoter wvwv = AllPointsWvwv();
+  const std::unique_ptr<voting::WvwvVoter> wvwv = AllPointsWvwv();
   const std::map<int, double> only_one = {{1, scene.radius_m.at(1)}};
-  auto result = FilterMaskByCenters(scene.prediction, scene.points, only_one, 0.8, wvwv);
+  auto result = FilterMaskByCenters(scene.prediction, scene.points, only_one, 0.8, *wvwv);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
   ASSERT_EQ(result->skipped.count(2), 1u);
   EXPECT_EQ(result->skipped.at(2).code(), util::StatusCode::kNotFound);
   EXPECT_EQ(result->centers.count(2), 0u);
   FieldPrediction without_two = scene.prediction;
   for (int& label : without_two.labels) label = label == 2 ? 0 : label;
-  auto reference = FilterMaskByCenters(without_two, scene.points, only_one, 0.8, wvwv);
+  auto reference = FilterMaskByCenters(without_two, scene.points, only_one, 0.8, *wvwv);
   ASSERT_TRUE(reference.ok());
   EXPECT_EQ(result->labels, reference->labels);
   for (int label : result->labels) EXPECT_NE(label, 2);
@@ -198,7 +199,7 @@ TEST(MaskFilterTest, SeveralInstancesKeepThePointsOfEveryCopy) {
   const std::map<int, double> radius{{1, 0.1}, {2, 0.1}};
 
   // One center per class: copy B's 60 object-1 points go to object 2.
-  auto voted = FilterMaskByCenters(prediction, points, radius, 0.8, AllPointsWvwv());
+  auto voted = FilterMaskByCenters(prediction, points, radius, 0.8, *AllPointsWvwv());
   ASSERT_TRUE(voted.ok()) << voted.status().ToString();
   int lost = 0;
   for (int i = 80; i < 140; ++i) lost += voted->labels[i] == 2 ? 1 : 0;
@@ -231,10 +232,10 @@ TEST(MaskFilterTest, SeveralInstancesKeepThePointsOfEveryCopy) {
 
 TEST(MaskFilterTest, RejectsBadInputs) {
   const Scene scene = MakeScene();
-  const voting::WvwvVoter wvwv = AllPointsWvwv();
+  const std::unique_ptr<voting::WvwvVoter> wvwv = AllPointsWvwv();
   const auto code = [&](const FieldPrediction& prediction, const Points3f& points, const std::map<int, double>& radius,
                         double factor) {
-    return FilterMaskByCenters(prediction, points, radius, factor, wvwv).status().code();
+    return FilterMaskByCenters(prediction, points, radius, factor, *wvwv).status().code();
   };
   using util::StatusCode;
   EXPECT_EQ(code(scene.prediction, scene.points.topRows(10), scene.radius_m, 0.8), StatusCode::kInvalidArgument);

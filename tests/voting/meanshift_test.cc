@@ -73,7 +73,7 @@ std::vector<Eigen::Vector3d> PointVotes(const pipeline::VoteInput& input, int fi
 
 MeanShiftOptions Variant(const char* variant, double bandwidth_m) {
   MeanShiftOptions options;
-  options.variant = variant;
+  options.variant = std::string(variant) == "classic" ? MeanShiftVariant::kClassic : MeanShiftVariant::kBlurring;
   options.bandwidth_m = bandwidth_m;
   return options;
 }
@@ -86,7 +86,7 @@ TEST(MeanShiftTest, EqualsTheQuadraticReferenceBothVariants) {
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   for (const auto& [variant, h] : {std::pair{"blurring", 0.04}, std::pair{"classic", 0.08}}) {
     const bool blurring = std::string(variant) == "blurring";
-    auto result = MeanShiftVoter(Variant(variant, h)).Vote(votes.input);
+    auto result = MeanShiftVoter::Create(Variant(variant, h)).value()->Vote(votes.input);
     ASSERT_TRUE(result.ok()) << result.status().ToString();
     for (int f = 0; f < options.num_fields; ++f) {
       const ReferenceMode reference = ReferenceMeanShift(PointVotes(votes.input, f), h, 300, blurring);
@@ -103,7 +103,7 @@ TEST(MeanShiftTest, IterationCapMatchesTheReference) {
     for (int cap : {1, 2, 5}) {
       MeanShiftOptions ms = Variant(variant, 0.04);
       ms.max_iterations = cap;
-      auto result = MeanShiftVoter(ms).Vote(votes.input);
+      auto result = MeanShiftVoter::Create(ms).value()->Vote(votes.input);
       ASSERT_TRUE(result.ok());
       for (int f = 0; f < 2; ++f) {
         const ReferenceMode reference =
@@ -132,7 +132,7 @@ TEST(MeanShiftTest, TiesGoToTheFirstIndex) {
     }
     input.offsets.push_back(offsets);
     for (const char* variant : {"blurring", "classic"}) {
-      auto result = MeanShiftVoter(Variant(variant, 0.04)).Vote(input);
+      auto result = MeanShiftVoter::Create(Variant(variant, 0.04)).value()->Vote(input);
       ASSERT_TRUE(result.ok());
       const ReferenceMode reference =
           ReferenceMeanShift(PointVotes(input, 0), 0.04, 300, std::string(variant) == "blurring");
@@ -152,8 +152,8 @@ TEST(MeanShiftTest, ThreadCountDoesNotChangeTheResult) {
     MeanShiftOptions one = Variant(variant, 0.04), two = one;
     one.threads = 1;
     two.threads = 2;
-    auto a = MeanShiftVoter(one).Vote(votes.input);
-    auto b = MeanShiftVoter(two).Vote(votes.input);
+    auto a = MeanShiftVoter::Create(one).value()->Vote(votes.input);
+    auto b = MeanShiftVoter::Create(two).value()->Vote(votes.input);
     ASSERT_TRUE(a.ok() && b.ok());
     EXPECT_EQ(a->positions, b->positions) << variant;
     EXPECT_EQ(a->inlier_counts, b->inlier_counts) << variant;
@@ -165,8 +165,8 @@ TEST(MeanShiftTest, ConfidencesDoNotWeightTheVotes) {
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   pipeline::VoteInput unweighted = votes.input;
   unweighted.weights.clear();
-  auto a = MeanShiftVoter(MeanShiftOptions{}).Vote(votes.input);
-  auto b = MeanShiftVoter(MeanShiftOptions{}).Vote(unweighted);
+  auto a = MeanShiftVoter::Create(MeanShiftOptions{}).value()->Vote(votes.input);
+  auto b = MeanShiftVoter::Create(MeanShiftOptions{}).value()->Vote(unweighted);
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_EQ(a->positions, b->positions);
 }
@@ -174,7 +174,7 @@ TEST(MeanShiftTest, ConfidencesDoNotWeightTheVotes) {
 TEST(MeanShiftTest, SpreadIsTheRmsDistanceOfTheInliers) {
   const SyntheticVoteOptions options = testing::SceneOptions(200, 1, 5.0, 0.0, 45);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
-  auto result = MeanShiftVoter(MeanShiftOptions{}).Vote(votes.input);
+  auto result = MeanShiftVoter::Create(MeanShiftOptions{}).value()->Vote(votes.input);
   ASSERT_TRUE(result.ok());
   const std::vector<Eigen::Vector3d> points = PointVotes(votes.input, 0);
   const Eigen::Vector3d mode = result->positions.row(0).transpose();
@@ -191,19 +191,19 @@ TEST(MeanShiftTest, NeedsOffsetMagnitudes) {
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   pipeline::VoteInput directions = votes.input;
   directions.offsets_have_magnitude = false;
-  auto result = MeanShiftVoter(MeanShiftOptions{}).Vote(directions);
+  auto result = MeanShiftVoter::Create(MeanShiftOptions{}).value()->Vote(directions);
   ASSERT_FALSE(result.ok());
   EXPECT_EQ(result.status().code(), util::StatusCode::kFailedPrecondition);
 }
 
-TEST(MeanShiftTest, InvalidOptionsAreReportedByVote) {
-  const SyntheticVoteOptions options = testing::SceneOptions(10, 9, 0.0, 0.0, 0);
-  const SyntheticVotes votes = MakeSyntheticVotes(options);
+TEST(MeanShiftTest, InvalidOptionsAreRefusedByCreate) {
   MeanShiftOptions bad;
-  bad.variant = "gaussian";
-  auto result = MeanShiftVoter(bad).Vote(votes.input);
+  bad.bandwidth_m = 0.0;
+  auto result = MeanShiftVoter::Create(bad);
   ASSERT_FALSE(result.ok());
   EXPECT_EQ(result.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(result.status().message(),
+            "voter/meanshift.bandwidth_m: 0.0 m is out of range: expected a value >= 1e-06 m");
 }
 
 }  // namespace

@@ -22,8 +22,8 @@ SyntheticVotes OutlierVotes(std::uint32_t seed) {
 
 TEST(RansacTest, IsDeterministicForASeed) {
   const SyntheticVotes votes = OutlierVotes(51);
-  auto a = RansacVoter(RansacOptions{}).Vote(votes.input);
-  auto b = RansacVoter(RansacOptions{}).Vote(votes.input);
+  auto a = RansacVoter::Create(RansacOptions{}).value()->Vote(votes.input);
+  auto b = RansacVoter::Create(RansacOptions{}).value()->Vote(votes.input);
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_EQ(a->positions, b->positions);
   EXPECT_EQ(a->inlier_counts, b->inlier_counts);
@@ -37,7 +37,7 @@ TEST(RansacTest, ResistsOutliers) {
     for (int rng_seed : {0, 7}) {
       RansacOptions options;
       options.seed = rng_seed;
-      auto result = RansacVoter(options).Vote(votes.input);
+      auto result = RansacVoter::Create(options).value()->Vote(votes.input);
       ASSERT_TRUE(result.ok());
       EXPECT_LT(MeanFieldError(*result, votes.keypoints), 2e-3) << "seed " << seed;
       for (int f = 0; f < 9; ++f) {
@@ -54,10 +54,10 @@ TEST(RansacTest, ResistsOutliers) {
 TEST(RansacTest, RefitIsTheWvwvSolveOfTheInliers) {
   const SyntheticVoteOptions options = testing::SceneOptions(500, 9, 0.0, 0.0, 55, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
-  auto ransac = RansacVoter(RansacOptions{}).Vote(votes.input);
+  auto ransac = RansacVoter::Create(RansacOptions{}).value()->Vote(votes.input);
   WvwvOptions all;
   all.top_k = 0;
-  auto wvwv = WvwvVoter(all).Vote(votes.input);
+  auto wvwv = WvwvVoter::Create(all).value()->Vote(votes.input);
   ASSERT_TRUE(ransac.ok() && wvwv.ok());
   for (int f = 0; f < 9; ++f) {
     EXPECT_EQ(ransac->inlier_counts[f], 500);
@@ -71,20 +71,20 @@ TEST(RansacTest, ParallelLinesFallBackWithAStatus) {
   const SyntheticVoteOptions options = testing::SceneOptions(50, 1, 0.0, 0.0, 56);
   SyntheticVotes votes = MakeSyntheticVotes(options);
   for (Eigen::Index i = 0; i < 50; ++i) votes.input.offsets[0].row(i) = Eigen::RowVector3f(0.1f, 0, 0);
-  auto result = RansacVoter(RansacOptions{}).Vote(votes.input);
+  auto result = RansacVoter::Create(RansacOptions{}).value()->Vote(votes.input);
   ASSERT_TRUE(result.ok());
   EXPECT_EQ(result->field_status[0].code(), util::StatusCode::kDegenerate);
   EXPECT_NE(result->field_status[0].message().find("hypothesis"), std::string::npos);
   EXPECT_TRUE(testing::NoNaN(*result));
 }
 
-TEST(RansacTest, InvalidOptionsAreReportedByVote) {
+TEST(RansacTest, InvalidOptionsAreRefusedByCreate) {
   RansacOptions options;
   options.inlier_cos = 1.5;
-  const SyntheticVotes votes = OutlierVotes(57);
-  auto result = RansacVoter(options).Vote(votes.input);
+  auto result = RansacVoter::Create(options);
   ASSERT_FALSE(result.ok());
   EXPECT_EQ(result.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(result.status().message(), "voter/ransac.inlier_cos: 1.5 is out of range: expected a value in [0, 0.999999]");
 }
 
 }  // namespace

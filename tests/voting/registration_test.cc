@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "posevote/config/node.h"
 #include "posevote/plugin/plugin.h"
 #include "posevote/plugin/registry.h"
 #include "voting/meanshift.h"
@@ -57,11 +58,11 @@ TEST(RegistrationTest, CreatesEachVoterFromItsDefaults) {
 TEST(RegistrationTest, SchemaDefaultsAreTheOptionDefaults) {
   const WvwvOptions wvwv = WvwvSchema().Read(WvwvSchema().DefaultsNode());
   EXPECT_EQ(wvwv.top_k, 80);
-  EXPECT_EQ(wvwv.robust.loss, "none");
+  EXPECT_EQ(wvwv.robust.loss, RobustLoss::kNone);
   EXPECT_EQ(wvwv.robust.scale_m, WvwvOptions{}.robust.scale_m);
   EXPECT_EQ(wvwv.robust.iterations, WvwvOptions{}.robust.iterations);
   const MeanShiftOptions meanshift = MeanShiftSchema().Read(MeanShiftSchema().DefaultsNode());
-  EXPECT_EQ(meanshift.variant, "blurring");
+  EXPECT_EQ(meanshift.variant, MeanShiftVariant::kBlurring);
   EXPECT_EQ(meanshift.bandwidth_m, 0.04);
   EXPECT_EQ(meanshift.max_iterations, 300);
   EXPECT_EQ(meanshift.threads, 0);
@@ -102,13 +103,33 @@ TEST(RegistrationTest, ParamsReachTheOptions) {
   params.FindMutable("robust")->Set("scale_m", config::ConfigNode::Scalar("0.02"));
   const WvwvOptions options = WvwvSchema().Read(params);
   EXPECT_EQ(options.top_k, 0);
-  EXPECT_EQ(options.robust.loss, "cauchy");
+  EXPECT_EQ(options.robust.loss, RobustLoss::kCauchy);
   EXPECT_EQ(options.robust.scale_m, 0.02);
   plugin::Registry registry;
   ASSERT_TRUE(RegisterVotingPlugins(registry).ok());
   auto voter = registry.Create<pipeline::Voter>("voter/wvwv", params);
   ASSERT_TRUE(voter.ok());
-  EXPECT_EQ(dynamic_cast<const WvwvVoter&>(**voter).options().robust.loss, "cauchy");
+  EXPECT_EQ(dynamic_cast<const WvwvVoter&>(**voter).options().robust.loss, RobustLoss::kCauchy);
+}
+
+// Bad options are refused when the voter is made, through the registry with the message Resolve
+// gives for the same file, and through Create for a struct built in code, with the same words.
+TEST(RegistrationTest, BadOptionsAreRefusedWhenTheVoterIsMade) {
+  plugin::Registry registry;
+  ASSERT_TRUE(RegisterVotingPlugins(registry).ok());
+  util::Diagnostics d;
+  const auto params = config::ParseYamlString("top_k: 10\nrobust: {loss: cauchy, scale_m: -0.5}\n", "wvwv.yaml", d);
+  ASSERT_TRUE(params.has_value()) << d.ToString();
+  WvwvSchema().schema().Resolve(*params, "voter.params", &registry, d);
+  const std::string message = "robust.scale_m: -0.5 m is out of range: expected a value >= 1e-09 m";
+  EXPECT_EQ(d.ToString(), "wvwv.yaml:2:33: error: voter.params." + message + "\n");
+  auto voter = registry.Create<pipeline::Voter>("voter/wvwv", *params, "voter.params");
+  ASSERT_FALSE(voter.ok());
+  EXPECT_EQ(voter.status().message(), "creating 'voter/wvwv': wvwv.yaml:2:33: error: voter.params." + message);
+  WvwvOptions options;
+  options.robust.loss = RobustLoss::kCauchy;
+  options.robust.scale_m = -0.5;
+  EXPECT_EQ(WvwvVoter::Create(options).status().message(), "voter/wvwv." + message);
 }
 
 }  // namespace

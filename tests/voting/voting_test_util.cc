@@ -22,32 +22,32 @@ SyntheticVoteOptions SceneOptions(int num_points, int num_fields, double angular
 
 std::vector<VoterCase> AllVoterCases() {
   std::vector<VoterCase> cases;
-  cases.push_back({"wvwv_default", [] { return std::make_unique<WvwvVoter>(WvwvOptions{}); }, true});
+  cases.push_back({"wvwv_default", [] { return WvwvVoter::Create(WvwvOptions{}).value(); }, true});
   cases.push_back({"wvwv_all",
                    [] {
                      WvwvOptions o;
                      o.top_k = 0;
-                     return std::make_unique<WvwvVoter>(o);
+                     return WvwvVoter::Create(o).value();
                    },
                    true});
   cases.push_back({"wvwv_cauchy",
                    [] {
                      WvwvOptions o;
                      o.top_k = 0;
-                     o.robust.loss = "cauchy";
-                     return std::make_unique<WvwvVoter>(o);
+                     o.robust.loss = RobustLoss::kCauchy;
+                     return WvwvVoter::Create(o).value();
                    },
                    true});
-  cases.push_back({"meanshift_blurring", [] { return std::make_unique<MeanShiftVoter>(MeanShiftOptions{}); }, false});
+  cases.push_back({"meanshift_blurring", [] { return MeanShiftVoter::Create(MeanShiftOptions{}).value(); }, false});
   cases.push_back({"meanshift_classic",
                    [] {
                      MeanShiftOptions o;
-                     o.variant = "classic";
+                     o.variant = MeanShiftVariant::kClassic;
                      o.bandwidth_m = 0.08;
-                     return std::make_unique<MeanShiftVoter>(o);
+                     return MeanShiftVoter::Create(o).value();
                    },
                    false});
-  cases.push_back({"ransac", [] { return std::make_unique<RansacVoter>(RansacOptions{}); }, true});
+  cases.push_back({"ransac", [] { return RansacVoter::Create(RansacOptions{}).value(); }, true});
   return cases;
 }
 

@@ -89,7 +89,7 @@ TEST(WvwvTest, MatchesAnIndependentSolve) {
   for (int top_k : {0, 80}) {
     WvwvOptions options;
     options.top_k = top_k;
-    auto result = WvwvVoter(options).Vote(votes.input);
+    auto result = WvwvVoter::Create(options).value()->Vote(votes.input);
     ASSERT_TRUE(result.ok()) << result.status().ToString();
     for (int f = 0; f < votes.input.num_fields(); ++f) {
       const std::vector<int> rows = top_k == 0 ? AllRows(votes.input.num_points()) : TopKRows(votes.input, f, top_k);
@@ -118,7 +118,7 @@ TEST(WvwvTest, RankDeficientGivesTheMinimumNormSolution) {
   for (int top_k : {0, 80}) {
     WvwvOptions wvwv;
     wvwv.top_k = top_k;
-    auto result = WvwvVoter(wvwv).Vote(votes.input);
+    auto result = WvwvVoter::Create(wvwv).value()->Vote(votes.input);
     ASSERT_TRUE(result.ok()) << result.status().ToString();
     for (int f = 0; f < 2; ++f) {
       const std::vector<int> rows = top_k == 0 ? AllRows(300) : TopKRows(votes.input, f, top_k);
@@ -137,7 +137,7 @@ TEST(WvwvTest, RankDeficientGivesTheMinimumNormSolution) {
 TEST(WvwvTest, TopKKeepsTheMostConfidentVotes) {
   const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 0.0, 0.5, 33, /*with_confidences=*/true);
   const SyntheticVotes votes = MakeSyntheticVotes(options);
-  auto result = WvwvVoter(WvwvOptions{}).Vote(votes.input);
+  auto result = WvwvVoter::Create(WvwvOptions{}).value()->Vote(votes.input);
   ASSERT_TRUE(result.ok());
   EXPECT_LT(MeanFieldError(*result, votes.keypoints), 1e-6);
   for (int count : result->inlier_counts) EXPECT_EQ(count, 80);
@@ -149,7 +149,7 @@ TEST(WvwvTest, TopKTiesGoToTheLowerIndex) {
   pipeline::VoteInput input = noisy.input;
   input.weights.clear();
   input.offsets[0](2, 0) = std::numeric_limits<float>::quiet_NaN();  // unusable: the 81st usable row comes in
-  auto result = WvwvVoter(WvwvOptions{}).Vote(input);
+  auto result = WvwvVoter::Create(WvwvOptions{}).value()->Vote(input);
   ASSERT_TRUE(result.ok());
   std::vector<int> rows;
   for (int i = 0; static_cast<int>(rows.size()) < 80; ++i) {
@@ -189,8 +189,8 @@ TEST(WvwvTest, AngularNoiseErrorAgainstMeanShift) {
   for (const double keypoint_box_m : {0.0, 0.2}) {
     SyntheticVoteOptions options = testing::SceneOptions(400, 9, 5.0, 0.0, 1000);
     options.keypoint_box_size_m = keypoint_box_m;
-    const double wvwv_error = MeanError(WvwvVoter(wvwv), options, 24);
-    const double meanshift_error = MeanError(MeanShiftVoter(MeanShiftOptions{}), options, 24);
+    const double wvwv_error = MeanError(*WvwvVoter::Create(wvwv).value(), options, 24);
+    const double meanshift_error = MeanError(*MeanShiftVoter::Create(MeanShiftOptions{}).value(), options, 24);
     const double ratio = wvwv_error / meanshift_error;
     RecordProperty(keypoint_box_m == 0.0 ? "ratio_keypoints_at_center" : "ratio_keypoints_in_box",
                    std::to_string(ratio));
@@ -207,12 +207,12 @@ TEST(WvwvTest, RobustOptionAtLeastHalvesTheErrorWithOutliers) {
   const SyntheticVoteOptions options = testing::SceneOptions(1000, 9, 5.0, 0.3, 2000);
   WvwvOptions plain;
   plain.top_k = 0;
-  const double plain_error = MeanError(WvwvVoter(plain), options, 12);
-  for (const char* loss : {"cauchy", "huber"}) {
+  const double plain_error = MeanError(*WvwvVoter::Create(plain).value(), options, 12);
+  for (const RobustLoss loss : {RobustLoss::kCauchy, RobustLoss::kHuber}) {
     WvwvOptions robust = plain;
     robust.robust.loss = loss;
-    const double robust_error = MeanError(WvwvVoter(robust), options, 12);
-    if (std::string(loss) == "cauchy") {
+    const double robust_error = MeanError(*WvwvVoter::Create(robust).value(), options, 12);
+    if (loss == RobustLoss::kCauchy) {
       EXPECT_LE(robust_error, 0.5 * plain_error) << "cauchy " << robust_error << " m, plain " << plain_error << " m";
     } else {
       EXPECT_LT(robust_error, plain_error) << "huber " << robust_error << " m, plain " << plain_error << " m";
@@ -225,8 +225,8 @@ TEST(WvwvTest, RobustInliersAreVotesWithinTheScale) {
   const SyntheticVotes votes = MakeSyntheticVotes(options);
   WvwvOptions robust;
   robust.top_k = 0;
-  robust.robust.loss = "cauchy";
-  auto result = WvwvVoter(robust).Vote(votes.input);
+  robust.robust.loss = RobustLoss::kCauchy;
+  auto result = WvwvVoter::Create(robust).value()->Vote(votes.input);
   ASSERT_TRUE(result.ok());
   for (int f = 0; f < 9; ++f) {
     const int outliers = static_cast<int>(std::count(votes.outlier[f].begin(), votes.outlier[f].end(), true));
@@ -236,14 +236,21 @@ TEST(WvwvTest, RobustInliersAreVotesWithinTheScale) {
   }
 }
 
-TEST(WvwvTest, InvalidOptionsAreReportedByVote) {
+// Options the schema refuses are refused when the voter is made, with the schema's message.
+TEST(WvwvTest, InvalidOptionsAreRefusedByCreate) {
   WvwvOptions options;
-  options.robust.loss = "tukey";
-  const SyntheticVotes votes = NoisyVotes(10, 36);
-  auto result = WvwvVoter(options).Vote(votes.input);
-  ASSERT_FALSE(result.ok());
-  EXPECT_EQ(result.status().code(), util::StatusCode::kInvalidArgument);
-  EXPECT_NE(result.status().message().find("robust.loss"), std::string::npos);
+  options.robust.scale_m = -0.5;
+  auto created = WvwvVoter::Create(options);
+  ASSERT_FALSE(created.ok());
+  EXPECT_EQ(created.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_EQ(created.status().message(),
+            "voter/wvwv.robust.scale_m: -0.5 m is out of range: expected a value >= 1e-09 m");
+  options = WvwvOptions{};
+  options.robust.loss = static_cast<RobustLoss>(7);  // not a listed value
+  created = WvwvVoter::Create(options);
+  ASSERT_FALSE(created.ok());
+  EXPECT_NE(created.status().message().find("voter/wvwv.robust.loss: unknown choice '7'"), std::string::npos)
+      << created.status().message();
 }
 
 }  // namespace

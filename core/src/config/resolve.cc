@@ -97,6 +97,7 @@ class Validator {
       : resolver_(resolver), diagnostics_(diagnostics) {}
 
   ConfigNode Map(const ParamSchema& schema, const ConfigNode& node, const std::string& path) {
+    const std::size_t errors_before = diagnostics_.num_errors();
     const bool is_map = node.is_map();
     if (!is_map && !node.is_null()) {
       diagnostics_.Error(node.mark(), path, "expected a map, got " + DescribeValue(node));
@@ -145,10 +146,23 @@ class Validator {
           {spec.name, entry != nullptr ? entry->key_mark : mark, Default(spec, mark, child)});
     }
     for (ConfigEntry& entry : kept_unknown) out.mutable_entries().push_back(std::move(entry));
+    if (diagnostics_.num_errors() == errors_before) Rules(schema, out, path);
     return out;
   }
 
  private:
+  // The cross-field rules of a map whose params are all valid, each reported at its first param.
+  void Rules(const ParamSchema& schema, const ConfigNode& resolved, const std::string& path) {
+    for (const ParamRule& rule : schema.rules()) {
+      if (!rule.check) continue;  // read from a manifest: the library checks it when it makes the plugin
+      const std::string message = rule.check(resolved);
+      if (message.empty()) continue;
+      const ConfigNode* first = resolved.Find(rule.params.front());
+      diagnostics_.Error(first != nullptr ? first->mark() : resolved.mark(), ChildPath(path, rule.params.front()),
+                         message);
+    }
+  }
+
   ConfigNode Default(const ParamSpec& spec, const util::SourceMark& mark, const std::string& path) {
     if (spec.required || spec.default_value.is_null()) return ConfigNode::Null(mark);
     ConfigNode value = spec.default_value;
@@ -382,13 +396,14 @@ std::string DefaultText(const ParamSpec& spec) {
 }
 
 void CollectRows(const ParamSchema& schema, int depth, std::vector<DescribeRow>& rows) {
+  const std::string margin(static_cast<std::size_t>(2 * depth), ' ');
   for (const ParamSpec& spec : schema.specs()) {
-    rows.push_back({std::string(static_cast<std::size_t>(2 * depth), ' ') + spec.name, TypeText(spec),
-                    DefaultText(spec), RangeText(spec), spec.help});
+    rows.push_back({margin + spec.name, TypeText(spec), DefaultText(spec), RangeText(spec), spec.help});
     if (spec.nested != nullptr && (spec.type == ParamType::kMap || spec.type == ParamType::kComponentList)) {
       CollectRows(*spec.nested, depth + 1, rows);
     }
   }
+  for (const ParamRule& rule : schema.rules()) rows.push_back({margin + "rule", "", "", "", rule.description});
 }
 
 }  // namespace

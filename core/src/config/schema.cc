@@ -43,6 +43,50 @@ std::vector<std::string> ParamSchema::Names() const {
   return names;
 }
 
+void ParamSchema::AddRule(ParamRule rule) {
+  PV_CHECK_MSG(!rule.params.empty(), "rule '" << rule.description << "' names no params");
+  for (const std::string& name : rule.params) {
+    PV_CHECK_MSG(Find(name) != nullptr, "rule '" << rule.description << "' names '" << name << "', not a param of its schema");
+  }
+  rules_.push_back(std::move(rule));
+}
+
+ConfigNode ParamSchema::WithDefaults(const ConfigNode& params) const {
+  ConfigNode out = params.is_map() ? params : ConfigNode::Map();
+  for (const ParamSpec& spec : specs_) {
+    if (out.Find(spec.name) == nullptr) out.Set(spec.name, spec.default_value);
+  }
+  return out;
+}
+
+util::Status ErrorsToStatus(const util::Diagnostics& diagnostics) {
+  if (!diagnostics.has_errors()) return util::Status::Ok();
+  std::string message;
+  for (const util::Diagnostic& entry : diagnostics.entries()) {
+    if (entry.severity != util::Severity::kError) continue;
+    if (!message.empty()) message += "\n";
+    message += entry.mark.file.empty() ? (entry.path.empty() ? "" : entry.path + ": ") + entry.message : entry.ToString();
+  }
+  return util::InvalidArgument(message);
+}
+
+const ComponentResolver& UncheckedComponents() {
+  class Unchecked final : public ComponentResolver {
+   public:
+    Unchecked() { any_.allow_unknown_keys = true; }
+    const ParamSchema* FindSchema(const std::string& /*kind*/, const std::string& /*key*/,
+                                  const util::SourceMark& /*mark*/, const std::string& /*path*/,
+                                  util::Diagnostics& /*diagnostics*/) const override {
+      return &any_;
+    }
+
+   private:
+    ParamSchema any_;
+  };
+  static const Unchecked resolver;
+  return resolver;
+}
+
 namespace detail {
 
 namespace {

@@ -10,13 +10,14 @@
 #include <numbers>
 #include <vector>
 
+#include "posevote/geometry/kdtree.h"
 #include "posevote/util/check.h"
 
 namespace posevote::eval {
 namespace {
 
 // Squared distance accumulated coordinate by coordinate, x then y then z: the order the k-d tree
-// uses, so the brute-force and k-d tree minima are computed alike.
+// uses (geometry/kdtree.h), so the brute-force and k-d tree minima are computed alike.
 double SquaredDistance(const Points3d& a, Eigen::Index i, const Points3d& b, Eigen::Index j) {
   double sum = 0;
   for (int d = 0; d < 3; ++d) {
@@ -36,115 +37,6 @@ PosedPoints Pose(const Points3f& model_points, const geometry::Rigid3d& estimate
   return {estimate.Apply(points), truth.Apply(points)};
 }
 
-// An exact nearest-neighbour k-d tree for ADD-S: median splits on the widest side of the cell,
-// leaves of up to kLeafSize points stored as coordinate arrays in tree order, and a recursive
-// search with Arya & Mount's incremental distance that starts from a caller-given bound (the
-// squared distance of a real candidate) and skips every cell at least that far. Written for
-// this one query (1-NN of many nearby queries against a small fixed set) because nanoflann's
-// general search took about twice as long per query here (2 600 queries: ≈ 480 µs against
-// ≈ 230 µs CPU, benchmarks/eval_benchmark.cc on the shared 2-core machine).
-class NearestPointTree {
- public:
-  static constexpr int kLeafSize = 12;
-
-  explicit NearestPointTree(const Points3d& points) {
-    const int n = static_cast<int>(points.rows());
-    std::vector<int> order(static_cast<std::size_t>(n));
-    for (int i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = i;
-    Eigen::Vector3d lo = points.colwise().minCoeff().transpose(), hi = points.colwise().maxCoeff().transpose();
-    nodes_.reserve(static_cast<std::size_t>(4 * (n / kLeafSize + 1)));
-    Build(points, order, 0, n, lo, hi);
-    for (int d = 0; d < 3; ++d) coords_[d].reserve(static_cast<std::size_t>(n));
-    for (int i : order) {
-      for (int d = 0; d < 3; ++d) coords_[d].push_back(points(i, d));
-    }
-  }
-
-  int size() const { return static_cast<int>(coords_[0].size()); }
-  // Point k in tree order.
-  Eigen::Vector3d Point(int k) const { return {coords_[0][k], coords_[1][k], coords_[2][k]}; }
-
-  // min(bound, min_k ‖q − point_k‖²).
-  double NearestSq(const Eigen::Vector3d& q, double bound) const {
-    double best = bound;
-    double offsets[3] = {0, 0, 0};
-    Search(0, q, 0.0, offsets, best);
-    return best;
-  }
-
- private:
-  struct Node {
-    int axis = -1;  // −1: leaf
-    double split = 0;
-    int left = -1, right = -1;
-    int begin = 0, end = 0;  // leaf: its points in tree order
-  };
-
-  // Visits `node` when its region can hold a point nearer than `best`. gap_sq is the squared
-  // distance from q to the region (the sum of the per-axis offsets², Arya & Mount's incremental
-  // distance), offsets the per-axis parts of it.
-  void Search(int index, const Eigen::Vector3d& q, double gap_sq, double offsets[3], double& best) const {
-    const Node& node = nodes_[static_cast<std::size_t>(index)];
-    if (node.axis < 0) {
-      for (int k = node.begin; k < node.end; ++k) {
-        double sum = 0;
-        for (int d = 0; d < 3; ++d) {
-          const double diff = q[d] - coords_[d][static_cast<std::size_t>(k)];
-          sum += diff * diff;
-        }
-        best = std::min(best, sum);
-      }
-      return;
-    }
-    const double diff = q[node.axis] - node.split;
-    const int near = diff < 0 ? node.left : node.right;
-    const int far = diff < 0 ? node.right : node.left;
-    Search(near, q, gap_sq, offsets, best);
-    const double saved = offsets[node.axis];
-    const double far_gap_sq = gap_sq - saved * saved + diff * diff;
-    if (far_gap_sq < best) {
-      offsets[node.axis] = diff;
-      Search(far, q, far_gap_sq, offsets, best);
-      offsets[node.axis] = saved;
-    }
-  }
-
-  // Builds the node for order[begin, end) and returns its index. Left holds coordinates ≤ split,
-  // right ≥ split (nth_element), which is what the search's bound needs. [lo, hi] is the
-  // parent's box cut at its split (it contains the points, maybe loosely): its widest side is
-  // the axis to split.
-  int Build(const Points3d& points, std::vector<int>& order, int begin, int end, Eigen::Vector3d lo,
-            Eigen::Vector3d hi) {
-    const int index = static_cast<int>(nodes_.size());
-    nodes_.emplace_back();
-    if (end - begin <= kLeafSize) {
-      nodes_[static_cast<std::size_t>(index)].begin = begin;
-      nodes_[static_cast<std::size_t>(index)].end = end;
-      return index;
-    }
-    int axis = 0;
-    (hi - lo).maxCoeff(&axis);
-    const int mid = (begin + end) / 2;
-    std::nth_element(order.begin() + begin, order.begin() + mid, order.begin() + end,
-                     [&](int a, int b) { return points(a, axis) < points(b, axis); });
-    const double split = points(order[static_cast<std::size_t>(mid)], axis);
-    Eigen::Vector3d left_hi = hi, right_lo = lo;
-    left_hi[axis] = split;
-    right_lo[axis] = split;
-    const int left = Build(points, order, begin, mid, lo, left_hi);
-    const int right = Build(points, order, mid, end, right_lo, hi);
-    Node& node = nodes_[static_cast<std::size_t>(index)];
-    node.axis = axis;
-    node.split = split;
-    node.left = left;
-    node.right = right;
-    return index;
-  }
-
-  std::vector<Node> nodes_;
-  std::array<std::vector<double>, 3> coords_;
-};
-
 }  // namespace
 
 double AddError(const Points3f& model_points, const geometry::Rigid3d& estimate, const geometry::Rigid3d& truth) {
@@ -152,9 +44,10 @@ double AddError(const Points3f& model_points, const geometry::Rigid3d& estimate,
   return (posed.estimate - posed.truth).rowwise().norm().mean();
 }
 
+// Leaves of 12 points: the 1-NN of many nearby queries against a small fixed set.
 struct AddSIndex::Impl {
-  NearestPointTree tree;
-  explicit Impl(const Points3f& model_points) : tree(model_points.cast<double>()) {}
+  geometry::KdTree<double> tree;
+  explicit Impl(const Points3f& model_points) : tree(model_points.cast<double>(), 12) {}
 };
 
 AddSIndex::AddSIndex(const Points3f& model_points) {
@@ -172,14 +65,16 @@ double AddSIndex::Error(const geometry::Rigid3d& estimate, const geometry::Rigid
                                 ? Eigen::Matrix3d::Identity()
                                 : Eigen::Matrix3d(estimate.rotation.transpose() * truth.rotation);
   const Eigen::Vector3d c = estimate.rotation.transpose() * (truth.translation - estimate.translation);
-  const NearestPointTree& tree = impl_->tree;
+  const geometry::KdTree<double>& tree = impl_->tree;
+  const Points3d& points = tree.points();
   double sum = 0;
-  // Queries in tree order: consecutive queries take nearly the same path (a close estimate moves
-  // q_i little from p_i), and each starts from the bound ‖q_i − p_i‖, its own counterpart.
-  for (int k = 0; k < tree.size(); ++k) {
-    const Eigen::Vector3d p = tree.Point(k);
-    const Eigen::Vector3d q = m * p + c;
-    sum += std::sqrt(tree.NearestSq(q, (q - p).squaredNorm()));
+  // Each query starts from the bound ‖q_i − p_i‖ of its own counterpart (a close estimate moves
+  // q_i little from p_i).
+  for (int i = 0; i < tree.size(); ++i) {
+    const Eigen::Vector3d q = m * points.row(i).transpose() + c;
+    double squared_distance = 0;
+    tree.Nearest(q.data(), &squared_distance, i);
+    sum += std::sqrt(squared_distance);
   }
   return sum / static_cast<double>(tree.size());
 }

@@ -4,13 +4,13 @@
 #include <cstdint>
 #include <iterator>
 #include <limits>
-#include <nanoflann.hpp>
 #include <opencv2/core.hpp>
 #include <string>
 #include <utility>
 
-#include "posevote/util/parallel_for.h"
+#include "posevote/geometry/kdtree.h"
 #include "posevote/util/check.h"
+#include "posevote/util/parallel_for.h"
 
 namespace posevote::geometry {
 
@@ -21,103 +21,6 @@ constexpr int kQueryChunk = 512;
 
 // Search results while they are written: one contiguous row per query.
 using IndexRows = Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-
-struct PointsAdaptor {
-  const Points3f* points;
-  std::size_t kdtree_get_point_count() const { return static_cast<std::size_t>(points->rows()); }
-  float kdtree_get_pt(std::uint32_t index, std::size_t dim) const {
-    return (*points)(static_cast<Eigen::Index>(index), static_cast<Eigen::Index>(dim));
-  }
-  template <class BoundingBox>
-  bool kdtree_get_bbox(BoundingBox& /*bbox*/) const {
-    return false;
-  }
-};
-
-using Metric = nanoflann::L2_Simple_Adaptor<float, PointsAdaptor, float, std::uint32_t>;
-using Tree = nanoflann::KDTreeSingleIndexAdaptor<Metric, PointsAdaptor, 3, std::uint32_t>;
-
-// The distance exactly as Metric::evalMetric computes it (the same operations in the same order).
-inline float SquaredDistance(const float* q, const Points3f& points, std::uint32_t index) {
-  float result = 0.0f;
-  for (int d = 0; d < 3; ++d) {
-    const float diff = q[d] - points(static_cast<Eigen::Index>(index), d);
-    result += diff * diff;
-  }
-  return result;
-}
-
-// Lexicographic (distance, index) order.
-inline bool Before(float d1, std::uint32_t i1, float d2, std::uint32_t i2) { return d1 < d2 || (d1 == d2 && i1 < i2); }
-
-// The search bound reported for a k-th distance `worst` (see OrderedKnnResult).
-inline float SearchBound(float worst) { return worst + worst * 0x1p-12f + std::numeric_limits<float>::min(); }
-
-// The k smallest (distance, index) pairs in lexicographic order. nanoflann admits a point only
-// if its distance is below worstDist() and prunes a branch only if its lower bound exceeds
-// worstDist(); reporting a bound slightly above the current k-th distance makes it hand over
-// ties too (which addPoint then orders by index) and absorbs the float rounding of its
-// incremental box distances, so the result is exact. The slack only costs a few extra distance
-// evaluations.
-class OrderedKnnResult {
- public:
-  using DistanceType = float;
-  using IndexType = std::uint32_t;
-
-  OrderedKnnResult(int k, std::uint32_t* indices, float* distances) : k_(k), indices_(indices), distances_(distances) {}
-
-  std::size_t size() const { return static_cast<std::size_t>(count_); }
-  bool full() const { return count_ == k_; }
-  float worstDist() const { return bound_; }
-
-  bool addPoint(float distance, std::uint32_t index) {
-    if (count_ == k_ && !Before(distance, index, distances_[k_ - 1], indices_[k_ - 1])) return true;
-    int i = count_ == k_ ? k_ - 1 : count_++;
-    for (; i > 0 && Before(distance, index, distances_[i - 1], indices_[i - 1]); --i) {
-      distances_[i] = distances_[i - 1];
-      indices_[i] = indices_[i - 1];
-    }
-    distances_[i] = distance;
-    indices_[i] = index;
-    if (count_ == k_) bound_ = SearchBound(distances_[k_ - 1]);
-    return true;
-  }
-
- private:
-  int k_;
-  int count_ = 0;
-  std::uint32_t* indices_;
-  float* distances_;
-  float bound_ = std::numeric_limits<float>::max();
-};
-
-// OrderedKnnResult for k = 1.
-class OrderedNearestResult {
- public:
-  using DistanceType = float;
-  using IndexType = std::uint32_t;
-
-  std::size_t size() const { return found_ ? 1 : 0; }
-  bool full() const { return found_; }
-  float worstDist() const { return bound_; }
-  std::uint32_t index() const { return index_; }
-
-  bool addPoint(float distance, std::uint32_t index) {
-    if (!found_ || Before(distance, index, distance_, index_)) {
-      found_ = true;
-      distance_ = distance;
-      index_ = index;
-      bound_ = SearchBound(distance);
-    }
-    return true;
-  }
-
- private:
-  bool found_ = false;
-  float distance_ = 0;
-  std::uint32_t index_ = 0;
-  float bound_ = std::numeric_limits<float>::max();
-};
 
 // Spreads the low 10 bits of x to every third bit (for a 30-bit Morton code).
 inline std::uint32_t SpreadBits(std::uint32_t x) {
@@ -157,46 +60,32 @@ std::vector<int> SpatialOrder(const Eigen::Ref<const Points3f>& queries) {
 }  // namespace
 
 struct KnnIndex::Impl {
-  explicit Impl(Points3f p, int leaf_size)
-      : points(std::move(p)),
-        adaptor{&points},
-        tree(3, adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(static_cast<std::size_t>(leaf_size))) {}
-  Points3f points;
-  PointsAdaptor adaptor;
-  Tree tree;
+  KdTree<float> tree;
 };
 
 KnnIndex::KnnIndex(Points3f points, int leaf_size) {
   PV_CHECK_MSG(points.rows() > 0, "a kNN index needs at least one point");
-  PV_CHECK_MSG(points.rows() <= std::numeric_limits<int>::max(), "too many points for int indices");
-  PV_CHECK_MSG(leaf_size >= 1, "leaf_size must be positive");
-  impl_ = std::make_unique<Impl>(std::move(points), leaf_size);
+  impl_ = std::make_unique<Impl>(Impl{KdTree<float>(std::move(points), leaf_size)});
 }
 
 KnnIndex::~KnnIndex() = default;
 KnnIndex::KnnIndex(KnnIndex&&) noexcept = default;
 KnnIndex& KnnIndex::operator=(KnnIndex&&) noexcept = default;
 
-int KnnIndex::size() const { return static_cast<int>(impl_->points.rows()); }
-const Points3f& KnnIndex::points() const { return impl_->points; }
+int KnnIndex::size() const { return impl_->tree.size(); }
+const Points3f& KnnIndex::points() const { return impl_->tree.points(); }
 
 void KnnIndex::SearchChunk(const Eigen::Ref<const Points3f>& queries, int k, const int* order, int begin, int end,
                            int* out) const {
-  std::vector<std::uint32_t> indices(static_cast<std::size_t>(k));
   std::vector<float> distances(static_cast<std::size_t>(k));
-  const nanoflann::SearchParams params;
   for (int t = begin; t < end; ++t) {
     const int q = order == nullptr ? t : order[t];
-    OrderedKnnResult result(k, indices.data(), distances.data());
-    impl_->tree.findNeighbors(result, queries.row(q).data(), params);
-    int* row = out + static_cast<std::ptrdiff_t>(q) * k;
-    for (int j = 0; j < k; ++j) row[j] = static_cast<int>(indices[static_cast<std::size_t>(j)]);
+    impl_->tree.KNearest(queries.row(q).data(), k, out + static_cast<std::ptrdiff_t>(q) * k, distances.data());
   }
 }
 
 void KnnIndex::NearestChunk(const Eigen::Ref<const Points3f>& queries, const int* order, int begin, int end,
                             int* out) const {
-  const nanoflann::SearchParams params;
   int previous = -1;  // the query answered last
   for (int t = begin; t < end; ++t) {
     const int q = order == nullptr ? t : order[t];
@@ -205,13 +94,7 @@ void KnnIndex::NearestChunk(const Eigen::Ref<const Points3f>& queries, const int
         query[2] == queries(previous, 2)) {
       out[q] = out[previous];
     } else {
-      OrderedNearestResult result;
-      if (previous >= 0) {
-        const auto seed = static_cast<std::uint32_t>(out[previous]);
-        result.addPoint(SquaredDistance(query, impl_->points, seed), seed);
-      }
-      impl_->tree.findNeighbors(result, query, params);
-      out[q] = static_cast<int>(result.index());
+      out[q] = impl_->tree.Nearest(query, nullptr, previous >= 0 ? out[previous] : -1);
     }
     previous = q;
   }

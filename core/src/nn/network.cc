@@ -2,6 +2,7 @@
 // the reference import are in weights.cc.
 #include "posevote/nn/network.h"
 
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 #include <sstream>
@@ -311,14 +312,31 @@ VectorFieldHead::Output Network::Forward(const NetworkInput& input) {
     timing_hook_(stage, clock.ElapsedMs());
     clock.Restart();
   };
-  FeatureExtractor::State rgb_state = rgb_->Begin(input);
-  FeatureExtractor::State point_state = point_->Begin(input);
+  // Each part runs inside a profiler range "<stage>.<role>" (begin.rgb, ds3.fusion, head, …),
+  // which a torch profiler records (network_benchmark's POSEVOTE_TORCH_PROFILE) and costs nothing
+  // otherwise.
+  FeatureExtractor::State rgb_state, point_state;
+  {
+    RECORD_USER_SCOPE("begin.rgb");
+    rgb_state = rgb_->Begin(input);
+  }
+  {
+    RECORD_USER_SCOPE("begin.point");
+    point_state = point_->Begin(input);
+  }
   lap("begin");
   std::size_t next_fusion = 0;
   for (const StageShapes& stage : stages_) {
-    rgb_->RunStage(stage.stage, input, rgb_state);
-    point_->RunStage(stage.stage, input, point_state);
+    {
+      RECORD_USER_SCOPE(stage.stage + ".rgb");
+      rgb_->RunStage(stage.stage, input, rgb_state);
+    }
+    {
+      RECORD_USER_SCOPE(stage.stage + ".point");
+      point_->RunStage(stage.stage, input, point_state);
+    }
     if (next_fusion < fusion_.size() && fusion_[next_fusion].stage == stage.stage) {
+      RECORD_USER_SCOPE(stage.stage + ".fusion");
       auto fused = fusion_[next_fusion].block->Fuse(rgb_state.features, point_state.features, input);
       rgb_state.features = std::move(fused.first);
       point_state.features = std::move(fused.second);
@@ -326,9 +344,17 @@ VectorFieldHead::Output Network::Forward(const NetworkInput& input) {
     }
     lap(stage.stage);
   }
-  at::Tensor fused = final_->Fuse(rgb_state.features, point_state.features, input).second;
+  at::Tensor fused;
+  {
+    RECORD_USER_SCOPE("final_fusion");
+    fused = final_->Fuse(rgb_state.features, point_state.features, input).second;
+  }
   lap("final_fusion");
-  VectorFieldHead::Output out = head_->Forward(fused);
+  VectorFieldHead::Output out;
+  {
+    RECORD_USER_SCOPE("head");
+    out = head_->Forward(fused);
+  }
   lap("head");
   return out;
 }

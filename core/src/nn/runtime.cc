@@ -12,10 +12,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
+#include <string>
 #include <thread>
 #include <vector>
 
 #include "posevote/util/allocator.h"
+#include "posevote/util/thread_policy.h"
 
 namespace posevote::nn {
 
@@ -31,16 +33,12 @@ Fn LookupSymbol(const char* name) {
 }  // namespace
 
 int ConfigureTorchRuntime(int threads) {
-  if (threads <= 0) {
-    if (const char* env = std::getenv("POSEVOTE_THREADS")) threads = std::atoi(env);
-  }
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  int torch_threads = 1;
-  if (const char* env = std::getenv("POSEVOTE_TORCH_THREADS"); env != nullptr && std::atoi(env) > 0) {
-    torch_threads = std::atoi(env);
-  }
-  at::set_num_threads(torch_threads);
-  omp_set_num_threads(torch_threads);
+  // The process's thread policy (util/thread_policy.h): torch on every core, OpenBLAS on one,
+  // unless the environment or `threads` say otherwise.
+  const util::ThreadPolicy policy = util::CurrentThreadPolicy(threads);
+  at::set_num_threads(policy.torch_threads);
+  omp_set_num_threads(policy.torch_threads);
+  threads = policy.blas_threads;
   if (auto set_blas = LookupSymbol<OpenblasSetThreads>("openblas_set_num_threads")) set_blas(threads);
   // Every forward allocates the same activations again: keep freed blocks for reuse instead of
   // page-faulting fresh mmaps in (≈ 45 % of DFTr-tiny's CPU time on this VM).
@@ -84,10 +82,18 @@ double MeasureMatmulGflops(int n, int repeats) {
   return 2.0 * n * n * static_cast<double>(n) / median / 1e9;
 }
 
-bool CpuSupportsBf16() {
+std::string Bf16Unavailable() {
+  const char* assume_none = std::getenv("POSEVOTE_ASSUME_NO_BF16");
+  const bool forced = assume_none != nullptr && *assume_none != '\0' && std::string(assume_none) != "0";
   unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
-  if (__get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx) == 0) return false;
-  return (eax & (1u << 5)) != 0;
+  const bool has_leaf = __get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx) != 0;
+  if (forced || !has_leaf || (eax & (1u << 5)) == 0) {
+    return std::string("this CPU has no AVX-512 BF16 (cpuid leaf 7.1 EAX bit 5; `grep avx512_bf16 /proc/cpuinfo`") +
+           (forced ? "; POSEVOTE_ASSUME_NO_BF16 is set" : "") + ")";
+  }
+  if (!at::hasMKLDNN()) return "this torch is built without oneDNN (at::hasMKLDNN() is false)";
+  if (!at::globalContext().userEnabledMkldnn()) return "oneDNN is disabled in this process (torch.backends.mkldnn.enabled)";
+  return "";
 }
 
 ScopedBf16Autocast::ScopedBf16Autocast(bool enabled) : enabled_(enabled) {

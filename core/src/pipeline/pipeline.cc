@@ -30,14 +30,23 @@ std::unique_ptr<Interface> CreateStage(const config::ComponentConfig& component,
   return std::move(created).value();
 }
 
+// What a component nested in a stage's params (a predictor's fusion block) requires of the
+// preprocess, as its plugin declares it.
+struct NestedNeed {
+  std::string word;
+  std::string key;   // the nested component's plugin
+  std::string path;  // where it is in the config
+};
+
 // One stage as the fit checks see it: its key, where it is in the config, what it gives the next
-// stage and needs from the one before.
+// stage and needs from the one before, and what its nested components need.
 struct StageFit {
   std::string key;
   std::string path;
   util::SourceMark mark;
   std::vector<std::string> provides;
   std::vector<std::string> requires_;
+  std::vector<NestedNeed> nested;
 };
 
 std::string StageWords(const std::vector<std::string>& words) {
@@ -52,9 +61,40 @@ bool HasWord(const std::vector<std::string>& words, std::string_view word) {
 std::optional<StageFit> DeclaredStage(const config::ComponentConfig& component, const std::string& path,
                                    const plugin::PluginInfo& info) {
   if (!info.capabilities.declared) return std::nullopt;
-  const config::ConfigNode params = info.ParamsWithDefaults(component.params);
+  const config::ConfigNode params = info.schema->WithDefaults(component.params);
   return StageFit{info.key, path, component.mark, info.capabilities.ProvidesFor(params),
                info.capabilities.RequiresFor(params)};
+}
+
+// The requirements of every component nested in `params` (at `path`): a map whose `type` names a
+// registered plugin that declares capabilities, evaluated on its `params` with their defaults,
+// and of the components nested in those, depth first.
+void AddNestedNeeds(const config::ConfigNode& params, const std::string& path, const plugin::Registry& registry,
+                    std::vector<NestedNeed>& needs) {
+  if (params.is_sequence()) {
+    for (std::size_t i = 0; i < params.items().size(); ++i) {
+      AddNestedNeeds(params.items()[i], config::ItemPath(path, i), registry, needs);
+    }
+    return;
+  }
+  if (!params.is_map()) return;
+  const config::ConfigNode* type = params.Find("type");
+  const plugin::PluginInfo* info = type != nullptr && type->is_scalar() ? registry.Find(type->scalar()) : nullptr;
+  if (info != nullptr && info->capabilities.declared) {
+    const config::ConfigNode* nested = params.Find("params");
+    const config::ConfigNode resolved =
+        info->schema->WithDefaults(nested != nullptr ? *nested : config::ConfigNode::Map());
+    for (std::string& word : info->capabilities.RequiresFor(resolved)) needs.push_back({std::move(word), info->key, path});
+  }
+  for (const config::ConfigEntry& entry : params.entries()) {
+    AddNestedNeeds(entry.value, config::ChildPath(path, entry.key), registry, needs);
+  }
+}
+
+// `stage` with the needs of the components nested in its params.
+StageFit WithNestedNeeds(StageFit stage, const config::ComponentConfig& component, const plugin::Registry& registry) {
+  AddNestedNeeds(component.params, config::ChildPath(stage.path, "params"), registry, stage.nested);
+  return stage;
 }
 
 // The stage from a created instance; an error when its plugin declares other capabilities for
@@ -74,7 +114,7 @@ StageFit InstanceStage(const plugin::Plugin& instance, const config::ComponentCo
                           " (its registration's capabilities, recorded in its manifest); fix the plugin's "
                           "registration and rebuild it");
   }
-  return stage;
+  return WithNestedNeeds(std::move(stage), component, registry);
 }
 
 // Reports every capability `consumer` requires that `producer` does not provide.
@@ -89,14 +129,19 @@ void CheckFeeds(const StageFit& producer, const StageFit& consumer, util::Diagno
 
 // What the predictor needs of the preprocess and what instances.max needs of the predictor.
 void CheckPredictorFits(const StageFit& predictor, const PipelineOptions& options, util::Diagnostics& diagnostics) {
-  // What the predictor needs the preprocess to build, named by the preprocess field's path.
-  for (const std::string& need : predictor.requires_) {
-    if (need == "preprocess.pyramid.fusion_indices" && !options.preprocess.pyramid.fusion_indices) {
-      diagnostics.Error(options.predictor.mark, "predictor",
-                        "'" + predictor.key + "' (predictor) has an FFB6D fusion block (fusion/ffb6d), which needs "
-                        "the fusion indices; the preprocess does not build them (preprocess.pyramid.fusion_indices: "
-                        "false): set preprocess.pyramid.fusion_indices: true");
-    }
+  // What the predictor's nested blocks need the preprocess to build: the words it provides.
+  std::vector<std::string> preprocess;
+  if (options.preprocess.pyramid.fusion_indices) preprocess.emplace_back(plugin::capability::kFusionIndices);
+  for (const NestedNeed& need : predictor.nested) {
+    if (HasWord(preprocess, need.word)) continue;
+    preprocess.push_back(need.word);  // one error per missing word, at its first block
+    const std::string fix = need.word == plugin::capability::kFusionIndices
+                                ? "the preprocess does not build them (preprocess.pyramid.fusion_indices: false): "
+                                  "set preprocess.pyramid.fusion_indices: true"
+                                : "no preprocess option provides it";
+    diagnostics.Error(options.predictor.mark, "predictor",
+                      "'" + predictor.key + "' (predictor) has a block '" + need.key + "' (" + need.path +
+                          "), which requires '" + need.word + "'; " + fix);
   }
   if (options.instances.max > 1) {
     // The instances are clusters of the predicted centers p − o_ctr: the center field and its length.
@@ -134,8 +179,11 @@ std::vector<std::string> CheckStages(const PipelineOptions& options, const plugi
       return std::nullopt;
     }
     std::optional<StageFit> stage = DeclaredStage(component, path, *info);
-    if (!stage) unchecked.push_back(path + " (" + info->key + ", " + info->library + ")");
-    return stage;
+    if (!stage) {
+      unchecked.push_back(path + " (" + info->key + ", " + info->library + ")");
+      return stage;
+    }
+    return WithNestedNeeds(std::move(*stage), component, registry);
   };
   const std::optional<StageFit> predictor = declared(options.predictor, "predictor");
   const std::optional<StageFit> voter = declared(options.voter, "voter");

@@ -188,7 +188,13 @@ class LazyLibrary {
     PV_RETURN_IF_ERROR(Open());
     const PluginInfo* info = opened_.Find(key);
     PV_CHECK(info != nullptr);  // Open checked that the library registers every key of the manifest
-    return info->factory(params);
+    // The manifest's schema resolved `params` (Registry::CreatePlugin); the library's own one also
+    // runs the cross-field rules, which a manifest only lists, at the params' marks. Components
+    // were resolved by the caller's registry; each is checked by its own plugin when made.
+    util::Diagnostics diagnostics;
+    const config::ConfigNode resolved = info->schema->Resolve(params, key, &config::UncheckedComponents(), diagnostics);
+    PV_RETURN_IF_ERROR(config::ErrorsToStatus(diagnostics));
+    return info->factory(resolved);
   }
 
  private:

@@ -99,6 +99,28 @@ class Reader {
   std::string source_;
 };
 
+ConfigNode WordsNode(const std::vector<std::string>& words) {
+  ConfigNode out = ConfigNode::Sequence();
+  for (const std::string& word : words) out.Append(Text(word));
+  return out;
+}
+
+util::Result<std::vector<std::string>> ReadWords(const Reader& reader, const ConfigNode& parent, const std::string& key,
+                                                 const std::string& path) {
+  const ConfigNode* node = parent.Find(key);
+  std::vector<std::string> words;
+  if (node == nullptr || node->is_null()) return words;
+  const std::string where = config::ChildPath(path, key);
+  if (!node->is_sequence()) return reader.Error(where, "expected a list of capability words");
+  for (const ConfigNode& item : node->items()) {
+    if (!item.is_scalar() || item.scalar().empty()) {
+      return reader.Error(where, "expected a list of capability words (non-empty strings)");
+    }
+    words.push_back(item.scalar());
+  }
+  return words;
+}
+
 util::Result<std::shared_ptr<const ParamSchema>> ReadSchema(const Reader& reader, const ConfigNode& node,
                                                             const std::string& path);
 
@@ -155,7 +177,7 @@ util::Result<ParamSpec> ReadSpec(const Reader& reader, const std::string& name, 
 util::Result<std::shared_ptr<const ParamSchema>> ReadSchema(const Reader& reader, const ConfigNode& node,
                                                             const std::string& path) {
   if (!node.is_map()) return reader.Error(path, "expected a map");
-  PV_RETURN_IF_ERROR(reader.OnlyKeys(node, {"params", "allow_unknown_keys"}, path));
+  PV_RETURN_IF_ERROR(reader.OnlyKeys(node, {"params", "allow_unknown_keys", "rules"}, path));
   auto schema = std::make_shared<ParamSchema>();
   auto allow = reader.Bool(node, "allow_unknown_keys", path);
   if (!allow.ok()) return allow.status();
@@ -169,6 +191,29 @@ util::Result<std::shared_ptr<const ParamSchema>> ReadSchema(const Reader& reader
       auto spec = ReadSpec(reader, entry.key, entry.value, config::ChildPath(params_path, entry.key));
       if (!spec.ok()) return spec.status();
       schema->Add(std::move(spec).value());
+    }
+  }
+  // Cross-field rules are code: a manifest records what each says and the params it reads
+  // (listed by `plugins --params`); the library checks them when it makes the plugin.
+  if (const ConfigNode* rules = node.Find("rules"); rules != nullptr && !rules->is_null()) {
+    const std::string rules_path = config::ChildPath(path, "rules");
+    if (!rules->is_sequence()) return reader.Error(rules_path, "expected a list of {description, params}");
+    for (std::size_t i = 0; i < rules->items().size(); ++i) {
+      const ConfigNode& item = rules->items()[i];
+      const std::string item_path = config::ItemPath(rules_path, i);
+      if (!item.is_map()) return reader.Error(item_path, "expected a map {description, params}");
+      PV_RETURN_IF_ERROR(reader.OnlyKeys(item, {"description", "params"}, item_path));
+      auto description = reader.String(item, "description", item_path);
+      if (!description.ok()) return description.status();
+      auto params = ReadWords(reader, item, "params", item_path);
+      if (!params.ok()) return params.status();
+      for (const std::string& name : *params) {
+        if (schema->Find(name) == nullptr) {
+          return reader.Error(config::ChildPath(item_path, "params"), "'" + name + "' is not a param of this schema");
+        }
+      }
+      if (params->empty()) return reader.Error(config::ChildPath(item_path, "params"), "names no params");
+      schema->AddRule({std::move(description).value(), std::move(params).value(), nullptr});
     }
   }
   return std::shared_ptr<const ParamSchema>(std::move(schema));
@@ -224,32 +269,21 @@ ConfigNode SchemaToNode(const ParamSchema& schema) {
   }
   if (!schema.specs().empty()) out.Set("params", std::move(params));
   if (schema.allow_unknown_keys) out.Set("allow_unknown_keys", ConfigNode::Scalar("true"));
+  if (!schema.rules().empty()) {
+    ConfigNode rules = ConfigNode::Sequence();
+    for (const config::ParamRule& rule : schema.rules()) {
+      ConfigNode r = ConfigNode::Map();
+      r.Set("description", Text(rule.description));
+      r.Set("params", WordsNode(rule.params));
+      rules.Append(std::move(r));
+    }
+    out.Set("rules", std::move(rules));
+  }
   return out;
 }
 
 namespace {
 
-ConfigNode WordsNode(const std::vector<std::string>& words) {
-  ConfigNode out = ConfigNode::Sequence();
-  for (const std::string& word : words) out.Append(Text(word));
-  return out;
-}
-
-util::Result<std::vector<std::string>> ReadWords(const Reader& reader, const ConfigNode& parent, const std::string& key,
-                                                 const std::string& path) {
-  const ConfigNode* node = parent.Find(key);
-  std::vector<std::string> words;
-  if (node == nullptr || node->is_null()) return words;
-  const std::string where = config::ChildPath(path, key);
-  if (!node->is_sequence()) return reader.Error(where, "expected a list of capability words");
-  for (const ConfigNode& item : node->items()) {
-    if (!item.is_scalar() || item.scalar().empty()) {
-      return reader.Error(where, "expected a list of capability words (non-empty strings)");
-    }
-    words.push_back(item.scalar());
-  }
-  return words;
-}
 
 // The `provides` and `requires` lists of `node` (each may be absent).
 util::Status ReadProvidesRequires(const Reader& reader, const ConfigNode& node, const std::string& path,

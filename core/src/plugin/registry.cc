@@ -100,28 +100,24 @@ util::Status Registry::UnknownKey(std::string_view key) const {
   return util::NotFound(message);
 }
 
-config::ConfigNode PluginInfo::ParamsWithDefaults(const config::ConfigNode& params) const {
-  config::ConfigNode out = params.is_map() ? params : config::ConfigNode::Map();
-  for (const config::ParamSpec& spec : schema->specs()) {
-    if (out.Find(spec.name) == nullptr) out.Set(spec.name, spec.default_value);
-  }
-  return out;
-}
-
-util::Result<std::unique_ptr<Plugin>> Registry::CreatePlugin(std::string_view key,
-                                                             const config::ConfigNode& resolved_params) const {
+util::Result<std::unique_ptr<Plugin>> Registry::CreatePlugin(std::string_view key, const config::ConfigNode& params,
+                                                             const std::string& path) const {
   const PluginInfo* info = Find(key);
   if (info == nullptr) return UnknownKey(key);
-  auto created = info->factory(resolved_params);
+  util::Diagnostics diagnostics;
+  const config::ConfigNode resolved = info->schema->Resolve(params, path.empty() ? info->key : path, this, diagnostics);
+  if (diagnostics.has_errors()) {
+    return util::InvalidArgument("creating '" + info->key + "': " + config::ErrorsToStatus(diagnostics).message());
+  }
+  auto created = info->factory(resolved);
   if (!created.ok()) {
     return util::Status(created.status().code(), "creating '" + info->key + "': " + created.status().message());
   }
   std::unique_ptr<Plugin> plugin = std::move(created).value();
   if (plugin == nullptr) return util::Internal("factory of '" + info->key + "' returned null");
   plugin->key_ = info->key;
-  const config::ConfigNode params = info->ParamsWithDefaults(resolved_params);
-  plugin->declared_provides_ = info->capabilities.ProvidesFor(params);
-  plugin->declared_requires_ = info->capabilities.RequiresFor(params);
+  plugin->declared_provides_ = info->capabilities.ProvidesFor(resolved);
+  plugin->declared_requires_ = info->capabilities.RequiresFor(resolved);
   return plugin;
 }
 

@@ -34,9 +34,9 @@ double AddSError(const Points3f& model_points, const geometry::Rigid3d& estimate
 // ADD-S against a k-d tree over the model points in the object frame, built once per model and
 // reused for every pose pair. Rigid motions keep distances, so
 //   min_j ‖(R_g p_i + t_g) − (R_e p_j + t_e)‖ = min_j ‖q_i − p_j‖,  q_i = R_eᵀ(R_g p_i + t_g − t_e),
-// and the tree does not depend on the poses. The tree is the project's own small exact 1-NN
-// k-d tree (median splits, leaves of 12, incremental-distance pruning); each query starts from
-// the bound ‖q_i − p_i‖ (its own counterpart is a candidate), so the minimum stays exact. The
+// and the tree does not depend on the poses. The tree is geometry::KdTree<double> (geometry/kdtree.h,
+// leaves of 12); each query is seeded with its own counterpart p_i (a candidate), and the
+// minimum is exact. The
 // result equals AddSErrorBruteForce up to the rounding of the frame change (≈1e-16 relative);
 // equal rotations make the frame change exactly a translation, so equal poses give exactly 0.
 // Thread-safety: Error() is const and safe to call concurrently.

@@ -1,5 +1,5 @@
-// Neighbour indices for the point backbone: exact kNN over 3-D points (a nanoflann kd-tree, the
-// library the reference loaders use), the [RandLA-Net] level pyramid that [FFB6D] and [DFTr]
+// Neighbour indices for the point backbone: exact kNN over 3-D points (batched and threaded over
+// geometry::KdTree, kdtree.h), the [RandLA-Net] level pyramid that [FFB6D] and [DFTr]
 // feed it (docs/references.md §1.1, §6 item 8), and [FFB6D]'s bidirectional fusion indices between point
 // levels and strided pixel maps (docs/references.md §3.7).
 //
@@ -22,15 +22,14 @@ namespace posevote::geometry {
 struct PyramidOptions;
 struct PointPyramid;
 
-// Exact k-nearest-neighbour queries over a fixed 3-D point set.
-// Distances are squared Euclidean in float, accumulated as ((dx² + dy²) + dz²) with d = q − p;
-// among equal distances the smaller point index comes first. Results are therefore a function of
-// the inputs alone: they do not depend on the tree's layout, the leaf size or the thread count.
+// Exact k-nearest-neighbour queries over a fixed 3-D point set, many at a time: KdTree<float>'s
+// queries (kdtree.h: squared Euclidean distances in float, ties to the smaller point index) run
+// in batches on several threads. Results are therefore a function of the inputs alone: they do
+// not depend on the tree's layout, the leaf size or the thread count.
 // Thread-safety: the const queries may run concurrently. Memory: the index copies the points.
 class KnnIndex {
  public:
-  // Builds the kd-tree over `points` (M × 3, metres). Leaf sizes 10–32 measured within 5 % of
-  // each other for the 16-NN of 12 800 points; nanoflann's default is 10. O(M log M).
+  // Builds the kd-tree over `points` (M × 3, metres; at least one point). O(M log M).
   explicit KnnIndex(Points3f points, int leaf_size = 16);
   ~KnnIndex();
   KnnIndex(KnnIndex&&) noexcept;

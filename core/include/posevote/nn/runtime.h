@@ -24,15 +24,15 @@ struct TorchRuntimeInfo {
   std::string parallel_info;     // at::get_parallel_info(), multi-line
 };
 
-// Sets OpenBLAS's threads to `threads` (0 = POSEVOTE_THREADS from the environment if set, else
-// all hardware threads): the GEMMs of convolutions, linear layers and attention, where the
-// network's time goes, run on every core. torch's intra-op threads and OpenMP's max threads are
-// set to 1 (POSEVOTE_TORCH_THREADS overrides): libgomp's idle workers busy-wait (~300k spins)
-// after every parallel region, so with OpenMP teams on a 2-core machine they take the core from
-// OpenBLAS's second thread and from the other processes; DFTr-tiny's forward took 10-40× longer
-// that way under load (docs/network.md has the measurements). Also calls
+// Applies the process's thread policy (util/thread_policy.h, docs/blas.md): torch's intra-op
+// threads and OpenMP's max threads (POSEVOTE_TORCH_THREADS, else every hardware thread) and
+// OpenBLAS's threads (`threads` if > 0, else POSEVOTE_THREADS, else 1). The policy was chosen by
+// measurement (docs/benchmarks.md, "Thread policy"): on this 2-core machine torch's OpenMP team
+// on both cores with OpenBLAS on one is the fastest quiet, and OpenBLAS on one thread keeps the
+// two pools from competing for the cores under load. The OpenMP wait policy is libgomp's
+// environment variable, applied before main (util::ReexecForWaitPolicy). Also calls
 // util::ConfigureAllocatorForLargeBuffers() (glibc keeps freed blocks for reuse), which halves
-// the forward's CPU time here. Call once, early, from the main thread. Returns `threads` as resolved.
+// the forward's CPU time here. Call once, early, from the main thread. Returns OpenBLAS's thread count.
 int ConfigureTorchRuntime(int threads = 0);
 
 TorchRuntimeInfo QueryTorchRuntime();
@@ -40,9 +40,13 @@ TorchRuntimeInfo QueryTorchRuntime();
 // GFLOP/s of an n×n float32 torch::matmul (median of `repeats` timed runs after a warm-up).
 double MeasureMatmulGflops(int n = 512, int repeats = 20);
 
-// Whether the CPU has AVX-512 BF16 (cpuid leaf 7 subleaf 1, EAX bit 5: VCVTNE2PS2BF16,
-// VDPBF16PS), which oneDNN's native bfloat16 convolutions and matrix products need.
-bool CpuSupportsBf16();
+// Why bfloat16 inference cannot run in this process, or "" when it can. It needs a CPU with
+// AVX-512 BF16 (cpuid leaf 7 subleaf 1, EAX bit 5: VCVTNE2PS2BF16, VDPBF16PS), which oneDNN's
+// native bfloat16 convolutions and matrix products use (elsewhere torch emulates bfloat16, slower
+// than float32), and a torch with oneDNN enabled (at::hasMKLDNN(), userEnabledMkldnn()). The
+// environment variable POSEVOTE_ASSUME_NO_BF16=1 makes it answer as on a CPU without AVX-512
+// BF16 (the test hook of the refusal path). The reason names what is missing and the check.
+std::string Bf16Unavailable();
 
 // While alive, torch's CPU autocast runs on the calling thread in bfloat16 when `enabled`:
 // convolutions, linear layers and matrix products (attention included) in bfloat16, the rest

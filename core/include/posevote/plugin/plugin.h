@@ -21,6 +21,9 @@ inline constexpr std::string_view kCenter = "center";                     // a c
 inline constexpr std::string_view kKeypoints = "keypoints";               // voted keypoints
 inline constexpr std::string_view kKeypointCovariance = "keypoint_covariance";  // per-keypoint 3x3 covariance
 inline constexpr std::string_view kPose = "pose";                         // a rigid pose
+// Required of the preprocess by a block nested in a stage (FFB6D's fusion): the point↔pixel
+// fusion indices, built when preprocess.pyramid.fusion_indices is true.
+inline constexpr std::string_view kFusionIndices = "fusion_indices";
 }  // namespace capability
 
 // A stage plugin's capabilities as data (PluginInfo::capabilities): what every instance provides

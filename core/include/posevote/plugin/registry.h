@@ -28,19 +28,20 @@ struct PluginInfo {
   std::shared_ptr<const config::ParamSchema> schema;  // never null
   Factory factory;
   std::string library;      // path of the .so it came from, or "<builtin>"
-  // A stage's capabilities (plugin.h), checked between stages without creating them.
-  Capabilities capabilities;
-
-  // `params` with every top-level param of the schema it lacks set to its default: what the
-  // capability rules are evaluated on, so that params a caller did not resolve (an empty map for
+  // A stage's capabilities (plugin.h), checked between stages without creating them; evaluated
+  // on schema->WithDefaults(params), so that params a caller did not resolve (an empty map for
   // "all defaults") give the instance's capabilities.
-  config::ConfigNode ParamsWithDefaults(const config::ConfigNode& params) const;
+  Capabilities capabilities;
 
   std::string kind() const;  // the part before the slash
   std::string name() const;  // the part after the slash
 };
 
-// Builds a PluginInfo for `Impl`, constructed as Impl(const Options&) from validated params.
+// Builds a PluginInfo for `Impl`, made from validated params by its
+//   static util::Result<std::unique_ptr<Impl>> Create(const Options&)
+// (the pattern of every plugin with options: a private constructor behind Create, which checks
+// the options with the plugin's schema), or as Impl(options) for a plugin without one (options
+// the schema cannot refuse).
 template <typename Impl, typename Options>
 PluginInfo MakePluginInfo(std::string key, std::string description, config::OptionsSchema<Options> schema,
                           Capabilities capabilities = {}) {
@@ -50,7 +51,14 @@ PluginInfo MakePluginInfo(std::string key, std::string description, config::Opti
   info.schema = schema.shared_schema();
   info.capabilities = std::move(capabilities);
   info.factory = [schema](const config::ConfigNode& params) -> util::Result<std::unique_ptr<Plugin>> {
-    return std::unique_ptr<Plugin>(std::make_unique<Impl>(schema.Read(params)));
+    const Options options = schema.Read(params);
+    if constexpr (requires { Impl::Create(options); }) {
+      auto created = Impl::Create(options);
+      if (!created.ok()) return created.status();
+      return std::unique_ptr<Plugin>(std::move(created).value());
+    } else {
+      return std::unique_ptr<Plugin>(std::make_unique<Impl>(options));
+    }
   };
   return info;
 }
@@ -83,17 +91,23 @@ class Registry : public config::ComponentResolver {
   // kNotFound Status for an unknown key: lists the known keys of that kind and the closest match.
   util::Status UnknownKey(std::string_view key) const;
 
-  // Creates an instance from *resolved* params (see config::ParamSchema::Resolve).
-  util::Result<std::unique_ptr<Plugin>> CreatePlugin(std::string_view key, const config::ConfigNode& resolved_params) const;
+  // Creates an instance from params: they are resolved by the plugin's schema first (a resolved
+  // map stays as it is; a partial one gets its defaults), and params the schema refuses (a range,
+  // a choice, a cross-field rule) are refused with kInvalidArgument listing the schema's
+  // diagnostics, "FILE:LINE:COL: error: PATH.param: message" as Resolve writes them for a file.
+  // `path` is the dotted config path of the params ("" = the key, "voter/wvwv").
+  util::Result<std::unique_ptr<Plugin>> CreatePlugin(std::string_view key, const config::ConfigNode& params,
+                                                     const std::string& path = "") const;
 
   // Typed creation: checks that `key` is of Interface::kKind.
   template <typename Interface>
-  util::Result<std::unique_ptr<Interface>> Create(std::string_view key, const config::ConfigNode& resolved_params) const {
+  util::Result<std::unique_ptr<Interface>> Create(std::string_view key, const config::ConfigNode& resolved_params,
+                                                  const std::string& path = "") const {
     if (!key.starts_with(std::string(Interface::kKind) + "/")) {
       return util::InvalidArgument("plugin '" + std::string(key) + "' is not of kind '" +
                                    std::string(Interface::kKind) + "'");
     }
-    auto created = CreatePlugin(key, resolved_params);
+    auto created = CreatePlugin(key, resolved_params, path);
     if (!created.ok()) return created.status();
     std::unique_ptr<Plugin> base = std::move(created).value();
     auto* typed = dynamic_cast<Interface*>(base.get());

@@ -1,4 +1,4 @@
-#include "posevote/pipeline/synthetic_dataset.h"
+#include "posevote/synth/dataset.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -17,10 +17,11 @@
 #include "posevote/io/dataset_record.h"
 #include "posevote/io/model_check.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 #include "posevote/util/files.h"
 #include "posevote/util/strings.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
 namespace fs = std::filesystem;
 using geometry::Rigid3d;
 using Rng = std::mt19937_64;
@@ -599,34 +600,34 @@ std::vector<SyntheticModel> BuiltInSyntheticModels() {
   constexpr double kEdge = 0.006;
   std::vector<SyntheticModel> models;
   // 1: L block, diagonal stripes.
-  models.push_back(MakeModel(1, "l_block", geometry::MakeLBlock(0.12, 0.08, 0.04, 0.05, kEdge),
+  models.push_back(MakeModel(1, "l_block", MakeLBlock(0.12, 0.08, 0.04, 0.05, kEdge),
                              [](const Eigen::Vector3d& p) {
                                const bool stripe = std::fmod(std::abs(p.x() + p.y() + 1.0) * 50, 1.0) < 0.5;
                                return stripe ? Eigen::Vector3d(230, 120, 30) : Eigen::Vector3d(40, 60, 160);
                              }));
   // 2: can, rings along z (not mirror symmetric in z).
-  models.push_back(MakeModel(2, "can", geometry::MakeCylinder(0.035, 0.11, 32, kEdge), [](const Eigen::Vector3d& p) {
+  models.push_back(MakeModel(2, "can", MakeCylinder(0.035, 0.11, 32, kEdge), [](const Eigen::Vector3d& p) {
     const double t = (p.z() + 0.055) / 0.11;
     return t < 0.25 ? Eigen::Vector3d(200, 30, 30) : t < 0.8 ? Eigen::Vector3d(235, 235, 225) : Eigen::Vector3d(60, 60, 70);
   }));
   SyntheticModel& can = models.back();
   can.symmetries_continuous.push_back({Eigen::Vector3d::UnitZ(), Eigen::Vector3d::Zero()});
   // 3: box with a handle, checker.
-  models.push_back(MakeModel(3, "handle_box", geometry::MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, kEdge),
+  models.push_back(MakeModel(3, "handle_box", MakeBoxWithHandle(0.09, 0.06, 0.05, 0.03, 0.02, 0.025, kEdge),
                              [](const Eigen::Vector3d& p) {
                                const int cell = static_cast<int>(std::floor(p.x() / 0.015) + std::floor(p.y() / 0.015) +
                                                                  std::floor(p.z() / 0.015));
                                return (cell & 1) ? Eigen::Vector3d(30, 150, 60) : Eigen::Vector3d(240, 220, 60);
                              }));
   // 4: box, colour by |x|, |y|, |z|: invariant under the three 180° turns.
-  models.push_back(MakeModel(4, "box", geometry::MakeBox(0.10, 0.07, 0.035, kEdge), [](const Eigen::Vector3d& p) {
+  models.push_back(MakeModel(4, "box", MakeBox(0.10, 0.07, 0.035, kEdge), [](const Eigen::Vector3d& p) {
     return Eigen::Vector3d(80 + 3000 * std::abs(p.x()), 60 + 4000 * std::abs(p.y()), 120 + 6000 * std::abs(p.z()));
   }));
   for (int axis = 0; axis < 3; ++axis) {
     models.back().symmetries_discrete.push_back(RotationAbout(Eigen::Matrix3d::Identity().col(axis), kPi));
   }
   // 5: hexagonal prism, colour by |z| and the distance from the axis: the dihedral group D6.
-  models.push_back(MakeModel(5, "hex_prism", geometry::MakeCylinder(0.04, 0.07, 6, kEdge), [](const Eigen::Vector3d& p) {
+  models.push_back(MakeModel(5, "hex_prism", MakeCylinder(0.04, 0.07, 6, kEdge), [](const Eigen::Vector3d& p) {
     const double r = std::hypot(p.x(), p.y());
     return std::abs(p.z()) > 0.03 ? Eigen::Vector3d(150, 40, 170) : Eigen::Vector3d(90 + 3000 * r, 200, 210 - 2000 * r);
   }));
@@ -636,7 +637,7 @@ std::vector<SyntheticModel> BuiltInSyntheticModels() {
     models.back().symmetries_discrete.push_back(turn * RotationAbout(Eigen::Vector3d::UnitX(), kPi));
   }
   // 6: cylinder with one coloured band along its side: no symmetry.
-  models.push_back(MakeModel(6, "striped_can", geometry::MakeCylinder(0.03, 0.09, 32, kEdge),
+  models.push_back(MakeModel(6, "striped_can", MakeCylinder(0.03, 0.09, 32, kEdge),
                              [](const Eigen::Vector3d& p) {
                                const double angle = std::atan2(p.y(), p.x());
                                if (std::abs(angle) < 0.6 && p.z() > -0.02) return Eigen::Vector3d(20, 20, 200);
@@ -810,4 +811,4 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(const fs::path& r
   return summary;
 }
 
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth

@@ -1,4 +1,4 @@
-#include "posevote/pipeline/synthetic.h"
+#include "posevote/synth/scene.h"
 
 #include <algorithm>
 #include <array>
@@ -12,8 +12,14 @@
 #include "posevote/geometry/keypoints.h"
 #include "posevote/geometry/mesh.h"
 #include "posevote/render/rasterizer.h"
+#include "posevote/synth/shapes.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
+
+using pipeline::Frame;
+using pipeline::ObjectModel;
+using pipeline::ObjectSet;
+
 namespace {
 
 constexpr int kNumShapes = 4;
@@ -25,14 +31,14 @@ geometry::TriangleMesh MakeShape(int shape, double scale, const SyntheticObjects
   const double e = options.max_edge_m;
   switch (shape) {
     case 0:
-      return geometry::MakeLBlock(0.12 * scale, 0.08 * scale, 0.04 * scale, 0.05 * scale, e);
+      return MakeLBlock(0.12 * scale, 0.08 * scale, 0.04 * scale, 0.05 * scale, e);
     case 1:
-      return geometry::MakeCylinder(0.035 * scale, 0.11 * scale, options.cylinder_segments, e);
+      return MakeCylinder(0.035 * scale, 0.11 * scale, options.cylinder_segments, e);
     case 2:
-      return geometry::MakeBoxWithHandle(0.09 * scale, 0.06 * scale, 0.05 * scale, 0.03 * scale, 0.02 * scale,
+      return MakeBoxWithHandle(0.09 * scale, 0.06 * scale, 0.05 * scale, 0.03 * scale, 0.02 * scale,
                                          0.025 * scale, e);
     default:
-      return geometry::MakeBox(0.10 * scale, 0.07 * scale, 0.035 * scale, e);
+      return MakeBox(0.10 * scale, 0.07 * scale, 0.035 * scale, e);
   }
 }
 
@@ -308,4 +314,4 @@ util::Result<Frame> RenderSyntheticFrame(const ObjectSet& objects, const Synthet
                           " objects met the visibility constraints; lower the object count or widen the depth range");
 }
 
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth

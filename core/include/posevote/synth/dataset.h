@@ -31,7 +31,7 @@
 #include "posevote/io/ply.h"
 #include "posevote/util/status.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
 
 // What GenerateSyntheticDataset does with an output folder that already holds files (its lock
 // file aside). Whatever the mode, the folder is locked while it is written (a second writer is
@@ -149,4 +149,4 @@ util::Result<SyntheticDatasetSummary> GenerateSyntheticDataset(
     const std::filesystem::path& root, const SyntheticDatasetOptions& options,
     const std::function<void(const SyntheticProgress&)>& progress = {});
 
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth

@@ -1,4 +1,4 @@
-// Synthetic scenes with known truth: a set of procedural objects (geometry/mesh.h) and seeded
+// Synthetic scenes with known truth: a set of procedural objects (synth/shapes.h) and seeded
 // RGB-D frames of them, rendered by render::Rasterizer. They feed the oracle predictor, the
 // tests and the `demo`/`synth` commands without any dataset on disk.
 //
@@ -14,7 +14,7 @@
 #include "posevote/pipeline/types.h"
 #include "posevote/util/status.h"
 
-namespace posevote::pipeline {
+namespace posevote::synth {
 
 struct SyntheticObjectsOptions {
   int num_keypoints = 8;       // K keypoints per object (FPS over the vertices), besides the center
@@ -35,10 +35,10 @@ struct SyntheticObjectsOptions {
 // bounding-box centre (zero); diameter and radius from geometry::ComputeModelInfo.
 // Errors: kInvalidArgument for num_objects < 1, num_keypoints < 0, max_edge_m < 0 or
 // cylinder_segments < 3 (or more keypoints than a mesh has vertices).
-util::Result<ObjectSet> MakeSyntheticObjects(int num_objects, const SyntheticObjectsOptions& options = {});
+util::Result<pipeline::ObjectSet> MakeSyntheticObjects(int num_objects, const SyntheticObjectsOptions& options = {});
 
 // The triangle mesh of an ObjectModel (a copy of its vertices and faces).
-geometry::TriangleMesh ObjectMesh(const ObjectModel& object);
+geometry::TriangleMesh ObjectMesh(const pipeline::ObjectModel& object);
 
 struct SyntheticSceneOptions {
   int width = 640, height = 480;
@@ -100,7 +100,7 @@ inline SyntheticSceneOptions SceneOptionsForImage(int width, int height) {
 // Errors: kInvalidArgument for invalid options, an empty object set or an object without faces;
 // kDegenerate when no valid placement is found within the attempt budget (objects too large
 // for the view).
-util::Result<Frame> RenderSyntheticFrame(const ObjectSet& objects, const SyntheticSceneOptions& options,
+util::Result<pipeline::Frame> RenderSyntheticFrame(const pipeline::ObjectSet& objects, const SyntheticSceneOptions& options,
                                          std::uint64_t seed);
 
-}  // namespace posevote::pipeline
+}  // namespace posevote::synth
