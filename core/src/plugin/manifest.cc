@@ -205,15 +205,15 @@ util::Result<std::shared_ptr<const ParamSchema>> ReadSchema(const Reader& reader
       PV_RETURN_IF_ERROR(reader.OnlyKeys(item, {"description", "params"}, item_path));
       auto description = reader.String(item, "description", item_path);
       if (!description.ok()) return description.status();
-      auto params = ReadWords(reader, item, "params", item_path);
-      if (!params.ok()) return params.status();
-      for (const std::string& name : *params) {
+      auto rule_params = ReadWords(reader, item, "params", item_path);
+      if (!rule_params.ok()) return rule_params.status();
+      for (const std::string& name : *rule_params) {
         if (schema->Find(name) == nullptr) {
           return reader.Error(config::ChildPath(item_path, "params"), "'" + name + "' is not a param of this schema");
         }
       }
-      if (params->empty()) return reader.Error(config::ChildPath(item_path, "params"), "names no params");
-      schema->AddRule({std::move(description).value(), std::move(params).value(), nullptr});
+      if (rule_params->empty()) return reader.Error(config::ChildPath(item_path, "params"), "names no params");
+      schema->AddRule({std::move(description).value(), std::move(rule_params).value(), nullptr});
     }
   }
   return std::shared_ptr<const ParamSchema>(std::move(schema));
