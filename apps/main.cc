@@ -10,31 +10,8 @@
 #include "commands.h"
 #include "cli_util.h"
 #include "posevote/util/interrupt.h"
-#include "posevote/util/thread_policy.h"
-
-namespace {
-// The commands that may run a LibTorch network (and doctor, which reports the policy they run
-// with): they start over once with the default OpenMP wait policy in the environment, which
-// libgomp reads only as it loads (util/thread_policy.h; docs/blas.md, "The thread policy").
-bool RunsNetworks(int argc, char** argv) {
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg.empty() || arg[0] == '-') continue;  // the flags before the subcommand
-    return arg == "run" || arg == "eval" || arg == "demo" || arg == "train" || arg == "doctor";
-  }
-  return false;
-}
-}  // namespace
 
 int main(int argc, char** argv) {
-  if (RunsNetworks(argc, argv)) {
-    std::string reexec_error;
-    posevote::util::ReexecForWaitPolicy(argv, &reexec_error);
-    if (!reexec_error.empty()) {
-      std::cerr << "warning: posevote: could not start over with OMP_WAIT_POLICY=ACTIVE (" << reexec_error
-                << "); going on with libgomp's default\n";
-    }
-  }
   // SIGINT/SIGTERM: a message, temporaries removed, 130/143; SIGXFSZ: a write error (util/interrupt.h).
   posevote::util::InstallInterruptHandlers("posevote");
   // No torch here: the commands that need it open libposevote_cli_torch.so, which configures

@@ -33,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 
-DEFAULT = {"torch": "all", "blas": "1", "wait": "active"}  # util::DefaultThreadPolicy (util/thread_policy.h)
+DEFAULT = {"torch": "1", "blas": "all", "wait": "unset"}  # util::DefaultThreadPolicy (util/thread_policy.h)
 
 
 def parse_args():
@@ -79,7 +79,6 @@ def parse_args():
 def run_policy(args, policy):
     env = dict(os.environ)
     env.pop("OMP_WAIT_POLICY", None)
-    env["POSEVOTE_REEXEC"] = "0"  # the wait policy is set here or left unset on purpose (util/thread_policy.h)
     env["POSEVOTE_TORCH_THREADS"] = policy["torch"]
     env["POSEVOTE_THREADS"] = policy["blas"]
     if policy["wait"] != "unset":
@@ -109,7 +108,7 @@ def main():
     args = parse_args()
     policies = args.policies
     cores = str(os.cpu_count())
-    today = dict(DEFAULT, torch=cores)
+    today = dict(DEFAULT, blas=cores)
     if today not in policies:
         policies.insert(0, today)
     doctor = subprocess.run([args.posevote, "doctor"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True).stdout \

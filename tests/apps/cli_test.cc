@@ -276,41 +276,32 @@ TEST(Cli, ALibraryThatDoesNotMatchItsManifestIsRefusedWhenComposed) {
 
 #ifdef POSEVOTE_WITH_TORCH
 TEST(Cli, DoctorReportsOpenBlasAndTheThreadPolicy) {
-  // util::DefaultThreadPolicy (util/thread_policy.h): torch's OpenMP team on every core, OpenBLAS
-  // on one thread, and libgomp's wait policy ACTIVE, which posevote applies by starting over once
-  // with OMP_WAIT_POLICY set (libgomp reads it only as it loads).
-  const std::string clean = "env -u OMP_WAIT_POLICY -u OMP_NUM_THREADS -u POSEVOTE_THREADS -u POSEVOTE_TORCH_THREADS -u POSEVOTE_REEXEC "
-                            "-u POSEVOTE_THREAD_POLICY_REEXEC";
+  // util::DefaultThreadPolicy (util/thread_policy.h): OpenBLAS on every core, torch's OpenMP on
+  // one thread, libgomp's own wait policy; each part from the environment when it is set there.
+  const std::string clean = "env -u OMP_WAIT_POLICY -u OMP_NUM_THREADS -u POSEVOTE_THREADS -u POSEVOTE_TORCH_THREADS";
   const CliRun r = Posevote("doctor --json --matmul-size 256", clean);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto doc = nlohmann::json::parse(r.output);
   EXPECT_TRUE(Contains(doc["blas"]["library"].get<std::string>(), "openblas")) << r.output;
   const int cores = static_cast<int>(std::thread::hardware_concurrency());
-  EXPECT_EQ(doc["threads"]["blas"].get<int>(), 1) << r.output;
-  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), cores) << r.output;
-  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), cores) << r.output;
-  EXPECT_EQ(doc["threads"]["omp_wait_policy"].get<std::string>(), "ACTIVE") << r.output;
-  EXPECT_EQ(doc["threads"]["policy"]["omp_wait_policy"].get<std::string>(), "default") << r.output;
+  EXPECT_EQ(doc["threads"]["blas"].get<int>(), cores) << r.output;
+  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), 1) << r.output;
+  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), 1) << r.output;
+  EXPECT_EQ(doc["threads"]["omp_wait_policy"].get<std::string>(), "unset") << r.output;
+  EXPECT_EQ(doc["threads"]["policy"]["torch"].get<std::string>(), "default") << r.output;
   EXPECT_GT(doc["matmul"]["gflops"].get<double>(), 0.0);
 
-  // Each part from the environment instead; a wait policy already set is not replaced.
-  const CliRun set = Posevote("doctor --json --matmul-size 16",
-                              clean + " OMP_WAIT_POLICY=PASSIVE POSEVOTE_THREADS=2 POSEVOTE_TORCH_THREADS=1");
+  // Each part from the environment instead (OMP_NUM_THREADS, as torchrun sets it, for torch's).
+  const CliRun set =
+      Posevote("doctor --json --matmul-size 16", clean + " OMP_WAIT_POLICY=PASSIVE POSEVOTE_THREADS=1 OMP_NUM_THREADS=2");
   ASSERT_EQ(set.exit_code, 0) << set.output;
   const auto set_doc = nlohmann::json::parse(set.output);
-  EXPECT_EQ(set_doc["threads"]["blas"].get<int>(), 2) << set.output;
-  EXPECT_EQ(set_doc["threads"]["torch_intraop"].get<int>(), 1) << set.output;
+  EXPECT_EQ(set_doc["threads"]["blas"].get<int>(), 1) << set.output;
+  EXPECT_EQ(set_doc["threads"]["torch_intraop"].get<int>(), 2) << set.output;
   EXPECT_EQ(set_doc["threads"]["omp_wait_policy"].get<std::string>(), "PASSIVE") << set.output;
   EXPECT_EQ(set_doc["threads"]["policy"]["omp_wait_policy"].get<std::string>(), "OMP_WAIT_POLICY") << set.output;
-  EXPECT_EQ(set_doc["threads"]["policy"]["torch"].get<std::string>(), "POSEVOTE_TORCH_THREADS") << set.output;
-
-  // POSEVOTE_REEXEC=0: the process goes on as started, with libgomp's default, and says so.
-  const CliRun kept = Posevote("doctor --json --matmul-size 16", clean + " POSEVOTE_REEXEC=0");
-  ASSERT_EQ(kept.exit_code, 0) << kept.output;
-  const auto kept_doc = nlohmann::json::parse(kept.output);
-  EXPECT_EQ(kept_doc["threads"]["omp_wait_policy"].get<std::string>(), "unset") << kept.output;
-  EXPECT_TRUE(Contains(kept_doc["threads"]["policy"]["omp_wait_policy"].get<std::string>(), "not re-executed"))
-      << kept.output;
+  EXPECT_EQ(set_doc["threads"]["policy"]["torch"].get<std::string>(), "OMP_NUM_THREADS") << set.output;
+  EXPECT_EQ(set_doc["threads"]["policy"]["blas"].get<std::string>(), "POSEVOTE_THREADS") << set.output;
 }
 #endif
 

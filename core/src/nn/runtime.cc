@@ -33,8 +33,8 @@ Fn LookupSymbol(const char* name) {
 }  // namespace
 
 int ConfigureTorchRuntime(int threads) {
-  // The process's thread policy (util/thread_policy.h): torch on every core, OpenBLAS on one,
-  // unless the environment or `threads` say otherwise.
+  // The process's thread policy (util/thread_policy.h): OpenBLAS on every core, torch on one
+  // thread, unless the environment or `threads` say otherwise.
   const util::ThreadPolicy policy = util::CurrentThreadPolicy(threads);
   at::set_num_threads(policy.torch_threads);
   omp_set_num_threads(policy.torch_threads);

@@ -1,18 +1,12 @@
 #include "posevote/util/thread_policy.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cerrno>
 #include <cstdlib>
-#include <cstring>
 #include <thread>
 
 namespace posevote::util {
 namespace {
-
-constexpr const char* kDefaultWaitPolicy = "ACTIVE";
-constexpr const char* kReexecMarker = "POSEVOTE_THREAD_POLICY_REEXEC";
 
 // A positive integer, or 0 when the variable is unset or anything else.
 int PositiveFromEnvironment(const char* name) {
@@ -25,21 +19,15 @@ int PositiveFromEnvironment(const char* name) {
   return static_cast<int>(parsed);
 }
 
-bool EnvironmentSays(const char* name, const char* value) {
-  const char* set = std::getenv(name);
-  return set != nullptr && std::strcmp(set, value) == 0;
-}
-
 }  // namespace
 
 ThreadPolicy DefaultThreadPolicy(int hardware_threads) {
-  // Measured on the 2-core machine (docs/benchmarks.md, "Thread policy"): torch's OpenMP team on
-  // every core with its workers spinning between regions, OpenBLAS on one thread so that the two
-  // pools never compete for the cores.
+  // Measured on the quiet 2-core machine (docs/benchmarks.md, "Thread policy"): the GEMMs of
+  // convolutions, linear layers and attention on every core through OpenBLAS, torch's own
+  // operators on one thread (its OpenMP workers would spin and take the cores from OpenBLAS's).
   ThreadPolicy policy;
-  policy.torch_threads = std::max(1, hardware_threads);
-  policy.blas_threads = 1;
-  policy.omp_wait_policy = kDefaultWaitPolicy;
+  policy.torch_threads = 1;
+  policy.blas_threads = std::max(1, hardware_threads);
   return policy;
 }
 
@@ -60,11 +48,7 @@ ThreadPolicy CurrentThreadPolicy(int requested_blas_threads) {
     policy.blas_threads = blas;
     policy.blas_source = "POSEVOTE_THREADS";
   }
-  const char* wait = std::getenv("OMP_WAIT_POLICY");
-  if (wait == nullptr) {
-    policy.omp_wait_policy.clear();
-    policy.wait_source = "unset: libgomp's default; this process was not re-executed with the default";
-  } else if (!(EnvironmentSays(kReexecMarker, "1") && std::strcmp(wait, kDefaultWaitPolicy) == 0)) {
+  if (const char* wait = std::getenv("OMP_WAIT_POLICY"); wait != nullptr) {
     policy.omp_wait_policy = wait;
     policy.wait_source = "OMP_WAIT_POLICY";
   }
@@ -74,25 +58,9 @@ ThreadPolicy CurrentThreadPolicy(int requested_blas_threads) {
 std::string DescribeThreadPolicy(const ThreadPolicy& policy) {
   return "torch " + std::to_string(policy.torch_threads) + " (" + policy.torch_source + "), OpenBLAS " +
          std::to_string(policy.blas_threads) + " (" + policy.blas_source + "), OMP_WAIT_POLICY " +
-         (policy.omp_wait_policy.empty() ? std::string("unset") : policy.omp_wait_policy) + " (" +
-         policy.wait_source + ")";
-}
-
-void ReexecForWaitPolicy(char** argv, std::string* error) {
-  if (std::getenv("OMP_WAIT_POLICY") != nullptr || EnvironmentSays("POSEVOTE_REEXEC", "0") ||
-      EnvironmentSays(kReexecMarker, "1")) {
-    return;
-  }
-  if (::setenv("OMP_WAIT_POLICY", kDefaultWaitPolicy, 1) != 0 || ::setenv(kReexecMarker, "1", 1) != 0) {
-    if (error != nullptr) *error = std::string("setenv: ") + std::strerror(errno);
-    ::unsetenv("OMP_WAIT_POLICY");
-    return;
-  }
-  ::execv("/proc/self/exe", argv);
-  // Only reached when the exec failed: go on as started, with libgomp's default.
-  if (error != nullptr) *error = std::string("execv /proc/self/exe: ") + std::strerror(errno);
-  ::unsetenv("OMP_WAIT_POLICY");
-  ::unsetenv(kReexecMarker);
+         (policy.omp_wait_policy.empty() ? std::string("unset: libgomp's default, spin a while then sleep")
+                                         : policy.omp_wait_policy) +
+         " (" + policy.wait_source + ")";
 }
 
 }  // namespace posevote::util

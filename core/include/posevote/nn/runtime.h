@@ -24,15 +24,15 @@ struct TorchRuntimeInfo {
   std::string parallel_info;     // at::get_parallel_info(), multi-line
 };
 
-// Applies the process's thread policy (util/thread_policy.h, docs/blas.md): torch's intra-op
-// threads and OpenMP's max threads (POSEVOTE_TORCH_THREADS, else every hardware thread) and
-// OpenBLAS's threads (`threads` if > 0, else POSEVOTE_THREADS, else 1). The policy was chosen by
-// measurement (docs/benchmarks.md, "Thread policy"): on this 2-core machine torch's OpenMP team
-// on both cores with OpenBLAS on one is the fastest quiet, and OpenBLAS on one thread keeps the
-// two pools from competing for the cores under load. The OpenMP wait policy is libgomp's
-// environment variable, applied before main (util::ReexecForWaitPolicy). Also calls
-// util::ConfigureAllocatorForLargeBuffers() (glibc keeps freed blocks for reuse), which halves
-// the forward's CPU time here. Call once, early, from the main thread. Returns OpenBLAS's thread count.
+// Applies the process's thread policy (util/thread_policy.h, docs/blas.md): OpenBLAS's threads
+// (`threads` if > 0, else POSEVOTE_THREADS, else every hardware thread) and torch's intra-op
+// threads and OpenMP's max threads (POSEVOTE_TORCH_THREADS, else OMP_NUM_THREADS, else 1). The
+// GEMMs of convolutions, linear layers and attention, where a forward's time goes, so run on
+// every core; torch's OpenMP teams would take the cores from OpenBLAS, since libgomp's idle workers
+// busy-wait after every parallel region (docs/benchmarks.md, "Thread policy", has the
+// measurements). Also calls util::ConfigureAllocatorForLargeBuffers() (glibc keeps freed blocks
+// for reuse), which halves the forward's CPU time here. Call once, early, from the main thread.
+// Returns OpenBLAS's thread count.
 int ConfigureTorchRuntime(int threads = 0);
 
 TorchRuntimeInfo QueryTorchRuntime();
