@@ -40,33 +40,36 @@ config::OptionsSchema<LearnedPredictor::Options> LearnedPredictor::Schema() {
   s.Add("weights", &Options::weights)
       .Help("network weights file; empty = randomly initialised (seeded), predictions are then meaningless");
   s.Add("weights_format", &Options::weights_format)
-      .Choices({"posevote", "reference"})
+      .Choices({{"posevote", WeightsFormat::kPosevote}, {"reference", WeightsFormat::kReference}})
       .Help("posevote: a checkpoint written by posevote train; reference: a PyTorch state_dict of the DFTr code");
   nn::AddNetworkSpecs(s);
-  s.Add("device", &Options::device).Choices({"cpu", "cuda"}).Help("where the network runs");
+  s.Add("device", &Options::device).Choices({{"cpu", Device::kCpu}, {"cuda", Device::kCuda}}).Help("where the network runs");
   s.Add("num_threads", &Options::num_threads).Min(0).Help("OpenBLAS threads; 0 = the process thread policy (docs/blas.md)");
   s.Add("seed", &Options::seed).Min(0).Help("initialisation seed (used when weights is empty)");
   s.Add("precision", &Options::precision)
-      .Choices({"float32", "bf16"})
+      .Choices({{"float32", Precision::kFloat32}, {"bf16", Precision::kBf16}})
       .Help("float32, or bf16: the forward under torch's CPU autocast in bfloat16 (needs AVX-512 BF16; inference only)");
   s.Add("batchnorm", &Options::batchnorm)
-      .Choices({"running", "frame"})
+      .Choices({{"running", BatchNormStatistics::kRunning}, {"frame", BatchNormStatistics::kFrame}})
       .Help("BatchNorm statistics at inference: running (saved in the weights) or frame (the frame's own, as in training)");
+  s.Rule("precision bf16 needs device cpu", {"precision", "device"}, [](const Options& o) {
+    return o.precision == Precision::kBf16 && o.device != Device::kCpu
+               ? std::string("precision bf16 is implemented for device cpu only, got device cuda")
+               : std::string();
+  });
   return s;
 }
 
 util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const Options& options) {
+  PV_RETURN_IF_ERROR(Schema().Validate(options, "predictor/learned"));
   std::unique_ptr<LearnedPredictor> p(new LearnedPredictor(options));
-  if (options.precision == "bf16") {
-    if (options.device != "cpu") {
-      return util::InvalidArgument("predictor/learned: precision bf16 is implemented for device cpu, got " + options.device);
-    }
+  if (options.precision == Precision::kBf16) {
     if (const std::string why = nn::Bf16Unavailable(); !why.empty()) {
       return util::FailedPrecondition("predictor/learned: precision bf16 needs AVX-512 BF16 and oneDNN, but " + why +
                                       "; use precision: float32");
     }
   }
-  if (options.device == "cuda" && !torch::cuda::is_available()) {
+  if (options.device == Device::kCuda && !torch::cuda::is_available()) {
     return util::FailedPrecondition("predictor/learned: device cuda requested, but torch has no CUDA device here");
   }
   if (!options.weights.empty()) {
@@ -86,7 +89,7 @@ util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const O
     origin = "WARNING: no weights, randomly initialised (seed " + std::to_string(options.seed) +
              "): its predictions are meaningless";
     std::fprintf(stderr, "warning: predictor/learned: %s\n", origin.c_str());
-  } else if (options.weights_format == "posevote") {
+  } else if (options.weights_format == WeightsFormat::kPosevote) {
     if (util::Status s = p->network_->Load(options.weights); !s.ok()) return s;
     origin = "weights " + options.weights;
   } else {
@@ -94,9 +97,9 @@ util::Result<std::unique_ptr<LearnedPredictor>> LearnedPredictor::Create(const O
     if (!report.ok()) return report.status();
     origin = "reference weights " + options.weights + " (" + std::to_string(report->loaded.size()) + " tensors)";
   }
-  p->network_->to(torch::Device(options.device == "cuda" ? torch::kCUDA : torch::kCPU));
+  p->network_->to(torch::Device(options.device == Device::kCuda ? torch::kCUDA : torch::kCPU));
   p->network_->eval();
-  if (options.batchnorm == "frame") {
+  if (options.batchnorm == BatchNormStatistics::kFrame) {
     const int layers = UseInputBatchNormStatistics(*p->network_->module());
     origin += "; BatchNorm on each frame's own statistics (" + std::to_string(layers) + " layers)";
   }
@@ -133,11 +136,11 @@ util::Result<pipeline::FieldPrediction> LearnedPredictor::Predict(const pipeline
   auto built = nn::BuildNetworkInput(observation, frame.rgb);
   if (!built.ok()) return util::Status(built.status().code(), where + ": " + built.status().message());
   at::NoGradGuard no_grad;
-  nn::NetworkInput input = options_.device == "cuda" ? nn::NetworkInputTo(*built, torch::Device(torch::kCUDA))
+  nn::NetworkInput input = options_.device == Device::kCuda ? nn::NetworkInputTo(*built, torch::Device(torch::kCUDA))
                                                      : std::move(built).value();
   nn::VectorFieldHead::Output out;
   try {
-    const nn::ScopedBf16Autocast autocast(options_.precision == "bf16");
+    const nn::ScopedBf16Autocast autocast(options_.precision == Precision::kBf16);
     out = network_->Forward(input);
   } catch (const std::exception& e) {
     return util::Internal(where + ": forward failed: " + e.what());

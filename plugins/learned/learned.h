@@ -39,22 +39,26 @@ namespace posevote::learned {
 
 class LearnedPredictor final : public pipeline::FieldPredictor {
  public:
+  enum class WeightsFormat { kPosevote, kReference };
+  enum class Device { kCpu, kCuda };
+  enum class Precision { kFloat32, kBf16 };
+  enum class BatchNormStatistics { kRunning, kFrame };
   struct Options : nn::NetworkConfig {
     std::string weights;                    // checkpoint path; "" = random initialisation
-    std::string weights_format = "posevote";  // posevote (our checkpoint) | reference (PyTorch state_dict)
-    std::string device = "cpu";             // cpu | cuda
+    WeightsFormat weights_format = WeightsFormat::kPosevote;  // posevote (our checkpoint) | reference (PyTorch state_dict)
+    Device device = Device::kCpu;           // cpu | cuda
     int num_threads = 0;                    // OpenBLAS threads; 0 = the process thread policy (util/thread_policy.h)
     int seed = 0;                           // initialisation seed (matters only without weights)
     // float32 | bf16: bf16 runs the forward under torch's CPU autocast in bfloat16 (convolutions,
     // linear layers, matrix products and attention through oneDNN; BatchNorm, softmax and the
     // index gathers stay float32), inference only; refused on a CPU without AVX-512 BF16.
-    std::string precision = "float32";
+    Precision precision = Precision::kFloat32;
     // running | frame: BatchNorm layers normalise with the running statistics saved in the
     // weights (eval mode, torch's default), or with the statistics of the frame itself, as in
     // training (batch statistics of a batch of one; the saved statistics are then unused and never
     // changed). `frame` suits networks trained with small batches, whose running statistics can
     // describe no single frame (docs/training.md, "BatchNorm at inference").
-    std::string batchnorm = "running";
+    BatchNormStatistics batchnorm = BatchNormStatistics::kRunning;
   };
   static config::OptionsSchema<Options> Schema();
 
