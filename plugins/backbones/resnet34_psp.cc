@@ -146,7 +146,7 @@ struct ResNet34PspNet : tnn::Module {
         up_2(register_module("up_2", PspUpsample(up1_out, up2_out))),
         up_3(register_module("up_3", PspUpsample(up2_out, up3_out))),
         drop_2(register_module("drop_2", tnn::Dropout2d(tnn::Dropout2dOptions(o.up_dropout)))),
-        final_(register_module("final", MakeFinal(up3_out, final_out, o.final == "pvn3d"))) {}
+        final_(register_module("final", MakeFinal(up3_out, final_out, o.final == PspFinal::kPvn3d))) {}
   // FFB6D: conv1×1 64→64 + LogSoftmax over channels; PVN3D: conv1×1 64→128 alone (final.0 both).
   static tnn::Sequential MakeFinal(int64_t in, int64_t out, bool pvn3d) {
     tnn::Sequential seq(tnn::Conv2d(tnn::Conv2dOptions(in, out, 1)));
@@ -168,7 +168,7 @@ config::OptionsSchema<ResNet34PspOptions> ResNet34PspSchema() {
   s.Add("psp_dropout", &ResNet34PspOptions::psp_dropout).Range(0, 1).Help("Dropout2d after the PSP module (training)");
   s.Add("up_dropout", &ResNet34PspOptions::up_dropout).Range(0, 1).Help("Dropout2d after up0 and up1 (training)");
   s.Add("final", &ResNet34PspOptions::final)
-      .Choices({"ffb6d", "pvn3d"})
+      .Choices({{"ffb6d", PspFinal::kFfb6d}, {"pvn3d", PspFinal::kPvn3d}})
       .Help(
           "the branch's end: ffb6d = conv1x1 64->64 + LogSoftmax at up2 and up3 (FFB6D, DFTr); pvn3d = "
           "up2 unchanged, conv1x1 64->128 without LogSoftmax at up3 (PVN3D's Modified_PSPNet)");
@@ -200,10 +200,7 @@ util::Status ResNet34PspBackbone::Bind(int image_height, int image_width, int /*
                                {"the PSP bottleneck", 1024, 1},
                                {"up_1", 256, 1},
                                {"up_2 and up_3", 64, 2} /* final: a 1-channel LogSoftmax is identically 0 */};
-  const bool pvn3d = options_.final == "pvn3d";
-  if (!pvn3d && options_.final != "ffb6d") {
-    return util::InvalidArgument(std::string(kKey) + ": final must be ffb6d or pvn3d, got '" + options_.final + "'");
-  }
+  const bool pvn3d = options_.final == PspFinal::kPvn3d;
   for (const Layer& layer : kLayers) {
     const int minimum = pvn3d && layer.minimum == 2 ? 1 : layer.minimum;  // no LogSoftmax in PVN3D's final
     if (ScaledChannels(layer.base, w) < minimum) {
@@ -287,7 +284,7 @@ void ResNet34PspBackbone::RunStage(const std::string& stage, const nn::NetworkIn
   } else if (stage == "up1") {
     x = net.drop_2(net.up_2(x));
   } else if (stage == "up2") {
-    if (options_.final != "pvn3d") x = net.final_->forward(x);
+    if (options_.final != PspFinal::kPvn3d) x = net.final_->forward(x);
   } else if (stage == "up3") {
     x = net.final_->forward(net.up_3(x));
   } else {

@@ -40,12 +40,13 @@
 
 namespace posevote::backbones {
 
+enum class PspFinal { kFfb6d, kPvn3d };  // the branch's end, `final` in the schema
 struct ResNet34PspOptions {
   double width = 1.0;                         // channel multiplier (1 = the reference's channels)
   std::vector<int> psp_sizes = {1, 2, 3, 6};  // PSP pyramid pooling output sizes
   double psp_dropout = 0.3;                   // Dropout2d after the PSP module (drop_1)
   double up_dropout = 0.15;                   // Dropout2d after up0 and up1 (drop_2)
-  std::string final = "ffb6d";                // ffb6d: 64→64 + LogSoftmax at up2 and up3; pvn3d: 64→128 at up3
+  PspFinal final = PspFinal::kFfb6d;          // ffb6d: 64→64 + LogSoftmax at up2 and up3; pvn3d: 64→128 at up3
 };
 
 config::OptionsSchema<ResNet34PspOptions> ResNet34PspSchema();
