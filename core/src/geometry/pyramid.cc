@@ -57,30 +57,25 @@ std::vector<int> SpatialOrder(const Eigen::Ref<const Points3f>& queries) {
   return order;
 }
 
-}  // namespace
-
-struct KnnIndex::Impl {
-  KdTree<float> tree;
-};
-
-KnnIndex::KnnIndex(Points3f points, int leaf_size) {
+// The points of a KnnIndex, which needs at least one.
+Points3f KnnIndexPoints(Points3f points) {
   PV_CHECK_MSG(points.rows() > 0, "a kNN index needs at least one point");
-  impl_ = std::make_unique<Impl>(Impl{KdTree<float>(std::move(points), leaf_size)});
+  return points;
 }
 
-KnnIndex::~KnnIndex() = default;
-KnnIndex::KnnIndex(KnnIndex&&) noexcept = default;
-KnnIndex& KnnIndex::operator=(KnnIndex&&) noexcept = default;
+}  // namespace
 
-int KnnIndex::size() const { return impl_->tree.size(); }
-const Points3f& KnnIndex::points() const { return impl_->tree.points(); }
+KnnIndex::KnnIndex(Points3f points, int leaf_size) : tree_(KnnIndexPoints(std::move(points)), leaf_size) {}
+
+int KnnIndex::size() const { return tree_.size(); }
+const Points3f& KnnIndex::points() const { return tree_.points(); }
 
 void KnnIndex::SearchChunk(const Eigen::Ref<const Points3f>& queries, int k, const int* order, int begin, int end,
                            int* out) const {
   std::vector<float> distances(static_cast<std::size_t>(k));
   for (int t = begin; t < end; ++t) {
     const int q = order == nullptr ? t : order[t];
-    impl_->tree.KNearest(queries.row(q).data(), k, out + static_cast<std::ptrdiff_t>(q) * k, distances.data());
+    tree_.KNearest(queries.row(q).data(), k, out + static_cast<std::ptrdiff_t>(q) * k, distances.data());
   }
 }
 
@@ -94,7 +89,7 @@ void KnnIndex::NearestChunk(const Eigen::Ref<const Points3f>& queries, const int
         query[2] == queries(previous, 2)) {
       out[q] = out[previous];
     } else {
-      out[q] = impl_->tree.Nearest(query, nullptr, previous >= 0 ? out[previous] : -1);
+      out[q] = tree_.Nearest(query, nullptr, previous >= 0 ? out[previous] : -1);
     }
     previous = q;
   }

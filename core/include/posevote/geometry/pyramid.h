@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "posevote/geometry/kdtree.h"
 #include "posevote/geometry/types.h"
 #include "posevote/util/status.h"
 
@@ -31,9 +32,6 @@ class KnnIndex {
  public:
   // Builds the kd-tree over `points` (M × 3, metres; at least one point). O(M log M).
   explicit KnnIndex(Points3f points, int leaf_size = 16);
-  ~KnnIndex();
-  KnnIndex(KnnIndex&&) noexcept;
-  KnnIndex& operator=(KnnIndex&&) noexcept;
 
   int size() const;
   const Points3f& points() const;
@@ -69,8 +67,7 @@ class KnnIndex {
   friend util::Result<PointPyramid> BuildPointPyramid(const Points3f& points, const PyramidOptions& options,
                                                       const cv::Mat& xyz_map, int num_threads);
 
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
+  KdTree<float> tree_;
 };
 
 // Parameters of the pyramid and the fusion indices. Defaults are the reference's: RandLA-Net
