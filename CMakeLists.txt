@@ -70,6 +70,8 @@ endif()
 
 add_subdirectory(core)
 add_subdirectory(plugins)
+# The worked plugin example of docs/plugins.md, built like a plugin but not installed.
+add_subdirectory(examples/plugins)
 add_subdirectory(apps)
 # What `posevote demo` needs (scripts/demo.sh builds only this): the executable and every plugin.
 get_property(POSEVOTE_ALL_PLUGIN_TARGETS GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)

@@ -73,7 +73,7 @@ void BM_DftrForward(benchmark::State& state) {
   const bool reset = ResetPeakRss();
   for (auto _ : state) {
     auto fused = block.Fuse(image, points, nn::NetworkInput{});
-    benchmark::DoNotOptimize(fused.first.data_ptr());
+    benchmark::DoNotOptimize(fused->first.data_ptr());
   }
   state.counters["peak_rss_MB"] = reset ? static_cast<double>(ProcStatusKb("VmHWM")) / 1024.0 : -1.0;
   state.counters["rss_before_MB"] = rss_before_mb;

@@ -7,6 +7,8 @@
 // (VmHWM, MiB) after the run; run each full config alone to read its peak:
 //   build/bin/network_benchmark --benchmark_filter=tiny        (all three tiny configs)
 //   build/bin/network_benchmark --benchmark_filter=ffb6d_full  (pvn3d_full; 'BM_Forward/full/' for DFTr alone)
+// ffb6d_small and dftr_small: configs/ffb6d.yaml and configs/dftr-released.yaml (released widths) at
+// 120×160 / 2 048 points:  build/bin/network_benchmark --benchmark_filter='BM_Forward/(ffb6d|dftr)_small/'
 // POSEVOTE_TORCH_PROFILE=PREFIX writes a torch profiler trace of each run's timed forwards
 // (scripts/torch_profile.py sums it per operator and stage; docs/benchmarks.md, "Where the time goes").
 // Every config also runs as NAME_bf16: the forward under nn::ScopedBf16Autocast, as
@@ -25,6 +27,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "posevote/nn/input.h"
 #include "posevote/nn/network.h"
@@ -59,11 +62,18 @@ double PeakRssMiB() {
   return 0.0;
 }
 
-void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf16) {
+// The released networks at the small frame size (120×160 image, 2 048 points) with their full
+// widths and heads: the sizes of the reference-PyTorch comparison of docs/benchmarks.md.
+const std::vector<std::string> kSmallFrame = {
+    "preprocess.num_points=2048", "predictor.params.num_points=2048", "predictor.params.image_height=120",
+    "predictor.params.image_width=160"};
+
+void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf16,
+                const std::vector<std::string>& overrides = {}) {
   if (const std::string why = bf16 ? nn::Bf16Unavailable() : ""; !why.empty()) return state.SkipWithError(why.c_str());
   const int blas_threads = nn::ConfigureTorchRuntime(0);
   util::Diagnostics diagnostics;
-  auto loaded = pipeline::LoadPipelineConfig(std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + config_name, {},
+  auto loaded = pipeline::LoadPipelineConfig(std::string(POSEVOTE_SOURCE_DIR) + "/configs/" + config_name, overrides,
                                              GetPlugins().loader, GetPlugins().registry, diagnostics);
   if (!loaded) return state.SkipWithError(diagnostics.ToString().c_str());
   auto config = nn::NetworkConfigFromParams(loaded->options.predictor.params);
@@ -99,7 +109,8 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
   const nn::ScopedBf16Autocast autocast(bf16);  // precision: bf16 of predictor/learned
   {
     auto warm = (*net)->Forward(*input);  // warm-up (allocator, thread pool), not timed
-    benchmark::DoNotOptimize(warm.offsets.data_ptr());
+    if (!warm.ok()) return state.SkipWithError(warm.status().message().c_str());
+    benchmark::DoNotOptimize(warm->offsets.data_ptr());
   }
   stage_ms.clear();
   // POSEVOTE_TORCH_PROFILE=PREFIX: the timed forwards under torch's (legacy) profiler, written as a
@@ -107,14 +118,14 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
   // and stage (the profiler's own cost inflates the times a little).
   std::optional<torch::autograd::profiler::RecordProfile> profile;
   if (const char* prefix = std::getenv("POSEVOTE_TORCH_PROFILE"); prefix != nullptr && *prefix != '\0') {
-    std::string name = config_name.substr(0, config_name.rfind('.'));
+    std::string name = config_name.substr(0, config_name.rfind('.')) + (overrides.empty() ? "" : "_small");
     profile.emplace(std::string(prefix) + name + (bf16 ? "_bf16" : "") + ".json");
   }
   double fastest_ms = std::numeric_limits<double>::infinity();
   for (auto _ : state) {
     const auto start = std::chrono::steady_clock::now();
     auto out = (*net)->Forward(*input);
-    benchmark::DoNotOptimize(out.offsets.data_ptr());
+    benchmark::DoNotOptimize(out->offsets.data_ptr());
     const std::chrono::duration<double, std::milli> elapsed = std::chrono::steady_clock::now() - start;
     fastest_ms = std::min(fastest_ms, elapsed.count());
   }
@@ -138,6 +149,11 @@ BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny, std::string("ffb6d-tiny.yaml"), false)
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_tiny_bf16, std::string("ffb6d-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_full, std::string("ffb6d.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);
 BENCHMARK_CAPTURE(BM_Forward, ffb6d_full_bf16, std::string("ffb6d.yaml"), true)->Unit(benchmark::kMillisecond)->Iterations(2);
+// FFB6D and DFTr (released variant) with the released widths at 120×160 / 2 048 points.
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_small, std::string("ffb6d.yaml"), false, kSmallFrame)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, ffb6d_small_bf16, std::string("ffb6d.yaml"), true, kSmallFrame)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, dftr_small, std::string("dftr-released.yaml"), false, kSmallFrame)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK_CAPTURE(BM_Forward, dftr_small_bf16, std::string("dftr-released.yaml"), true, kSmallFrame)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny, std::string("pvn3d-tiny.yaml"), false)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, pvn3d_tiny_bf16, std::string("pvn3d-tiny.yaml"), true)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK_CAPTURE(BM_Forward, pvn3d_full, std::string("pvn3d.yaml"), false)->Unit(benchmark::kMillisecond)->Iterations(2);

@@ -4,7 +4,7 @@
 // Input: one synthetic object (voting/synthetic_votes.h) with F = 9 fields (8 keypoints and the
 // center), M points in a 0.2 m box, 5° angular noise, 10 % outlier directions and confidences;
 // the same input for every voter. Times are per object (all 9 fields). An optional second
-// argument `simd` caps the instruction set of the hand-vectorised loops (voting/cpu.h:
+// argument `simd` caps the instruction set of the hand-vectorised loops (posevote/util/cpu.h:
 // 0 baseline, 1 AVX2+FMA, 2 AVX-512; default the best the CPU has). MeanShift runs on all
 // hardware threads (its default), so compare its wall ("Time") column. BM_VoterFile times
 // voter/wvwv on the votes of an .npz instead (POSEVOTE_VOTES_NPZ; see below).
@@ -25,11 +25,15 @@
 #include "posevote/plugin/registry.h"
 #include "posevote/util/check.h"
 #include "posevote/util/strings.h"
-#include "voting/cpu.h"
+#include "posevote/util/cpu.h"
 #include "voting/register.h"
 #include "voting/synthetic_votes.h"
 
 namespace posevote::voting {
+
+using util::ActiveSimdLevel;
+using util::LimitSimdLevel;
+using util::SimdLevel;
 namespace {
 
 constexpr int kFields = 9;

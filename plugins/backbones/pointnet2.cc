@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 #include <utility>
 
 #include "backbones/common.h"
@@ -144,7 +143,7 @@ plugin::PluginInfo PointNet2Info() {
 PointNet2Backbone::PointNet2Backbone(const PointNet2Options& options) : options_(options) {}
 PointNet2Backbone::~PointNet2Backbone() = default;
 
-util::Status PointNet2Backbone::Bind(int /*image_height*/, int /*image_width*/, int num_points) {
+util::Status PointNet2Backbone::BindImpl(int /*image_height*/, int /*image_width*/, int num_points) {
   const PointNet2Options& o = options_;
   const std::string key = kKey;
   if (o.npoints.size() != kLevels) {
@@ -238,12 +237,11 @@ util::Status PointNet2Backbone::CheckInput(const nn::NetworkInput& input) const 
   return util::Status::Ok();
 }
 
-nn::FeatureExtractor::State PointNet2Backbone::Begin(const nn::NetworkInput& input) {
+util::Result<nn::FeatureExtractor::State> PointNet2Backbone::BeginImpl(const nn::NetworkInput& input) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": Begin before a successful Bind");
-  if (util::Status status = CheckInput(input); !status.ok()) throw std::invalid_argument(status.message());
   const at::Tensor xyz_all = input.cloud.narrow(1, 0, 3).transpose(1, 2).to(torch::kCPU).contiguous();  // B×N×3
   if (!torch::isfinite(xyz_all).all().item<bool>()) {
-    throw std::invalid_argument(std::string(kKey) + ": input cloud has non-finite coordinates");
+    return util::InvalidArgument(std::string(kKey) + ": input cloud has non-finite coordinates");
   }
   const int64_t batch = xyz_all.size(0);
   const auto device = input.cloud.device();
@@ -291,16 +289,21 @@ nn::FeatureExtractor::State PointNet2Backbone::Begin(const nn::NetworkInput& inp
   return state;
 }
 
-void PointNet2Backbone::RunStage(const std::string& stage, const nn::NetworkInput& /*input*/, State& state) {
+util::Status PointNet2Backbone::RunStageImpl(const std::string& stage, const nn::NetworkInput& /*input*/,
+                                             State& state) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": RunStage before a successful Bind");
   const bool encoder = stage.starts_with("ds");
-  PV_CHECK_MSG((encoder || stage.starts_with("up")) && stage.size() == 3, kKey << ": unknown stage '" << stage << "'");
-  const int index = stage[2] - '0';
-  PV_CHECK_MSG(index >= 0 && index < kLevels, kKey << ": unknown stage '" << stage << "'");
+  const int index = stage.size() == 3 ? stage[2] - '0' : -1;
+  if (!(encoder || stage.starts_with("up")) || index < 0 || index >= kLevels) {
+    return util::InvalidArgument(std::string(kKey) + ": unknown stage '" + stage + "' (ds0..ds3, up0..up3)");
+  }
+  const auto out_of_order = [&] {
+    return util::FailedPrecondition(std::string(kKey) + ": stage " + stage + " out of order");
+  };
   torch::Tensor& x = state.features;
   if (encoder) {
     const int l = index;
-    PV_CHECK_MSG(state.skips.size() == FeatureSlot(l), kKey << ": stage " << stage << " out of order");
+    if (state.skips.size() != FeatureSlot(l)) return out_of_order();
     state.skips.push_back(x);  // the (fused) input of level l: the skip of FP_modules[l]
     const torch::Tensor xyz = state.skips[XyzSlot(l)].transpose(1, 2);            // B×3×n_l
     const torch::Tensor centres = state.skips[XyzSlot(l + 1)].transpose(1, 2);    // B×3×npoint
@@ -314,12 +317,13 @@ void PointNet2Backbone::RunStage(const std::string& stage, const nn::NetworkInpu
     x = torch::cat(scales, 1);
   } else {
     const int l = kLevels - 1 - index;
-    PV_CHECK_MSG(state.skips.size() == FeatureSlot(kLevels), kKey << ": stage " << stage << " out of order");
+    if (state.skips.size() != FeatureSlot(kLevels)) return out_of_order();
     const torch::Tensor& weight = state.skips[InterpWeightSlot(l)];  // B×n_l×3
     const torch::Tensor interpolated =
         (GatherNeighbours(x, state.skips[InterpIndexSlot(l)]) * weight.unsqueeze(1)).sum(3);  // B×C×n_l
     x = net_->fp_mlp(l).forward(torch::cat({interpolated, state.skips[FeatureSlot(l)]}, 1).unsqueeze(3)).squeeze(3);
   }
+  return util::Status::Ok();
 }
 
 std::shared_ptr<torch::nn::Module> PointNet2Backbone::module() const { return net_; }

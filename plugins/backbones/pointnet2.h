@@ -59,21 +59,22 @@ class PointNet2Backbone final : public nn::FeatureExtractor {
   ~PointNet2Backbone() override;
 
   bool is_image() const override { return false; }
-  // Errors (kInvalidArgument, naming the param): not 4 levels, npoints not strictly decreasing
-  // from at most num_points, fewer than 3 centres at the last level (3-NN), radii not
-  // 2 per level or not positive, nsamples not 2 positive counts, a width that leaves a layer
-  // 0 channels wide.
-  util::Status Bind(int image_height, int image_width, int num_points) override;
   std::vector<nn::StageShape> Stages() const override;  // ds0..ds3, up0..up3
   // input.cloud must be B×9×N float (N as bound) with finite coordinates.
   util::Status CheckInput(const nn::NetworkInput& input) const override;
-  State Begin(const nn::NetworkInput& input) override;
-  void RunStage(const std::string& stage, const nn::NetworkInput& input, State& state) override;
   std::shared_ptr<torch::nn::Module> module() const override;
 
   const PointNet2Options& options() const { return options_; }
 
  private:
+  // Errors (kInvalidArgument, naming the param): not 4 levels, npoints not strictly decreasing
+  // from at most num_points, fewer than 3 centres at the last level (3-NN), radii not
+  // 2 per level or not positive, nsamples not 2 positive counts, a width that leaves a layer
+  // 0 channels wide.
+  util::Status BindImpl(int image_height, int image_width, int num_points) override;
+  util::Result<State> BeginImpl(const nn::NetworkInput& input) override;
+  util::Status RunStageImpl(const std::string& stage, const nn::NetworkInput& input, State& state) override;
+
   PointNet2Options options_;
   std::shared_ptr<PointNet2Net> net_;
   std::vector<nn::StageShape> stages_;

@@ -1,7 +1,7 @@
 #include "backbones/randla.h"
 
 #include <sstream>
-#include <stdexcept>
+#include <charconv>
 #include <utility>
 
 #include "backbones/common.h"
@@ -161,7 +161,7 @@ plugin::PluginInfo RandlaInfo() {
 RandlaBackbone::RandlaBackbone(const RandlaOptions& options) : options_(options) {}
 RandlaBackbone::~RandlaBackbone() = default;
 
-util::Status RandlaBackbone::Bind(int /*image_height*/, int /*image_width*/, int num_points) {
+util::Status RandlaBackbone::BindImpl(int /*image_height*/, int /*image_width*/, int num_points) {
   const RandlaOptions& o = options_;
   if (o.levels < 1 || o.neighbours < 1 || o.sub_sampling_ratio < 2) {
     return util::InvalidArgument(std::string(kKey) + ": levels " + std::to_string(o.levels) + ", neighbours " +
@@ -260,39 +260,46 @@ util::Status RandlaBackbone::CheckInput(const nn::NetworkInput& input) const {
   return util::Status::Ok();
 }
 
-nn::FeatureExtractor::State RandlaBackbone::Begin(const nn::NetworkInput& input) {
+util::Result<nn::FeatureExtractor::State> RandlaBackbone::BeginImpl(const nn::NetworkInput& input) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": Begin before a successful Bind");
-  if (util::Status status = CheckInput(input); !status.ok()) throw std::invalid_argument(status.message());
   State state;
   state.features = net_->fc0(input.cloud);
   return state;
 }
 
-void RandlaBackbone::RunStage(const std::string& stage, const nn::NetworkInput& input, State& state) {
+util::Status RandlaBackbone::RunStageImpl(const std::string& stage, const nn::NetworkInput& input, State& state) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": RunStage before a successful Bind");
   const int levels = options_.levels;
   const bool encoder = stage.starts_with("ds");
-  PV_CHECK_MSG((encoder || stage.starts_with("up")) && stage.size() > 2, kKey << ": unknown stage '" << stage << "'");
-  const int index = std::stoi(stage.substr(2));
-  PV_CHECK_MSG(index >= 0 && index < levels, kKey << ": unknown stage '" << stage << "' for " << levels << " levels");
+  int index = -1;
+  if ((encoder || stage.starts_with("up")) && stage.size() > 2) {
+    const auto [end, error] = std::from_chars(stage.data() + 2, stage.data() + stage.size(), index);
+    if (error != std::errc() || end != stage.data() + stage.size()) index = -1;
+  }
+  if (index < 0 || index >= levels) {
+    return util::InvalidArgument(std::string(kKey) + ": unknown stage '" + stage + "' for " + std::to_string(levels) +
+                                 " levels");
+  }
+  const auto out_of_order = [&] {
+    return util::FailedPrecondition(std::string(kKey) + ": stage " + stage + " out of order");
+  };
   torch::Tensor& x = state.features;
   if (encoder) {
     // skips = [ds0's full-resolution output, the (fused) outputs of ds0 .. ds{l-1}].
-    PV_CHECK_MSG(state.skips.size() == static_cast<std::size_t>(index == 0 ? 0 : index),
-                 kKey << ": stage " << stage << " out of order");
+    if (state.skips.size() != static_cast<std::size_t>(index == 0 ? 0 : index)) return out_of_order();
     if (index > 0) state.skips.push_back(x);
     auto& block = *net_->dilated_res_blocks->ptr<DilatedResBlockImpl>(index);
     const torch::Tensor f_encoder = block.forward(x.unsqueeze(3), input.xyz[index], input.neighbours[index]).squeeze(3);
     if (index == 0) state.skips.push_back(f_encoder);
     x = MaxPoolNeighbours(f_encoder, input.pool[index]);
   } else {
-    PV_CHECK_MSG(state.skips.size() == static_cast<std::size_t>(levels),
-                 kKey << ": stage " << stage << " out of order");
+    if (state.skips.size() != static_cast<std::size_t>(levels)) return out_of_order();
     const int level = levels - 1 - index;
     const torch::Tensor interpolated = NearestInterpolation(x, input.interp[level]);
     auto& block = *net_->decoder_blocks->ptr<SharedMlpImpl>(index);
     x = block.forward(torch::cat({state.skips[level], interpolated}, 1).unsqueeze(3)).squeeze(3);
   }
+  return util::Status::Ok();
 }
 
 std::shared_ptr<torch::nn::Module> RandlaBackbone::module() const { return net_; }

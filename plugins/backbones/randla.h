@@ -115,22 +115,23 @@ class RandlaBackbone final : public nn::FeatureExtractor {
   ~RandlaBackbone() override;
 
   bool is_image() const override { return false; }
-  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide; num_points too few
-  // for `levels` levels of at least `neighbours` points at `sub_sampling_ratio`. The modules are
-  // built on the first successful Bind.
-  util::Status Bind(int image_height, int image_width, int num_points) override;
   std::vector<nn::StageShape> Stages() const override;  // ds0..ds{L−1}, up0..up{L−1}
   // cloud B×9×N float and the pyramid tensors for the bound N, `levels` and `neighbours`; the
   // error names the param and the pyramid field.
   util::Status CheckInput(const nn::NetworkInput& input) const override;
-  State Begin(const nn::NetworkInput& input) override;
-  // Stages must run in order (ds0 first); PV_CHECKs it.
-  void RunStage(const std::string& stage, const nn::NetworkInput& input, State& state) override;
   std::shared_ptr<torch::nn::Module> module() const override;
 
   const RandlaOptions& options() const { return options_; }
 
  private:
+  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide; num_points too few
+  // for `levels` levels of at least `neighbours` points at `sub_sampling_ratio`. The modules are
+  // built on the first successful Bind.
+  util::Status BindImpl(int image_height, int image_width, int num_points) override;
+  util::Result<State> BeginImpl(const nn::NetworkInput& input) override;
+  // Stages must run in order (ds0 first); kFailedPrecondition otherwise.
+  util::Status RunStageImpl(const std::string& stage, const nn::NetworkInput& input, State& state) override;
+
   RandlaOptions options_;
   std::shared_ptr<RandlaNet> net_;
   std::vector<nn::StageShape> stages_;

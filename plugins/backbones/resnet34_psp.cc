@@ -4,7 +4,6 @@
 
 #include <cmath>
 #include <sstream>
-#include <stdexcept>
 #include <utility>
 
 #include "backbones/common.h"
@@ -186,7 +185,7 @@ plugin::PluginInfo ResNet34PspInfo() {
 ResNet34PspBackbone::ResNet34PspBackbone(const ResNet34PspOptions& options) : options_(options) {}
 ResNet34PspBackbone::~ResNet34PspBackbone() = default;
 
-util::Status ResNet34PspBackbone::Bind(int image_height, int image_width, int /*num_points*/) {
+util::Status ResNet34PspBackbone::BindImpl(int image_height, int image_width, int /*num_points*/) {
   const double w = options_.width;
   struct Layer {
     const char* name;
@@ -258,16 +257,16 @@ util::Status ResNet34PspBackbone::CheckInput(const nn::NetworkInput& input) cons
   return util::Status::Ok();
 }
 
-nn::FeatureExtractor::State ResNet34PspBackbone::Begin(const nn::NetworkInput& input) {
+util::Result<nn::FeatureExtractor::State> ResNet34PspBackbone::BeginImpl(const nn::NetworkInput& input) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": Begin before a successful Bind");
-  if (util::Status status = CheckInput(input); !status.ok()) throw std::invalid_argument(status.message());
   State state;
   FeatsImpl& feats = *net_->feats;
   state.features = feats.maxpool(torch::relu(feats.bn1(feats.conv1(input.rgb))));
   return state;
 }
 
-void ResNet34PspBackbone::RunStage(const std::string& stage, const nn::NetworkInput& /*input*/, State& state) {
+util::Status ResNet34PspBackbone::RunStageImpl(const std::string& stage, const nn::NetworkInput& /*input*/,
+                                               State& state) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": RunStage before a successful Bind");
   ResNet34PspNet& net = *net_;
   torch::Tensor& x = state.features;
@@ -288,8 +287,9 @@ void ResNet34PspBackbone::RunStage(const std::string& stage, const nn::NetworkIn
   } else if (stage == "up3") {
     x = net.final_->forward(net.up_3(x));
   } else {
-    PV_CHECK_MSG(false, kKey << ": unknown stage '" << stage << "' (ds0..ds3, up0..up3)");
+    return util::InvalidArgument(std::string(kKey) + ": unknown stage '" + stage + "' (ds0..ds3, up0..up3)");
   }
+  return util::Status::Ok();
 }
 
 std::shared_ptr<torch::nn::Module> ResNet34PspBackbone::module() const { return net_; }

@@ -60,20 +60,21 @@ class ResNet34PspBackbone final : public nn::FeatureExtractor {
   ~ResNet34PspBackbone() override;
 
   bool is_image() const override { return true; }
-  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide (`final: ffb6d` needs
-  // 2, a 1-channel LogSoftmax is identically 0), H or W not a positive multiple of 8. The modules are
-  // built on the first successful Bind; a later Bind to another size keeps the weights.
-  util::Status Bind(int image_height, int image_width, int num_points) override;
   std::vector<nn::StageShape> Stages() const override;  // ds0..ds3, up0..up3
   // input.rgb must be B×3×H×W float for the bound H×W.
   util::Status CheckInput(const nn::NetworkInput& input) const override;
-  State Begin(const nn::NetworkInput& input) override;
-  void RunStage(const std::string& stage, const nn::NetworkInput& input, State& state) override;
   std::shared_ptr<torch::nn::Module> module() const override;
 
   const ResNet34PspOptions& options() const { return options_; }
 
  private:
+  // Errors (kInvalidArgument): a width that makes a layer 0 channels wide (`final: ffb6d` needs
+  // 2, a 1-channel LogSoftmax is identically 0), H or W not a positive multiple of 8. The modules are
+  // built on the first successful Bind; a later Bind to another size keeps the weights.
+  util::Status BindImpl(int image_height, int image_width, int num_points) override;
+  util::Result<State> BeginImpl(const nn::NetworkInput& input) override;
+  util::Status RunStageImpl(const std::string& stage, const nn::NetworkInput& input, State& state) override;
+
   ResNet34PspOptions options_;
   std::shared_ptr<ResNet34PspNet> net_;
   std::vector<nn::StageShape> stages_;

@@ -1,7 +1,6 @@
 #include "fusion/densefusion.h"
 
 #include <cmath>
-#include <stdexcept>
 #include <string>
 
 #include "fusion/dftr.h"
@@ -29,25 +28,26 @@ util::Status CheckFinalShape(const std::string& key, const nn::StageShape& input
 }
 
 // Gathers the image features at `choose` after checking both inputs against the bound shape.
-at::Tensor GatherChecked(const std::string& key, const nn::StageShape& bound, const at::Tensor& image,
+util::Result<at::Tensor> GatherChecked(const std::string& key, const nn::StageShape& bound, const at::Tensor& image,
                          const at::Tensor& points, const nn::NetworkInput& input) {
   const std::string label = key + " at stage '" + bound.stage + "'";
   if (!image.defined() || image.dim() != 4 || image.size(1) != bound.image_channels ||
       image.size(2) != bound.image_height || image.size(3) != bound.image_width) {
-    throw std::invalid_argument(label + ": image features: expected B×" + std::to_string(bound.image_channels) + "×" +
-                                std::to_string(bound.image_height) + "×" + std::to_string(bound.image_width) +
-                                ", got " + ShapeText(image));
+    return util::InvalidArgument(label + ": image features: expected B×" + std::to_string(bound.image_channels) +
+                                 "×" + std::to_string(bound.image_height) + "×" + std::to_string(bound.image_width) +
+                                 ", got " + ShapeText(image));
   }
   if (!points.defined() || points.dim() != 3 || points.size(0) != image.size(0) ||
       points.size(1) != bound.point_channels || points.size(2) != bound.num_points) {
-    throw std::invalid_argument(label + ": point features: expected " + std::to_string(image.size(0)) + "×" +
-                                std::to_string(bound.point_channels) + "×" + std::to_string(bound.num_points) +
-                                ", got " + ShapeText(points));
+    return util::InvalidArgument(label + ": point features: expected " + std::to_string(image.size(0)) + "×" +
+                                 std::to_string(bound.point_channels) + "×" + std::to_string(bound.num_points) +
+                                 ", got " + ShapeText(points));
   }
-  at::Tensor rgb = GatherPixels(image, input.choose);
-  if (rgb.size(2) != points.size(2)) {
-    throw std::invalid_argument(label + ": choose has " + std::to_string(rgb.size(2)) + " points, the point features " +
-                                std::to_string(points.size(2)));
+  util::Result<at::Tensor> rgb = GatherPixels(image, input.choose);
+  if (!rgb.ok()) return util::Status(rgb.status().code(), label + ": " + rgb.status().message());
+  if (rgb->size(2) != points.size(2)) {
+    return util::InvalidArgument(label + ": choose has " + std::to_string(rgb->size(2)) +
+                                 " points, the point features " + std::to_string(points.size(2)));
   }
   return rgb;
 }
@@ -56,24 +56,24 @@ std::int64_t ScaledWidth(double base, double width) { return static_cast<std::in
 
 }  // namespace
 
-at::Tensor GatherPixels(const at::Tensor& image, const at::Tensor& choose) {
+util::Result<at::Tensor> GatherPixels(const at::Tensor& image, const at::Tensor& choose) {
   if (!image.defined() || image.dim() != 4) {
-    throw std::invalid_argument("GatherPixels: image features must be B×C×H×W, got " + ShapeText(image));
+    return util::InvalidArgument("GatherPixels: image features must be B×C×H×W, got " + ShapeText(image));
   }
   const std::int64_t batch = image.size(0), channels = image.size(1);
   const std::int64_t pixels = image.size(2) * image.size(3);
   if (!choose.defined() || choose.scalar_type() != at::kLong ||
       !(choose.dim() == 2 || (choose.dim() == 3 && choose.size(1) == 1)) || choose.size(0) != batch) {
-    throw std::invalid_argument("GatherPixels: choose must be int64 " + std::to_string(batch) + "×N, got " +
-                                ShapeText(choose));
+    return util::InvalidArgument("GatherPixels: choose must be int64 " + std::to_string(batch) + "×N, got " +
+                                 ShapeText(choose));
   }
   const at::Tensor index = choose.reshape({batch, 1, -1});
   if (index.numel() > 0) {
     const std::int64_t lo = index.min().item<std::int64_t>(), hi = index.max().item<std::int64_t>();
     if (lo < 0 || hi >= pixels) {
-      throw std::invalid_argument("GatherPixels: choose holds pixel indices in [" + std::to_string(lo) + ", " +
-                                  std::to_string(hi) + "], expected [0, " + std::to_string(pixels) + ") for " +
-                                  std::to_string(image.size(2)) + "×" + std::to_string(image.size(3)) + " features");
+      return util::InvalidArgument("GatherPixels: choose holds pixel indices in [" + std::to_string(lo) + ", " +
+                                   std::to_string(hi) + "], expected [0, " + std::to_string(pixels) + ") for " +
+                                   std::to_string(image.size(2)) + "×" + std::to_string(image.size(3)) + " features");
     }
   }
   return at::gather(image.reshape({batch, channels, pixels}), 2, index.expand({batch, channels, index.size(2)}));
@@ -109,7 +109,7 @@ config::OptionsSchema<DenseFusionOptions> DenseFusionSchema() {
 
 DenseFusionFinal::DenseFusionFinal(const DenseFusionOptions& options) : options_(options) {}
 
-util::Result<nn::StageShape> DenseFusionFinal::Bind(const nn::StageShape& input) {
+util::Result<nn::StageShape> DenseFusionFinal::BindImpl(const nn::StageShape& input) {
   PV_RETURN_IF_ERROR(CheckFinalShape("fusion/densefusion", input));
   const DenseFusionWidths widths = DenseFusionWidthsFor(options_.width);
   if (widths.local < 1 || widths.hidden < 1 || widths.global < 1) {
@@ -125,12 +125,14 @@ util::Result<nn::StageShape> DenseFusionFinal::Bind(const nn::StageShape& input)
   return out;
 }
 
-std::pair<at::Tensor, at::Tensor> DenseFusionFinal::Fuse(const at::Tensor& image_features,
-                                                         const at::Tensor& point_features,
-                                                         const nn::NetworkInput& input) {
+util::Result<std::pair<at::Tensor, at::Tensor>> DenseFusionFinal::FuseImpl(const at::Tensor& image_features,
+                                                                           const at::Tensor& point_features,
+                                                                           const nn::NetworkInput& input) {
   PV_CHECK_MSG(!fusion_.is_empty(), "fusion/densefusion: Fuse before Bind");
-  const at::Tensor rgb = GatherChecked("fusion/densefusion", bound_, image_features, point_features, input);
-  return {at::Tensor(), fusion_->forward(rgb, point_features)};
+  const util::Result<at::Tensor> rgb =
+      GatherChecked("fusion/densefusion", bound_, image_features, point_features, input);
+  if (!rgb.ok()) return rgb.status();
+  return std::pair{at::Tensor(), fusion_->forward(*rgb, point_features)};
 }
 
 std::shared_ptr<torch::nn::Module> DenseFusionFinal::module() const { return fusion_.ptr(); }
@@ -139,7 +141,7 @@ config::OptionsSchema<ConcatOptions> ConcatSchema() { return {}; }
 
 ConcatFinal::ConcatFinal(const ConcatOptions& /*options*/) : module_(std::make_shared<torch::nn::Module>("Concat")) {}
 
-util::Result<nn::StageShape> ConcatFinal::Bind(const nn::StageShape& input) {
+util::Result<nn::StageShape> ConcatFinal::BindImpl(const nn::StageShape& input) {
   PV_RETURN_IF_ERROR(CheckFinalShape("fusion/concat", input));
   bound_ = input;
   nn::StageShape out;
@@ -149,11 +151,13 @@ util::Result<nn::StageShape> ConcatFinal::Bind(const nn::StageShape& input) {
   return out;
 }
 
-std::pair<at::Tensor, at::Tensor> ConcatFinal::Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                                    const nn::NetworkInput& input) {
+util::Result<std::pair<at::Tensor, at::Tensor>> ConcatFinal::FuseImpl(const at::Tensor& image_features,
+                                                                      const at::Tensor& point_features,
+                                                                      const nn::NetworkInput& input) {
   PV_CHECK_MSG(bound_.image_channels > 0, "fusion/concat: Fuse before Bind");
-  const at::Tensor rgb = GatherChecked("fusion/concat", bound_, image_features, point_features, input);
-  return {at::Tensor(), at::cat({rgb, point_features}, 1)};
+  const util::Result<at::Tensor> rgb = GatherChecked("fusion/concat", bound_, image_features, point_features, input);
+  if (!rgb.ok()) return rgb.status();
+  return std::pair{at::Tensor(), at::cat({*rgb, point_features}, 1)};
 }
 
 std::shared_ptr<torch::nn::Module> ConcatFinal::module() const { return module_; }

@@ -14,8 +14,8 @@
 //
 // Both are bound as the "final" fusion: Bind needs image_channels, H, W, point_channels and
 // num_points, and returns {stage, image_channels 0, point_channels = fused width, num_points}.
-// Fuse returns (undefined, B×C×N) and throws std::invalid_argument naming the field
-// (image/point features, `choose`) when a shape or a pixel index does not fit.
+// Fuse returns (undefined, B×C×N), or kInvalidArgument naming the stage and the field (image/point
+// features, `choose`) when a shape or a pixel index does not fit.
 #pragma once
 
 #include <torch/torch.h>
@@ -31,9 +31,9 @@
 namespace posevote::fusion {
 
 // out[b, c, n] = image[b, c, choose[b, n] / W, choose[b, n] % W]. image: B×C×H×W, choose: B×N
-// int64 (row·W + col; B×1×N accepted). Throws std::invalid_argument for a bad shape or an index
-// outside [0, H·W).
-at::Tensor GatherPixels(const at::Tensor& image, const at::Tensor& choose);
+// int64 (row·W + col; B×1×N accepted). kInvalidArgument for a bad shape or an index outside
+// [0, H·W).
+util::Result<at::Tensor> GatherPixels(const at::Tensor& image, const at::Tensor& choose);
 
 // Channel widths of DenseFusion for width multiplier w: round(256w), round(512w), round(1024w).
 struct DenseFusionWidths {
@@ -64,13 +64,14 @@ config::OptionsSchema<DenseFusionOptions> DenseFusionSchema();
 class DenseFusionFinal final : public nn::FusionBlock {
  public:
   explicit DenseFusionFinal(const DenseFusionOptions& options);
-  util::Result<nn::StageShape> Bind(const nn::StageShape& input) override;
-  std::pair<at::Tensor, at::Tensor> Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                         const nn::NetworkInput& input) override;
   std::shared_ptr<torch::nn::Module> module() const override;
   DenseFusion fusion() const { return fusion_; }
 
  private:
+  util::Result<nn::StageShape> BindImpl(const nn::StageShape& input) override;
+  util::Result<std::pair<at::Tensor, at::Tensor>> FuseImpl(const at::Tensor& image_features,
+                                                           const at::Tensor& point_features,
+                                                           const nn::NetworkInput& input) override;
   DenseFusionOptions options_;
   nn::StageShape bound_;
   DenseFusion fusion_{nullptr};
@@ -82,13 +83,14 @@ config::OptionsSchema<ConcatOptions> ConcatSchema();
 class ConcatFinal final : public nn::FusionBlock {
  public:
   explicit ConcatFinal(const ConcatOptions& options);
-  util::Result<nn::StageShape> Bind(const nn::StageShape& input) override;
-  std::pair<at::Tensor, at::Tensor> Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                         const nn::NetworkInput& input) override;
   // A module without parameters (valid after construction).
   std::shared_ptr<torch::nn::Module> module() const override;
 
  private:
+  util::Result<nn::StageShape> BindImpl(const nn::StageShape& input) override;
+  util::Result<std::pair<at::Tensor, at::Tensor>> FuseImpl(const at::Tensor& image_features,
+                                                           const at::Tensor& point_features,
+                                                           const nn::NetworkInput& input) override;
   nn::StageShape bound_;
   std::shared_ptr<torch::nn::Module> module_;
 };

@@ -1,7 +1,8 @@
 #include "fusion/dftr.h"
 
+#include <ATen/autocast_mode.h>
+
 #include <algorithm>
-#include <stdexcept>
 #include <vector>
 
 #include "fusion/register.h"
@@ -10,13 +11,70 @@ namespace posevote::fusion {
 
 namespace tnn = torch::nn;
 
+namespace {
+
+// Whether a forward may write into its own fresh intermediates: no autograd graph to keep them
+// for, and no autocast (whose products come out in bfloat16 while the residuals stay float32).
+bool InPlaceAllowed() { return !at::GradMode::is_enabled() && !at::autocast::is_cpu_enabled(); }
+
+// ChunkedAttention without autograd, dropout or autocast: one score buffer of `step` rows × T,
+// reused for every chunk and every leading index (head), filled by a matrix product, turned into
+// probabilities in place and multiplied into the output's rows directly. The same products and
+// softmax as the graph path, on the same operands (2-D views, no copies), so the same values; but
+// no fresh B×h×chunk×T scores and probabilities per chunk (at up0, 2 × 159 MB each time, each one
+// a new mmap page-faulted in), and no concatenation of the chunks. A 4-D q (B×h×M×d, SplitHeads)
+// gets its output in B×M×h×d memory, so that MergeHeads' reshape is a view.
+at::Tensor InferenceAttention(const at::Tensor& q_scaled, const at::Tensor& k, const at::Tensor& v,
+                              std::int64_t step) {
+  const std::int64_t rows = q_scaled.size(-2), keys = k.size(-2), width = v.size(-1);
+  std::vector<std::int64_t> out_sizes = q_scaled.sizes().vec();
+  out_sizes.back() = width;
+  at::Tensor out = q_scaled.dim() == 4
+                       ? at::empty({out_sizes[0], rows, out_sizes[1], width}, q_scaled.options()).permute({0, 2, 1, 3})
+                       : at::empty(out_sizes, q_scaled.options());
+  at::Tensor scores = at::empty({step, keys}, q_scaled.options());
+  std::int64_t groups = 1;
+  for (std::int64_t d = 0; d + 2 < q_scaled.dim(); ++d) groups *= q_scaled.size(d);
+  for (std::int64_t g = 0; g < groups; ++g) {
+    at::Tensor qg = q_scaled, kg = k, vg = v, og = out;
+    std::int64_t rest = g;
+    for (std::int64_t d = q_scaled.dim() - 3; d >= 0; --d) {  // the last leading dim varies fastest
+      const std::int64_t index = rest % q_scaled.size(d);
+      rest /= q_scaled.size(d);
+      qg = qg.select(d, index);
+      kg = kg.select(d, index);
+      vg = vg.select(d, index);
+      og = og.select(d, index);
+    }
+    const at::Tensor keys_t = kg.t();
+    for (std::int64_t start = 0; start < rows; start += step) {
+      const std::int64_t len = std::min(step, rows - start);
+      at::Tensor block = scores.narrow(0, 0, len);
+      at::mm_out(block, qg.narrow(0, start, len), keys_t);
+      at::_softmax_out(block, block, -1, /*half_to_float=*/false);  // row-wise, in place
+      at::Tensor out_rows = og.narrow(0, start, len);
+      at::mm_out(out_rows, block, vg);
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
 at::Tensor ChunkedAttention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, double scale,
                             std::int64_t chunk_rows, double dropout, bool training) {
   TORCH_CHECK(q.dim() >= 2 && k.dim() == q.dim() && v.dim() == q.dim(), "ChunkedAttention: q, k, v of equal rank >= 2");
   const std::int64_t rows = q.size(-2);
   const std::int64_t step = (chunk_rows <= 0 || chunk_rows >= rows) ? rows : chunk_rows;
-  const at::Tensor keys_t = k.transpose(-2, -1);
   const at::Tensor q_scaled = q * scale;
+  const bool graph = at::GradMode::is_enabled() && (q.requires_grad() || k.requires_grad() || v.requires_grad());
+  const bool same_leading = q.sizes().slice(0, q.dim() - 2) == k.sizes().slice(0, k.dim() - 2) &&
+                            k.sizes().slice(0, k.dim() - 2) == v.sizes().slice(0, v.dim() - 2);
+  if (!graph && !at::autocast::is_cpu_enabled() && !(training && dropout > 0.0) && same_leading && rows > 0 &&
+      k.size(-2) > 0 && q.scalar_type() == k.scalar_type() && k.scalar_type() == v.scalar_type()) {
+    return InferenceAttention(q_scaled, k, v, step);
+  }
+  const at::Tensor keys_t = k.transpose(-2, -1);
   std::vector<at::Tensor> parts;
   parts.reserve(static_cast<std::size_t>((rows + step - 1) / std::max<std::int64_t>(step, 1)));
   for (std::int64_t start = 0; start < rows; start += step) {
@@ -130,8 +188,13 @@ TransformerLayerImpl::TransformerLayerImpl(std::int64_t dim, std::int64_t heads,
                                                   tnn::Linear(mlp_ratio * dim, dim), tnn::Dropout(dropout)))) {}
 
 at::Tensor TransformerLayerImpl::forward(const at::Tensor& x) {
-  at::Tensor y = x + sa_(ln_input_(x));
-  return y + mlp_->forward(ln_output_(y));
+  if (!InPlaceAllowed()) {
+    at::Tensor y = x + sa_(ln_input_(x));
+    return y + mlp_->forward(ln_output_(y));
+  }
+  // Without autograd (and autocast) the residuals go into the branches' fresh outputs (the same sums).
+  at::Tensor y = sa_(ln_input_(x)).add_(x);
+  return mlp_->forward(ln_output_(y)).add_(y);
 }
 
 DftrBlockImpl::DftrBlockImpl(const DftrBlockConfig& config) : config_(config) {
@@ -168,8 +231,8 @@ std::pair<at::Tensor, at::Tensor> DftrBlockImpl::forward(const at::Tensor& rgb, 
               "DftrBlock: expected B×", config_.dim, "×", config_.image_tokens, " and B×", config_.dim, "×",
               config_.point_tokens, ", got ", rgb.sizes(), " and ", points.sizes());
   const auto [rgb_att, points_att] = CrossAttend(rgb, points);
-  at::Tensor x = at::cat({rgb_att, points_att}, 2).transpose(1, 2).contiguous();  // B×T×D
-  x = torch::dropout(x + pos_emb_, config_.dropout, is_training());
+  at::Tensor x = at::cat({rgb_att.transpose(1, 2), points_att.transpose(1, 2)}, 1);  // B×T×D, one copy
+  x = torch::dropout(InPlaceAllowed() ? x.add_(pos_emb_) : x + pos_emb_, config_.dropout, is_training());
   for (const auto& layer : *trans_blocks_) x = layer->as<TransformerLayerImpl>()->forward(x);
   x = ln_f_(x).transpose(1, 2);  // B×D×T
   return {x.narrow(2, 0, config_.image_tokens).contiguous(),
@@ -228,7 +291,7 @@ util::Result<std::unique_ptr<DftrFusion>> DftrFusion::Create(const DftrOptions& 
 
 DftrFusion::DftrFusion(const DftrOptions& options) : options_(options) {}
 
-util::Result<nn::StageShape> DftrFusion::Bind(const nn::StageShape& input) {
+util::Result<nn::StageShape> DftrFusion::BindImpl(const nn::StageShape& input) {
   const std::string label = StageLabel("fusion/dftr", input);
   if (input.image_channels < 1 || input.point_channels < 1) {
     return util::FailedPrecondition(label + ": needs both branches, got " + std::to_string(input.image_channels) +
@@ -254,8 +317,9 @@ util::Result<nn::StageShape> DftrFusion::Bind(const nn::StageShape& input) {
   return input;
 }
 
-std::pair<at::Tensor, at::Tensor> DftrFusion::Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                                   const nn::NetworkInput& /*input*/) {
+util::Result<std::pair<at::Tensor, at::Tensor>> DftrFusion::FuseImpl(const at::Tensor& image_features,
+                                                                     const at::Tensor& point_features,
+                                                                     const nn::NetworkInput& /*input*/) {
   PV_CHECK_MSG(!wrapper_.is_empty(), "fusion/dftr: Fuse before Bind");
   const bool image_ok = image_features.defined() && image_features.dim() == 4 &&
                         image_features.size(1) == bound_.image_channels &&
@@ -264,13 +328,13 @@ std::pair<at::Tensor, at::Tensor> DftrFusion::Fuse(const at::Tensor& image_featu
       point_features.defined() && point_features.dim() == 3 && point_features.size(1) == bound_.point_channels &&
       point_features.size(2) == bound_.num_points && (!image_ok || point_features.size(0) == image_features.size(0));
   if (!image_ok || !points_ok) {
-    throw std::invalid_argument(StageLabel("fusion/dftr", bound_) + ": bound to image features B×" +
-                                std::to_string(bound_.image_channels) + "×" + std::to_string(bound_.image_height) +
-                                "×" + std::to_string(bound_.image_width) + " and point features B×" +
-                                std::to_string(bound_.point_channels) + "×" + std::to_string(bound_.num_points) +
-                                " (the positional embedding has " +
-                                std::to_string(bound_.image_height * bound_.image_width + bound_.num_points) +
-                                " tokens), got " + ShapeText(image_features) + " and " + ShapeText(point_features));
+    return util::InvalidArgument(StageLabel("fusion/dftr", bound_) + ": bound to image features B×" +
+                                 std::to_string(bound_.image_channels) + "×" + std::to_string(bound_.image_height) +
+                                 "×" + std::to_string(bound_.image_width) + " and point features B×" +
+                                 std::to_string(bound_.point_channels) + "×" + std::to_string(bound_.num_points) +
+                                 " (the positional embedding has " +
+                                 std::to_string(bound_.image_height * bound_.image_width + bound_.num_points) +
+                                 " tokens), got " + ShapeText(image_features) + " and " + ShapeText(point_features));
   }
   return wrapper_->forward(image_features, point_features);
 }

@@ -24,6 +24,9 @@
 // for the full matrix, 0.16 GB for 1024-row chunks). Each chunk row gets its full softmax, so the
 // result equals unchunked attention up to float rounding. With autograd on, every chunk's
 // probabilities are kept for the backward pass (O(T²) again): chunking bounds inference memory.
+// Without autograd, dropout or autocast one chunk×T buffer for one head serves every chunk and
+// head (softmax in place, products written into the output rows): the same values, no fresh
+// scores per chunk (plugins/fusion/README.md).
 //
 // Module names follow DFTr.py inside the block (pre_p2r_attn.{wq,wk,wv,proj}, pos_emb,
 // trans_blocks.<i>.{ln_input,ln_output,sa.{que_proj,key_proj,val_proj,out_proj},mlp.{0,2}}, ln_f);
@@ -186,21 +189,22 @@ struct DftrOptions {
 config::OptionsSchema<DftrOptions> DftrSchema();
 
 // The plugin. Bind builds the modules for the stage's shapes (token counts N_r = H·W and
-// N_p = num_points fix the positional embedding) and returns the same shape. Fuse throws
-// std::invalid_argument naming the stage when the features do not have the bound shapes.
+// N_p = num_points fix the positional embedding) and returns the same shape. Fuse returns
+// kInvalidArgument naming the stage when the features do not have the bound shapes.
 class DftrFusion final : public nn::FusionBlock {
  public:
   // kInvalidArgument with DftrSchema()'s message for options it refuses.
   static util::Result<std::unique_ptr<DftrFusion>> Create(const DftrOptions& options);
-  util::Result<nn::StageShape> Bind(const nn::StageShape& input) override;
-  std::pair<at::Tensor, at::Tensor> Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                         const nn::NetworkInput& input) override;
   std::shared_ptr<torch::nn::Module> module() const override;
   const DftrOptions& options() const { return options_; }
   // The bound wrapper (null before Bind).
   DftrWrapper wrapper() const { return wrapper_; }
 
  private:
+  util::Result<nn::StageShape> BindImpl(const nn::StageShape& input) override;
+  util::Result<std::pair<at::Tensor, at::Tensor>> FuseImpl(const at::Tensor& image_features,
+                                                           const at::Tensor& point_features,
+                                                           const nn::NetworkInput& input) override;
   explicit DftrFusion(const DftrOptions& options);
   DftrOptions options_;
   nn::StageShape bound_;

@@ -1,6 +1,5 @@
 #include "fusion/ffb6d.h"
 
-#include <stdexcept>
 #include <vector>
 
 #include "fusion/register.h"
@@ -51,7 +50,7 @@ config::OptionsSchema<Ffb6dOptions> Ffb6dSchema() { return {}; }
 
 Ffb6dFusion::Ffb6dFusion(const Ffb6dOptions& /*options*/) {}
 
-util::Result<nn::StageShape> Ffb6dFusion::Bind(const nn::StageShape& input) {
+util::Result<nn::StageShape> Ffb6dFusion::BindImpl(const nn::StageShape& input) {
   const std::string label = StageLabel("fusion/ffb6d", input);
   bool encoder = true;
   int index = 0;
@@ -74,8 +73,9 @@ util::Result<nn::StageShape> Ffb6dFusion::Bind(const nn::StageShape& input) {
   return input;
 }
 
-std::pair<at::Tensor, at::Tensor> Ffb6dFusion::Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                                    const nn::NetworkInput& input) {
+util::Result<std::pair<at::Tensor, at::Tensor>> Ffb6dFusion::FuseImpl(const at::Tensor& image_features,
+                                                                      const at::Tensor& point_features,
+                                                                      const nn::NetworkInput& input) {
   PV_CHECK_MSG(!module_.is_empty(), "fusion/ffb6d: Fuse before Bind");
   const std::string label = StageLabel("fusion/ffb6d", bound_);
   const bool image_ok = image_features.defined() && image_features.dim() == 4 &&
@@ -85,20 +85,20 @@ std::pair<at::Tensor, at::Tensor> Ffb6dFusion::Fuse(const at::Tensor& image_feat
       point_features.defined() && point_features.dim() == 3 && point_features.size(1) == bound_.point_channels &&
       point_features.size(2) == bound_.num_points && (!image_ok || point_features.size(0) == image_features.size(0));
   if (!image_ok || !points_ok) {
-    throw std::invalid_argument(label + ": bound to image features B×" + std::to_string(bound_.image_channels) + "×" +
-                                std::to_string(bound_.image_height) + "×" + std::to_string(bound_.image_width) +
-                                " and point features B×" + std::to_string(bound_.point_channels) + "×" +
-                                std::to_string(bound_.num_points) + ", got " + ShapeText(image_features) + " and " +
-                                ShapeText(point_features));
+    return util::InvalidArgument(label + ": bound to image features B×" + std::to_string(bound_.image_channels) + "×" +
+                                 std::to_string(bound_.image_height) + "×" + std::to_string(bound_.image_width) +
+                                 " and point features B×" + std::to_string(bound_.point_channels) + "×" +
+                                 std::to_string(bound_.num_points) + ", got " + ShapeText(image_features) + " and " +
+                                 ShapeText(point_features));
   }
   const std::vector<at::Tensor>& r2p_all = encoder_ ? input.r2p_ds : input.r2p_up;
   const std::vector<at::Tensor>& p2r_all = encoder_ ? input.p2r_ds : input.p2r_up;
   const std::string r2p_name = std::string(encoder_ ? "r2p_ds[" : "r2p_up[") + std::to_string(index_) + "]";
   const std::string p2r_name = std::string(encoder_ ? "p2r_ds[" : "p2r_up[") + std::to_string(index_) + "]";
   if (static_cast<std::size_t>(index_) >= r2p_all.size() || static_cast<std::size_t>(index_) >= p2r_all.size()) {
-    throw std::invalid_argument(label + ": the network input has no FFB6D fusion indices " + r2p_name + "/" +
-                                p2r_name + " (it has " + std::to_string(r2p_all.size()) +
-                                " stages of this kind); set preprocess.pyramid.fusion_indices: true");
+    return util::InvalidArgument(label + ": the network input has no FFB6D fusion indices " + r2p_name + "/" +
+                                 p2r_name + " (it has " + std::to_string(r2p_all.size()) +
+                                 " stages of this kind); set preprocess.pyramid.fusion_indices: true");
   }
   const at::Tensor& r2p = r2p_all[static_cast<std::size_t>(index_)];
   const at::Tensor& p2r = p2r_all[static_cast<std::size_t>(index_)];
@@ -106,17 +106,17 @@ std::pair<at::Tensor, at::Tensor> Ffb6dFusion::Fuse(const at::Tensor& image_feat
   const std::int64_t pixels = std::int64_t{bound_.image_height} * bound_.image_width;
   if (!r2p.defined() || r2p.dim() != 3 || r2p.size(0) != batch || r2p.size(1) != bound_.num_points ||
       r2p.size(2) < 1 || r2p.scalar_type() != at::kLong) {
-    throw std::invalid_argument(label + ": " + r2p_name + " must be int64 " + std::to_string(batch) + "×" +
-                                std::to_string(bound_.num_points) + "×k (the nearest pixels of the stage's points), got " +
-                                ShapeText(r2p));
+    return util::InvalidArgument(label + ": " + r2p_name + " must be int64 " + std::to_string(batch) + "×" +
+                                 std::to_string(bound_.num_points) + "×k (the nearest pixels of the stage's points), got " +
+                                 ShapeText(r2p));
   }
   if (!p2r.defined() || p2r.dim() != 3 || p2r.size(0) != batch || p2r.size(1) != pixels || p2r.size(2) != 1 ||
       p2r.scalar_type() != at::kLong) {
-    throw std::invalid_argument(label + ": " + p2r_name + " must be int64 " + std::to_string(batch) + "×" +
-                                std::to_string(pixels) + "×1 (the nearest point of each " +
-                                std::to_string(bound_.image_height) + "×" + std::to_string(bound_.image_width) +
-                                " pixel), got " + ShapeText(p2r) +
-                                " (the preprocess pyramid's strides must match the backbone's)");
+    return util::InvalidArgument(label + ": " + p2r_name + " must be int64 " + std::to_string(batch) + "×" +
+                                 std::to_string(pixels) + "×1 (the nearest point of each " +
+                                 std::to_string(bound_.image_height) + "×" + std::to_string(bound_.image_width) +
+                                 " pixel), got " + ShapeText(p2r) +
+                                 " (the preprocess pyramid's strides must match the backbone's)");
   }
   return module_->forward(image_features, point_features, r2p, p2r);
 }

@@ -23,7 +23,7 @@
 // Module names: r2p_pre, r2p_fuse, p2r_pre, p2r_fuse (each conv.*, bn.*); the reference's
 // {ds,up}_fuse_{r2p,p2r}_{pre,fuse}_layers.<i> map to fusion.<stage>.<same> (docs/network.md).
 // Bind refuses a stage without FFB6D indices (up3, or anything but ds<l>/up<j>) and a branch with
-// no channels; Fuse throws std::invalid_argument naming the stage and the missing or misshapen
+// no channels; Fuse returns kInvalidArgument naming the stage and the missing or misshapen
 // index tensor (for example when the preprocess did not build the fusion indices).
 // Thread-safety: see posevote/nn/interfaces.h.
 #pragma once
@@ -62,14 +62,15 @@ config::OptionsSchema<Ffb6dOptions> Ffb6dSchema();
 class Ffb6dFusion final : public nn::FusionBlock {
  public:
   explicit Ffb6dFusion(const Ffb6dOptions& options);
-  util::Result<nn::StageShape> Bind(const nn::StageShape& input) override;
-  std::pair<at::Tensor, at::Tensor> Fuse(const at::Tensor& image_features, const at::Tensor& point_features,
-                                         const nn::NetworkInput& input) override;
   std::shared_ptr<torch::nn::Module> module() const override;
   // The bound module (null before Bind).
   Ffb6dFusionModule fusion() const { return module_; }
 
  private:
+  util::Result<nn::StageShape> BindImpl(const nn::StageShape& input) override;
+  util::Result<std::pair<at::Tensor, at::Tensor>> FuseImpl(const at::Tensor& image_features,
+                                                           const at::Tensor& point_features,
+                                                           const nn::NetworkInput& input) override;
   nn::StageShape bound_;
   bool encoder_ = true;  // ds<l> (r2p_ds/p2r_ds) or up<j> (r2p_up/p2r_up)
   int index_ = 0;        // l or j

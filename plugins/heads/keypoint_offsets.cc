@@ -1,7 +1,6 @@
 #include "heads/keypoint_offsets.h"
 
 #include <cmath>
-#include <stdexcept>
 
 #include "heads/register.h"
 #include "posevote/nn/sync_batch_norm.h"
@@ -276,7 +275,7 @@ util::Result<std::unique_ptr<KeypointOffsetsHead>> KeypointOffsetsHead::Create(c
 
 KeypointOffsetsHead::KeypointOffsetsHead(const KeypointOffsetsOptions& options) : options_(options) {}
 
-util::Status KeypointOffsetsHead::Bind(int in_channels, int num_classes) {
+util::Status KeypointOffsetsHead::BindImpl(int in_channels, int num_classes) {
   if (in_channels < 1 || num_classes < 1) {
     return util::InvalidArgument("head/keypoint_offsets: needs in_channels >= 1 and num_classes >= 1, got " +
                                  std::to_string(in_channels) + " and " + std::to_string(num_classes));
@@ -286,10 +285,10 @@ util::Status KeypointOffsetsHead::Bind(int in_channels, int num_classes) {
   return util::Status::Ok();
 }
 
-nn::VectorFieldHead::Output KeypointOffsetsHead::Forward(const at::Tensor& fused_features) {
+util::Result<nn::VectorFieldHead::Output> KeypointOffsetsHead::ForwardImpl(const at::Tensor& fused_features) {
   PV_CHECK_MSG(!module_.is_empty(), "head/keypoint_offsets: Forward before Bind");
   if (!fused_features.defined() || fused_features.dim() != 3 || fused_features.size(1) != in_channels_) {
-    throw std::invalid_argument(
+    return util::InvalidArgument(
         "head/keypoint_offsets: fused features must be B×" + std::to_string(in_channels_) + "×N, got " +
         (fused_features.defined() ? c10::str(fused_features.sizes()) : std::string("undefined")));
   }

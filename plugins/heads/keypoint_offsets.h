@@ -87,17 +87,17 @@ class KeypointOffsetsHead final : public nn::VectorFieldHead {
   // kInvalidArgument with KeypointOffsetsSchema()'s message for options it refuses.
   static util::Result<std::unique_ptr<KeypointOffsetsHead>> Create(const KeypointOffsetsOptions& options);
   int num_keypoints() const override { return options_.keypoints; }
-  // Errors: kInvalidArgument for bad options or non-positive in_channels / num_classes.
-  util::Status Bind(int in_channels, int num_classes) override;
-  // fused: B×in_channels×N; throws std::invalid_argument for another shape.
-  Output Forward(const at::Tensor& fused_features) override;
   std::shared_ptr<torch::nn::Module> module() const override;
   // labels, offsets, offset_magnitude, plus center / confidence as configured.
   std::vector<std::string> Provides() const override;
   KeypointOffsetsModule head() const { return module_; }
 
  private:
+  // Errors: kInvalidArgument for bad options or non-positive in_channels / num_classes.
+  util::Status BindImpl(int in_channels, int num_classes) override;
   explicit KeypointOffsetsHead(const KeypointOffsetsOptions& options);
+  // fused: B×in_channels×N; kInvalidArgument for another shape.
+  util::Result<Output> ForwardImpl(const at::Tensor& fused_features) override;
   KeypointOffsetsOptions options_;
   int in_channels_ = 0;
   KeypointOffsetsModule module_{nullptr};

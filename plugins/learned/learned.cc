@@ -138,13 +138,12 @@ util::Result<pipeline::FieldPrediction> LearnedPredictor::Predict(const pipeline
   at::NoGradGuard no_grad;
   nn::NetworkInput input = options_.device == Device::kCuda ? nn::NetworkInputTo(*built, torch::Device(torch::kCUDA))
                                                      : std::move(built).value();
-  nn::VectorFieldHead::Output out;
-  try {
+  util::Result<nn::VectorFieldHead::Output> forward = [&] {
     const nn::ScopedBf16Autocast autocast(options_.precision == Precision::kBf16);
-    out = network_->Forward(input);
-  } catch (const std::exception& e) {
-    return util::Internal(where + ": forward failed: " + e.what());
-  }
+    return network_->Forward(input);
+  }();
+  if (!forward.ok()) return util::Status(forward.status().code(), where + ": " + forward.status().message());
+  const nn::VectorFieldHead::Output& out = *forward;
   const int n = c.num_points;
   const at::Tensor probs = torch::softmax(out.seg_logits[0].to(torch::kCPU, torch::kFloat), 0);  // C×N
   const auto [best, label] = probs.max(0);

@@ -5,12 +5,10 @@
 posevote_add_plugin_library(NAME voting ENTRY entry.cc
   SOURCES
     register.cc
-    cpu.cc
     vote_input.cc
     line_solver.cc
     wvwv.cc
     meanshift.cc
-    meanshift_kernel.cc
     ransac.cc
     synthetic_votes.cc
   LIBS OpenMP::OpenMP_CXX)

@@ -9,10 +9,13 @@
 #include <type_traits>
 #include <utility>
 
-#include "voting/cpu.h"
+#include "posevote/util/cpu.h"
 #include "voting/vote_input.h"
 
 namespace posevote::voting {
+
+using util::ActiveSimdLevel;
+using util::SimdLevel;
 
 namespace {
 

@@ -1,126 +1,37 @@
 #include "voting/meanshift.h"
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
-#include <cstdint>
 #include <thread>
 #include <utility>
 
+#include "posevote/geometry/meanshift.h"
 #include "posevote/plugin/plugin.h"
-#include "voting/meanshift_kernel.h"
 #include "voting/vote_input.h"
 
 namespace posevote::voting {
 
 namespace {
 
-constexpr double kStopFraction = 1e-3;            // stop when the largest move < kStopFraction·h
-constexpr long long kMinParallelPairs = 1 << 17;  // below this many kernel pairs one thread is faster
+constexpr double kStopFraction = 1e-3;  // stop when the largest move < kStopFraction·h
 constexpr int kMinParallelRows = 128;
-// A classic mode whose single-precision weight sum is below this (all its weights underflowed)
-// is recomputed in double.
-constexpr double kMinFloatWeightSum = 0x1p-100;
-
-int Padded(int n) { return (n + kShiftLanes - 1) / kShiftLanes * kShiftLanes; }
-
-// Modes whose single-precision coordinates are bit-identical: the kernel sees them as one point,
-// so it evaluates each such group once (as a query) and weighs it by its size (as data). This
-// changes nothing but the order of float additions; blurring MeanShift collapses each cluster
-// onto one float point within a few iterations, after which an iteration costs (groups)² rather
-// than n². Rebuilt every iteration from the current modes.
-class FloatGroups {
- public:
-  explicit FloatGroups(int capacity) : group_of(capacity), multiplicity(Padded(capacity)) {
-    int size = 16;
-    while (size < 2 * capacity) size *= 2;
-    table_.resize(size);
-    mask_ = static_cast<unsigned>(size - 1);
-    for (auto& u : unique) u.resize(Padded(capacity));
-  }
-
-  // Groups rows 0..n of `coords` (kernel units) by their float values; returns the number of
-  // groups. unique/multiplicity are padded to a multiple of kShiftLanes (weight-0 padding).
-  int Build(const std::vector<double>* coords, int n) {
-    std::fill(table_.begin(), table_.end(), -1);
-    int groups = 0;
-    for (int i = 0; i < n; ++i) {
-      const float x = static_cast<float>(coords[0][i]), y = static_cast<float>(coords[1][i]),
-                  z = static_cast<float>(coords[2][i]);
-      const std::uint32_t bx = std::bit_cast<std::uint32_t>(x), by = std::bit_cast<std::uint32_t>(y),
-                          bz = std::bit_cast<std::uint32_t>(z);
-      std::uint32_t slot = (bx * 0x9E3779B1u ^ by * 0x85EBCA77u ^ bz * 0xC2B2AE3Du) & mask_;
-      int g;
-      while (true) {
-        g = table_[slot];
-        if (g < 0) {
-          g = table_[slot] = groups++;
-          unique[0][g] = x;
-          unique[1][g] = y;
-          unique[2][g] = z;
-          multiplicity[g] = 0.0f;
-          break;
-        }
-        if (std::bit_cast<std::uint32_t>(unique[0][g]) == bx && std::bit_cast<std::uint32_t>(unique[1][g]) == by &&
-            std::bit_cast<std::uint32_t>(unique[2][g]) == bz) {
-          break;
-        }
-        slot = (slot + 1) & mask_;
-      }
-      multiplicity[g] += 1.0f;
-      group_of[i] = g;
-    }
-    for (int g = groups; g < Padded(groups); ++g) {
-      for (auto& u : unique) u[g] = kShiftPadCoordinate;
-      multiplicity[g] = 0.0f;
-    }
-    return groups;
-  }
-
-  std::vector<float> unique[3];     // one point per group (kernel units), padded
-  std::vector<int> group_of;        // group of each row
-  std::vector<float> multiplicity;  // rows per group, padded with 0
-
- private:
-  std::vector<int> table_;  // open addressing: group id or −1
-  unsigned mask_ = 0;
-};
 
 // Scratch of one Vote() call, sized once for M points and reused by every field.
 struct Scratch {
-  explicit Scratch(int num_points) : groups(num_points) {
+  explicit Scratch(int num_points) {
     for (int d = 0; d < 3; ++d) {
       votes[d].resize(num_points);
       original[d].resize(num_points);
       modes[d].resize(num_points);
-      data[d].resize(Padded(num_points));
     }
-    shifts.resize(4 * static_cast<size_t>(num_points));
     counts.resize(num_points);
   }
   std::vector<double> votes[3];     // usable votes p − o, camera frame (m)
   std::vector<double> original[3];  // the same relative to their centroid, scaled (kernel units)
   std::vector<double> modes[3];     // C, kernel units
-  std::vector<float> data[3];       // classic: A in single precision, padded
-  FloatGroups groups;               // the float groups of C
-  std::vector<double> shifts;       // 4 per group: Σw, then the shift
-  std::vector<int> counts;          // neighbours within h, per row
+  geometry::MeanShiftClimber climber;
+  std::vector<int> counts;  // neighbours within h, per row
 };
-
-// The shift of query q against data (kernel units) in double, for rows whose float weights
-// all underflowed. Returns false when even the double weights are all 0.
-bool ExactShift(const double q[3], const std::vector<double>* data, int n, double shift[3]) {
-  double sw = 0, s[3] = {0, 0, 0};
-  for (int j = 0; j < n; ++j) {
-    const double e[3] = {data[0][j] - q[0], data[1][j] - q[1], data[2][j] - q[2]};
-    const double w = std::exp2(-(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]));
-    sw += w;
-    for (int d = 0; d < 3; ++d) s[d] += w * e[d];
-  }
-  if (!(sw > 0.0)) return false;
-  for (int d = 0; d < 3; ++d) shift[d] = s[d] / sw;
-  return true;
-}
 
 // Per row i: #{j : ‖x_i − x_j‖² < radius2}, in double.
 void CountNeighbours(const std::vector<double>* x, int n, double radius2, int threads, std::vector<int>& counts) {
@@ -160,9 +71,8 @@ struct FieldSettings {
 // its rows.
 FieldMode ShiftField(const pipeline::VoteInput& input, int f, const FieldSettings& settings, Scratch& s) {
   const int num_points = input.num_points();
-  const double scale = kGaussianScale / settings.bandwidth_m;  // metres → kernel units
-  const double h_scaled2 = kGaussianScale * kGaussianScale;    // h² in kernel units
-  const double stop2 = (kStopFraction * kGaussianScale) * (kStopFraction * kGaussianScale);
+  const double scale = geometry::kGaussianScale / settings.bandwidth_m;          // metres → kernel units
+  const double h_scaled2 = geometry::kGaussianScale * geometry::kGaussianScale;  // h² in kernel units
   const float* points = input.points_data();
   const float* offsets = input.field_offsets(f);
   const float* weights = input.field_weights(f);
@@ -195,47 +105,14 @@ FieldMode ShiftField(const pipeline::VoteInput& input, int f, const FieldSetting
       s.modes[d][i] = s.original[d][i];
     }
   }
-  if (!settings.blurring) {
-    for (int d = 0; d < 3; ++d) {
-      for (int i = 0; i < n; ++i) s.data[d][i] = static_cast<float>(s.original[d][i]);
-      std::fill(s.data[d].begin() + n, s.data[d].begin() + Padded(n), kShiftPadCoordinate);
-    }
-  }
-
-  for (int iteration = 0; iteration < settings.max_iterations; ++iteration) {
-    const int groups = s.groups.Build(s.modes, n);
-    const std::vector<float>* query = s.groups.unique;
-    // Blurring shifts against the modes themselves (their groups, weighted by size); classic
-    // against the fixed original votes.
-    const std::vector<float>* data = settings.blurring ? s.groups.unique : s.data;
-    const float* multiplicity = settings.blurring ? s.groups.multiplicity.data() : nullptr;
-    const int num_data = settings.blurring ? Padded(groups) : Padded(n);
-    const bool parallel = static_cast<long long>(groups) * num_data >= kMinParallelPairs;
-#pragma omp parallel for num_threads(settings.threads) schedule(dynamic, 16) if (parallel)
-    for (int g = 0; g < groups; ++g) {
-      double* sums = &s.shifts[4 * static_cast<size_t>(g)];
-      GaussianShiftSums(&query[0][g], &query[1][g], &query[2][g], 1, data[0].data(), data[1].data(), data[2].data(),
-                        multiplicity, num_data, sums);
-      if (sums[0] >= kMinFloatWeightSum) {
-        for (int d = 1; d <= 3; ++d) sums[d] /= sums[0];
-      } else {
-        const double q[3] = {query[0][g], query[1][g], query[2][g]};
-        double shift[3] = {0, 0, 0};
-        if (!ExactShift(q, settings.blurring ? s.modes : s.original, n, shift)) shift[0] = shift[1] = shift[2] = 0.0;
-        for (int d = 0; d < 3; ++d) sums[d + 1] = shift[d];
-      }
-    }
-    double max_move2 = 0;
-    for (int g = 0; g < groups; ++g) {
-      const double* shift = &s.shifts[4 * static_cast<size_t>(g) + 1];
-      max_move2 = std::max(max_move2, shift[0] * shift[0] + shift[1] * shift[1] + shift[2] * shift[2]);
-    }
-    for (int i = 0; i < n; ++i) {
-      const double* shift = &s.shifts[4 * static_cast<size_t>(s.groups.group_of[i]) + 1];
-      for (int d = 0; d < 3; ++d) s.modes[d][i] += shift[d];
-    }
-    if (max_move2 < stop2) break;
-  }
+  geometry::MeanShiftClimbOptions climb;
+  climb.blurring = settings.blurring;
+  climb.stop_fraction = kStopFraction;
+  climb.max_iterations = settings.max_iterations;
+  climb.threads = settings.threads;
+  const double* const original[3] = {s.original[0].data(), s.original[1].data(), s.original[2].data()};
+  double* const modes[3] = {s.modes[0].data(), s.modes[1].data(), s.modes[2].data()};
+  s.climber.Climb(original, n, modes, n, climb);
 
   const std::vector<double>* support = settings.blurring ? s.modes : s.original;
   CountNeighbours(support, n, h_scaled2, settings.threads, s.counts);

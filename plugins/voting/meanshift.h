@@ -31,24 +31,25 @@
 // usable vote (position = that vote) and for none (position 0).
 //
 // Exactness: the O(n²) definition above, evaluated in full; there is no kernel cutoff and no
-// subsampling, so there is no approximation option to turn on. The kernel runs in single
-// precision on coordinates relative to the votes' centroid, with double accumulation
-// (meanshift_kernel.h), which keeps positions within ~1e-8 m of a double evaluation (the tests
-// hold it to 1e-6 m); neighbour counts and the mode state are double. Modes whose single-
-// precision coordinates are identical are evaluated once and weighted by their number — the
-// kernel could not tell them apart anyway, so this reorders float additions and nothing else.
-// Blurring MeanShift collapses every cluster onto one such point within a few iterations, after
-// which an iteration costs (clusters + stragglers)² instead of n². A classic mode whose weights
-// all underflow in single precision is redone in double; one with no support at all stays put.
+// subsampling, so there is no approximation option to turn on. The climb is
+// geometry::MeanShiftClimber (geometry/meanshift.h, the one ClusterCenters uses too): a
+// single-precision kernel on coordinates relative to the votes' centroid, with double
+// accumulation, which keeps positions within ~1e-8 m of a double evaluation (the tests hold it
+// to 1e-6 m); neighbour counts and the mode state are double. Modes whose single-precision
+// coordinates are identical are evaluated once and weighted by their number (blurring MeanShift
+// collapses every cluster onto one such point within a few iterations, after which an
+// iteration costs (clusters + stragglers)² instead of n²). A classic mode whose weights all
+// underflow in single precision is redone in double; one with no support at all stays put.
 //
-// Threads: `threads` OpenMP threads (0 = all hardware threads), passed as an explicit
-// num_threads because a process with LibTorch may have set the OpenMP default to 1. An object
-// with several fields hands whole fields to the threads (dynamic, one barrier per object rather
-// than one per iteration, so a thread the OS preempts holds up little); a single field splits
-// its rows over them once an iteration has at least 2^17 kernel pairs. Results do not depend on
-// the thread count. Thread-safety: Vote() is const, scratch lives on the stack of the call (one
-// per thread). Complexity per field: O(iterations · n²) time at worst (see above for the usual
-// case), O(n) memory per thread.
+// Threads: `threads` threads (0 = all hardware threads). An object with several fields hands
+// whole fields to OpenMP threads (passed as an explicit num_threads because a process with
+// LibTorch may have set the OpenMP default to 1; dynamic, one barrier per object rather than one
+// per iteration, so a thread the OS preempts holds up little); a single field splits its rows
+// over them (util::ParallelFor inside the climb, OpenMP for the neighbour counts) once an
+// iteration has at least 2^17 kernel pairs. Results do not depend on the thread count.
+// Thread-safety: Vote() is const, scratch lives on the stack of the call (one per thread).
+// Complexity per field: O(iterations · n²) time at worst (see above for the usual case), O(n)
+// memory per thread.
 #pragma once
 
 #include <memory>

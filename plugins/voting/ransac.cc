@@ -5,11 +5,14 @@
 #include <utility>
 
 #include "posevote/plugin/plugin.h"
-#include "voting/cpu.h"
+#include "posevote/util/cpu.h"
 #include "voting/line_solver.h"
 #include "voting/vote_input.h"
 
 namespace posevote::voting {
+
+using util::ActiveSimdLevel;
+using util::SimdLevel;
 
 namespace {
 
@@ -68,7 +71,7 @@ inline int CountInliersBody(const Lines& lines, const double h[3], double cos_mi
   return count;
 }
 
-// One build per instruction set (cpu.h): the loop vectorises to the width of the target.
+// One build per instruction set (posevote/util/cpu.h): the loop vectorises to the width of the target.
 __attribute__((flatten)) int CountInliersBaseline(const Lines& lines, const double h[3], double cos_min2) {
   return CountInliersBody(lines, h, cos_min2);
 }

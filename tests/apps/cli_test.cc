@@ -111,6 +111,26 @@ TEST(Cli, MissingFileIsNamed) {
   EXPECT_TRUE(Contains(r.output, "/nonexistent/pipeline.yaml")) << r.output;
 }
 
+// A manifest lists a plugin's cross-field rules; check-config runs them (opening the library of
+// a plugin whose rule it checks) and reports a broken one where it was written, exit 2: a nested
+// component's rule in a file (fusion/dftr: heads divides dim), a predictor's rule from --set
+// (predictor/learned: precision bf16 needs device cpu).
+TEST(Cli, CheckConfigRunsThePluginsCrossFieldRules) {
+  const std::string file = Data("dftr_heads_rule.yaml");
+  CliRun r = Posevote("check-config " + file);
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, file + ":15:64: error: predictor.params.fusion[0].params.heads: heads (3) must "
+                                 "divide dim (128)"))
+      << r.output;
+  // (A config that keeps the rules passes them: `run --config dftr-tiny.yaml` below.)
+  r = Posevote("check-config " + Config("dftr-tiny.yaml") +
+               " --set predictor.params.device=cuda --set predictor.params.precision=bf16");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_TRUE(Contains(r.output, "--set:2:28: error: predictor.params.precision: precision bf16 is implemented for "
+                                 "device cpu only, got device cuda"))
+      << r.output;
+}
+
 TEST(Cli, BadOverrideIsReported) {
   const CliRun r = Posevote("check-config " + Config("oracle.yaml") + " --set voter.params.top_k=0.5");
   EXPECT_EQ(r.exit_code, 2) << r.output;

@@ -75,9 +75,10 @@ NetworkInput MakeInput(int height, int width, int num_points, int levels, unsign
 // Runs Begin and every stage, returning the features after each stage by name.
 std::map<std::string, torch::Tensor> RunAll(FeatureExtractor& backbone, const NetworkInput& input) {
   std::map<std::string, torch::Tensor> out;
-  FeatureExtractor::State state = backbone.Begin(input);
+  FeatureExtractor::State state = backbone.Begin(input).value();
   for (const StageShape& stage : backbone.Stages()) {
-    backbone.RunStage(stage.stage, input, state);
+    const util::Status ran = backbone.RunStage(stage.stage, input, state);
+    EXPECT_TRUE(ran.ok()) << ran.ToString();
     out[stage.stage] = state.features;
   }
   return out;
@@ -395,10 +396,10 @@ TEST(ResNet34Psp, FinalIsOneModuleUsedTwice) {
   torch::NoGradGuard no_grad;
   NetworkInput input;
   input.rgb = torch::rand({1, 3, 64, 80}) * 255;
-  FeatureExtractor::State state = backbone.Begin(input);
+  FeatureExtractor::State state = backbone.Begin(input).value();
   std::map<std::string, torch::Tensor> out;
   for (const std::string& stage : kStageNames) {
-    backbone.RunStage(stage, input, state);
+    ASSERT_TRUE(backbone.RunStage(stage, input, state).ok()) << stage;
     out[stage] = state.features;
   }
   const torch::Tensor up2 = torch::log_softmax(torch::conv2d(out["up1"], w, b), 1);
@@ -479,7 +480,10 @@ TEST(ResNet34Psp, BindRefusesWhatCannotBeBuilt) {
   input.rgb = torch::rand({1, 3, 128, 160});
   const util::Status wrong = backbone.CheckInput(input);
   EXPECT_NE(wrong.message().find("expected B×3×120×160 float"), std::string::npos) << wrong.ToString();
-  EXPECT_THROW(backbone.Begin(input), std::invalid_argument);
+  // Begin runs CheckInput first and returns its Status (no exception, no torch error).
+  const auto begun = backbone.Begin(input);
+  ASSERT_FALSE(begun.ok());
+  EXPECT_EQ(begun.status().ToString(), wrong.ToString());
 }
 
 TEST(Randla, LevelsAndNeighboursMustMatchThePyramid) {
@@ -490,7 +494,9 @@ TEST(Randla, LevelsAndNeighboursMustMatchThePyramid) {
   EXPECT_EQ(levels.code(), util::StatusCode::kInvalidArgument);
   EXPECT_NE(levels.message().find("params levels is 4 but the input pyramid has 3 levels"), std::string::npos)
       << levels.ToString();
-  EXPECT_THROW(four.Begin(three), std::invalid_argument);
+  const auto begun = four.Begin(three);
+  ASSERT_FALSE(begun.ok());
+  EXPECT_EQ(begun.status().ToString(), levels.ToString());
 
   RandlaOptions eight = PointOptions(0.25, 3);
   eight.neighbours = 8;
@@ -568,6 +574,17 @@ TEST(BackbonePlugins, CreatedThroughTheRealPluginLoader) {
   const auto pts = RunAll(**points, input);
   EXPECT_EQ(rgb.at("up3").sizes(), (std::vector<int64_t>{1, 16, 120, 160}));
   EXPECT_EQ(pts.at("up3").sizes(), (std::vector<int64_t>{1, 16, 2048}));
+
+  // A torch error inside the library's torch ops (features of 5 channels where ds0's convs take
+  // 16) stops at the plugin boundary as a Status naming the key and the stage, not an exception.
+  FeatureExtractor::State bad{torch::rand({1, 5, 15, 20}), {}};
+  const util::Status torch_error = (*image)->RunStage("ds0", input, bad);
+  EXPECT_EQ(torch_error.code(), util::StatusCode::kInternal);
+  EXPECT_EQ(torch_error.message().rfind("backbone/resnet34_psp at stage 'ds0': torch error: ", 0), 0u)
+      << torch_error.ToString();
+  EXPECT_EQ(torch_error.message().find("Exception raised from"), std::string::npos) << "backtrace left in";
+  // A stage it does not have: its own kInvalidArgument.
+  EXPECT_EQ((*image)->RunStage("ds9", input, bad).code(), util::StatusCode::kInvalidArgument);
   EXPECT_TRUE(torch::isfinite(pts.at("up3")).all().item<bool>());
 }
 

@@ -187,7 +187,7 @@ TEST(TinyNetworks, ForwardGivesTheHeadShapesAndTimesEveryStage) {
     std::vector<std::string> timed;
     net->set_timing_hook([&](const std::string& stage, double) { timed.push_back(stage); });
     at::NoGradGuard no_grad;
-    ExpectHeadShapes(net->Forward(s.input), c, net->num_keypoints(), name);
+    ExpectHeadShapes(net->Forward(s.input).value(), c, net->num_keypoints(), name);
     std::vector<std::string> expected = {"begin"};
     expected.insert(expected.end(), kStages.begin(), kStages.end());
     expected.insert(expected.end(), {"final_fusion", "head"});
@@ -203,7 +203,7 @@ TEST(TinyNetworks, GradientsReachEveryParameter) {
     ASSERT_NE(net, nullptr);
     net->train();
     torch::manual_seed(5);
-    const auto out = net->Forward(s.input);
+    const auto out = net->Forward(s.input).value();
     const at::Tensor loss = (out.seg_logits * torch::randn_like(out.seg_logits)).sum() +
                             (out.offsets * torch::randn_like(out.offsets)).sum();
     loss.backward();
@@ -229,7 +229,7 @@ TEST(TinyNetworks, SameSeedGivesIdenticalWeightsAndOutputs) {
     a->eval();
     b->eval();
     at::NoGradGuard no_grad;
-    const auto oa = a->Forward(s.input), ob = b->Forward(s.input);
+    const auto oa = a->Forward(s.input).value(), ob = b->Forward(s.input).value();
     EXPECT_TRUE(at::equal(oa.seg_logits, ob.seg_logits)) << name;
     EXPECT_TRUE(at::equal(oa.offsets, ob.offsets)) << name;
   }
@@ -261,7 +261,7 @@ TEST(TinyNetworks, SaveLoadRoundTripsExactly) {
     auto a = MakeNet(c, 1), b = MakeNet(c, 2);
     ASSERT_TRUE(a && b);
     a->train();
-    { at::NoGradGuard no_grad; a->Forward(s.input); }  // batch-norm statistics off their initial values
+    { at::NoGradGuard no_grad; a->Forward(s.input).value(); }  // batch-norm statistics off their initial values
     const std::string path = TempPath("roundtrip.pt");
     ASSERT_TRUE(a->Save(path).ok());
     EXPECT_FALSE(SameTensors(a->NamedTensors(), b->NamedTensors()));
@@ -271,7 +271,7 @@ TEST(TinyNetworks, SaveLoadRoundTripsExactly) {
     a->eval();
     b->eval();
     at::NoGradGuard no_grad;
-    EXPECT_TRUE(at::equal(a->Forward(s.input).offsets, b->Forward(s.input).offsets)) << name;
+    EXPECT_TRUE(at::equal(a->Forward(s.input).value().offsets, b->Forward(s.input).value().offsets)) << name;
     std::filesystem::remove(path);
   }
 }
@@ -284,7 +284,7 @@ TEST(TinyNetworks, TrainingLossWithoutConfidencesIsTheReferenceL1) {
   auto net = MakeNet(NetConfig("ffb6d-tiny.yaml"), 3);
   ASSERT_NE(net, nullptr);
   net->train();
-  const auto out = net->Forward(s.input);
+  const auto out = net->Forward(s.input).value();
   ASSERT_FALSE(out.confidences.defined());
   torch::manual_seed(6);
   nn::LossTargets targets;
@@ -321,13 +321,12 @@ TEST(Ffb6dNetwork, WithoutFusionIndicesTheForwardNamesTheMissingIndices) {
   input.p2r_ds.clear();
   net->eval();
   at::NoGradGuard no_grad;
-  try {
-    net->Forward(input);
-    FAIL() << "no exception";
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("fusion/ffb6d at stage 'ds0'"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("fusion_indices: true"), std::string::npos) << e.what();
-  }
+  const auto out = net->Forward(input);
+  ASSERT_FALSE(out.ok());
+  EXPECT_EQ(out.status().code(), util::StatusCode::kInvalidArgument);
+  const std::string& m = out.status().message();
+  EXPECT_NE(m.find("fusion/ffb6d at stage 'ds0'"), std::string::npos) << m;
+  EXPECT_NE(m.find("fusion_indices: true"), std::string::npos) << m;
 }
 
 // One full-size forward per network (tens of seconds each on 2 cores).
@@ -341,7 +340,7 @@ TEST(FullNetworks, OneForwardEachGivesTheHeadShapes) {
     ASSERT_NE(net, nullptr);
     net->eval();
     at::NoGradGuard no_grad;
-    ExpectHeadShapes(net->Forward(s.input), c, net->num_keypoints(), name);
+    ExpectHeadShapes(net->Forward(s.input).value(), c, net->num_keypoints(), name);
   }
 }
 

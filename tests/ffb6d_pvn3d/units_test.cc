@@ -77,7 +77,7 @@ TEST(Ffb6dFusion, MatchesTheLoopComputationAtAnEncoderAndADecoderStage) {
     const at::Tensor image = torch::randn({batch, cr, h, w});
     const at::Tensor points = torch::randn({batch, cp, np});
     at::NoGradGuard no_grad;
-    const auto [image_out, points_out] = block.Fuse(image, points, input);
+    const auto [image_out, points_out] = block.Fuse(image, points, input).value();
     auto module = block.fusion();
     const auto [image_ref, points_ref] = LoopFusion(module, image, points, r2p, p2r);
     EXPECT_EQ(image_out.sizes(), image.sizes()) << stage;
@@ -110,23 +110,18 @@ TEST(Ffb6dFusion, RefusesStagesWithoutIndicesAndNamesMissingIndices) {
   fusion::Ffb6dFusion block({});
   ASSERT_TRUE(block.Bind(Stage("ds2", 4, 3, 3, 4, 5)).ok());
   nn::NetworkInput input;  // no fusion indices (preprocess without fusion_indices)
-  try {
-    block.Fuse(torch::zeros({1, 4, 3, 3}), torch::zeros({1, 4, 5}), input);
-    FAIL() << "no exception";
-  } catch (const std::invalid_argument& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("r2p_ds[2]"), std::string::npos) << m;
-    EXPECT_NE(m.find("fusion_indices: true"), std::string::npos) << m;
-  }
+  const auto missing = block.Fuse(torch::zeros({1, 4, 3, 3}), torch::zeros({1, 4, 5}), input);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.status().code(), util::StatusCode::kInvalidArgument);
+  EXPECT_NE(missing.status().message().find("r2p_ds[2]"), std::string::npos) << missing.status().message();
+  EXPECT_NE(missing.status().message().find("fusion_indices: true"), std::string::npos) << missing.status().message();
   // An index map of another stride: named with the expected pixel count.
   input.r2p_ds.assign(3, torch::zeros({1, 5, 2}, torch::kLong));
   input.p2r_ds.assign(3, torch::zeros({1, 4, 1}, torch::kLong));
-  try {
-    block.Fuse(torch::zeros({1, 4, 3, 3}), torch::zeros({1, 4, 5}), input);
-    FAIL() << "no exception";
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("p2r_ds[2] must be int64 1×9×1"), std::string::npos) << e.what();
-  }
+  const auto stride = block.Fuse(torch::zeros({1, 4, 3, 3}), torch::zeros({1, 4, 5}), input);
+  ASSERT_FALSE(stride.ok());
+  EXPECT_NE(stride.status().message().find("p2r_ds[2] must be int64 1×9×1"), std::string::npos)
+      << stride.status().message();
 }
 
 TEST(Ffb6dFusion, GradientsReachEveryParameterAndBothInputs) {
@@ -139,7 +134,7 @@ TEST(Ffb6dFusion, GradientsReachEveryParameterAndBothInputs) {
   input.p2r_up = {torch::randint(0, 6, {2, 16, 1}, torch::kLong)};
   const at::Tensor image = torch::randn({2, 5, 4, 4}, torch::requires_grad());
   const at::Tensor points = torch::randn({2, 3, 6}, torch::requires_grad());
-  const auto [a, b] = block.Fuse(image, points, input);
+  const auto [a, b] = block.Fuse(image, points, input).value();
   ((a * torch::randn_like(a)).sum() + (b * torch::randn_like(b)).sum()).backward();
   for (const auto& p : block.module()->named_parameters()) {
     ASSERT_TRUE(p.value().grad().defined()) << p.key();
@@ -294,11 +289,11 @@ TEST(PointNet2Backbone, StageShapesAndGradientsReachEveryParameter) {
   ASSERT_TRUE(net.Bind(8, 8, 256).ok());
   const nn::NetworkInput input = CloudInput(2, 256, 20);
   net.module()->train();
-  auto state = net.Begin(input);
+  auto state = net.Begin(input).value();
   EXPECT_EQ(state.features.sizes(), (c10::IntArrayRef{2, 6, 256}));
   const auto stages = net.Stages();
   for (const auto& stage : stages) {
-    net.RunStage(stage.stage, input, state);
+    ASSERT_TRUE(net.RunStage(stage.stage, input, state).ok()) << stage.stage;
     EXPECT_EQ(state.features.sizes(), (c10::IntArrayRef{2, stage.point_channels, stage.num_points})) << stage.stage;
   }
   const at::Tensor out = state.features;
@@ -324,8 +319,8 @@ TEST(PointNet2Backbone, FirstSetAbstractionEqualsAHandComputation) {
   net.module()->eval();
   const nn::NetworkInput input = CloudInput(1, 128, 30);
   at::NoGradGuard no_grad;
-  auto state = net.Begin(input);
-  net.RunStage("ds0", input, state);
+  auto state = net.Begin(input).value();
+  ASSERT_TRUE(net.RunStage("ds0", input, state).ok());
   const at::Tensor got = state.features[0];  // C×32
   // By hand: FPS, ball query (brute force), grouped [Δxyz ‖ features] through the MLP layers.
   Points3f p(128, 3);
@@ -375,8 +370,8 @@ TEST(PointNet2Backbone, SameSeedSameWeightsAndOutputs) {
     net.module()->eval();
     const nn::NetworkInput input = CloudInput(1, 256, 40);
     at::NoGradGuard no_grad;
-    auto state = net.Begin(input);
-    for (const auto& stage : net.Stages()) net.RunStage(stage.stage, input, state);
+    auto state = net.Begin(input).value();
+    for (const auto& stage : net.Stages()) EXPECT_TRUE(net.RunStage(stage.stage, input, state).ok()) << stage.stage;
     return state.features;
   };
   EXPECT_TRUE(at::equal(run(1), run(1)));

@@ -62,13 +62,11 @@ DftrBlockConfig TinyBlock(DftrVariant variant) {
   return config;
 }
 
-std::string ThrownMessage(const std::function<void()>& fn) {
-  try {
-    fn();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "<nothing thrown>";
+// The message of a refused call, or "<ok>" when it succeeded.
+std::string ErrorMessage(const util::Status& status) { return status.ok() ? "<ok>" : status.message(); }
+template <typename T>
+std::string ErrorMessage(const util::Result<T>& result) {
+  return ErrorMessage(result.status());
 }
 
 TEST(ChunkedAttention, EqualsPlainAttentionForEveryChunkSize) {
@@ -83,6 +81,36 @@ TEST(ChunkedAttention, EqualsPlainAttentionForEveryChunkSize) {
     const at::Tensor got = fusion::ChunkedAttention(q, k, v, scale, chunk, 0.5, /*training=*/false);
     ASSERT_EQ(got.sizes(), expected.sizes());
     EXPECT_LT(MaxAbsDiff(got, expected), 1e-5) << "chunk " << chunk;
+  }
+}
+
+// Without autograd ChunkedAttention takes its buffered path (one score buffer for every chunk and
+// head, softmax in place, products written into the output rows); with autograd the graph path.
+// Both compute the same products on the same operands. Inputs in SplitHeads' layout (permuted
+// views, as the DFTr blocks pass them) and 3-D.
+TEST(ChunkedAttention, BufferedInferencePathEqualsTheGraphPath) {
+  torch::manual_seed(12);
+  const at::Tensor q4 = (torch::randn({2, 37, 3, 8}) * 2.0).permute({0, 2, 1, 3});
+  const at::Tensor k4 = (torch::randn({2, 41, 3, 8}) * 2.0).permute({0, 2, 1, 3});
+  const at::Tensor v4 = torch::randn({2, 41, 3, 8}).permute({0, 2, 1, 3});
+  const double scale = 1.0 / std::sqrt(8.0);
+  for (const bool four_d : {true, false}) {
+    const at::Tensor q = four_d ? q4 : q4[1], k = four_d ? k4 : k4[1], v = four_d ? v4 : v4[1];
+    for (const std::int64_t chunk : {0, 5, 16, 37}) {
+      at::Tensor buffered;
+      {
+        torch::NoGradGuard no_grad;
+        buffered = fusion::ChunkedAttention(q, k, v, scale, chunk, 0.5, /*training=*/false);
+      }
+      const at::Tensor graph =
+          fusion::ChunkedAttention(q.detach().requires_grad_(true), k, v, scale, chunk, 0.5, /*training=*/false);
+      ASSERT_TRUE(graph.requires_grad());  // the graph path ran
+      ASSERT_EQ(buffered.sizes(), graph.sizes());
+      EXPECT_LT(MaxAbsDiff(buffered, graph.detach()), 1e-6) << (four_d ? "4-D" : "3-D") << ", chunk " << chunk;
+      EXPECT_LT(MaxAbsDiff(buffered, PlainAttention(q, k, v, scale)), 1e-5);
+      // B×h×M×d in B×M×h×d memory: MergeHeads' permute + reshape is then a view.
+      if (four_d) EXPECT_TRUE(buffered.permute({0, 2, 1, 3}).is_contiguous());
+    }
   }
 }
 
@@ -140,7 +168,8 @@ TEST(DftrFusion, TinyStageShapes) {
   ASSERT_TRUE(bound.ok()) << bound.status().ToString();
   EXPECT_EQ(bound.value().image_channels, 8);
   EXPECT_EQ(bound.value().num_points, 7);
-  const auto [image, points] = block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{});
+  const auto [image, points] =
+      block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{}).value();
   EXPECT_EQ(image.sizes(), (std::vector<std::int64_t>{2, 8, 5, 6}));
   EXPECT_EQ(points.sizes(), (std::vector<std::int64_t>{2, 6, 7}));
   // The positional embedding covers all 5·6 + 7 tokens.
@@ -153,14 +182,12 @@ TEST(DftrFusion, TokenCountMismatchIsAnErrorNamingTheStage) {
   const auto block_owner = DftrFusion::Create(options).value();
   DftrFusion& block = *block_owner;
   ASSERT_TRUE(block.Bind(Stage("up0", 8, 5, 6, 6, 7)).ok());
-  const std::string image_message = ThrownMessage([&] {
-    block.Fuse(torch::randn({1, 8, 6, 6}), torch::randn({1, 6, 7}), nn::NetworkInput{});
-  });
+  const std::string image_message =
+      ErrorMessage(block.Fuse(torch::randn({1, 8, 6, 6}), torch::randn({1, 6, 7}), nn::NetworkInput{}));
   EXPECT_NE(image_message.find("stage 'up0'"), std::string::npos) << image_message;
   EXPECT_NE(image_message.find("37 tokens"), std::string::npos) << image_message;
-  const std::string point_message = ThrownMessage([&] {
-    block.Fuse(torch::randn({1, 8, 5, 6}), torch::randn({1, 6, 8}), nn::NetworkInput{});
-  });
+  const std::string point_message =
+      ErrorMessage(block.Fuse(torch::randn({1, 8, 5, 6}), torch::randn({1, 6, 8}), nn::NetworkInput{}));
   EXPECT_NE(point_message.find("stage 'up0'"), std::string::npos) << point_message;
 }
 
@@ -234,7 +261,7 @@ TEST(DftrFusion, Up0FullSizeForwardInEval) {
   up0.module()->eval();
   torch::NoGradGuard no_grad;
   const at::Tensor image = torch::randn({1, 256, 120, 160}), points = torch::randn({1, 256, 200});
-  const auto [image_out, points_out] = up0.Fuse(image, points, nn::NetworkInput{});
+  const auto [image_out, points_out] = up0.Fuse(image, points, nn::NetworkInput{}).value();
   EXPECT_EQ(image_out.sizes(), image.sizes());
   EXPECT_EQ(points_out.sizes(), points.sizes());
   EXPECT_TRUE(torch::isfinite(image_out).all().item<bool>());
@@ -263,7 +290,8 @@ void ExpectGradientOnEveryParameter(DftrVariant variant) {
   DftrFusion& block = *block_owner;
   ASSERT_TRUE(block.Bind(Stage("ds3", 8, 5, 6, 6, 7)).ok());
   block.module()->train();
-  const auto [image, points] = block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{});
+  const auto [image, points] =
+      block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{}).value();
   // A random projection: a plain sum would be blind to BN-normalised directions.
   const at::Tensor loss = (image * torch::randn_like(image)).sum() + (points * torch::randn_like(points)).sum();
   loss.backward();
@@ -286,7 +314,8 @@ at::Tensor RunSeeded(std::uint64_t seed) {
   DftrFusion& block = *block_owner;
   EXPECT_TRUE(block.Bind(Stage("up0", 8, 5, 6, 6, 7)).ok());
   block.module()->train();  // dropout active: the seed must fix its masks too
-  const auto [image, points] = block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{});
+  const auto [image, points] =
+      block.Fuse(torch::randn({2, 8, 5, 6}), torch::randn({2, 6, 7}), nn::NetworkInput{}).value();
   return at::cat({image.flatten(), points.flatten()}).detach();
 }
 
@@ -301,7 +330,7 @@ TEST(DftrFusion, SameSeedGivesIdenticalOutputs) {
 TEST(GatherPixels, PicksRowMajorPixelsAndRejectsBadIndices) {
   const at::Tensor image = torch::arange(2 * 2 * 2 * 3, torch::kFloat).view({2, 2, 2, 3});
   const at::Tensor choose = torch::tensor({5, 0, 3, 1, 4, 2}, torch::kLong).view({2, 3});
-  const at::Tensor got = fusion::GatherPixels(image, choose);
+  const at::Tensor got = fusion::GatherPixels(image, choose).value();
   ASSERT_EQ(got.sizes(), (std::vector<std::int64_t>{2, 2, 3}));
   auto img = image.accessor<float, 4>();
   auto idx = choose.accessor<std::int64_t, 2>();
@@ -311,7 +340,7 @@ TEST(GatherPixels, PicksRowMajorPixelsAndRejectsBadIndices) {
       for (int n = 0; n < 3; ++n) EXPECT_EQ(out[b][c][n], img[b][c][idx[b][n] / 3][idx[b][n] % 3]);
     }
   }
-  const std::string message = ThrownMessage([&] { fusion::GatherPixels(image, choose + 1); });
+  const std::string message = ErrorMessage(fusion::GatherPixels(image, choose + 1));
   EXPECT_NE(message.find("choose"), std::string::npos) << message;
   EXPECT_NE(message.find("[0, 6)"), std::string::npos) << message;
 }
@@ -329,7 +358,7 @@ TEST(DenseFusion, MatchesAHandComputation) {
   nn::NetworkInput input;
   input.choose = torch::tensor({5, 0, 2, 5, 1, 3, 4, 0}, torch::kLong).view({2, 4});
   torch::NoGradGuard no_grad;
-  const auto [none, fused] = final_fusion.Fuse(image, points, input);
+  const auto [none, fused] = final_fusion.Fuse(image, points, input).value();
   EXPECT_FALSE(none.defined());
   ASSERT_EQ(fused.sizes(), (std::vector<std::int64_t>{2, 29, 4}));
 
@@ -392,11 +421,11 @@ TEST(Concat, IsGatherThenConcatenation) {
   const at::Tensor image = torch::randn({1, 3, 2, 3}), points = torch::randn({1, 2, 4});
   nn::NetworkInput input;
   input.choose = torch::tensor({4, 4, 0, 5}, torch::kLong).view({1, 4});
-  const at::Tensor fused = concat.Fuse(image, points, input).second;
+  const at::Tensor fused = concat.Fuse(image, points, input).value().second;
   ASSERT_EQ(fused.sizes(), (std::vector<std::int64_t>{1, 5, 4}));
   EXPECT_TRUE(torch::equal(fused.narrow(1, 3, 2), points));
-  EXPECT_TRUE(torch::equal(fused.narrow(1, 0, 3), fusion::GatherPixels(image, input.choose)));
-  const std::string message = ThrownMessage([&] { concat.Fuse(image, torch::randn({1, 2, 5}), input); });
+  EXPECT_TRUE(torch::equal(fused.narrow(1, 0, 3), fusion::GatherPixels(image, input.choose).value()));
+  const std::string message = ErrorMessage(concat.Fuse(image, torch::randn({1, 2, 5}), input));
   EXPECT_NE(message.find("point features"), std::string::npos) << message;
 }
 
@@ -466,7 +495,7 @@ void ExpectFusedEqualsPerBranch(const heads::KeypointOffsetsOptions& options, co
   head.module()->eval();
   torch::NoGradGuard no_grad;
   const auto reference = head.head()->ForwardPerBranch(x);
-  const auto fused = head.Forward(x);  // eval + no grad: the fused path
+  const auto fused = head.Forward(x).value();  // eval + no grad: the fused path
   const auto direct = head.head()->ForwardFused(x);
   // float32 GEMMs with other summation orders and BN folded into the weights: relative
   // differences of a few 1e-7, on outputs of magnitude ~1-30.
@@ -551,7 +580,7 @@ TEST(KeypointOffsetsHead, TrainingAndGradModeUseThePerBranchPath) {
   RandomiseBatchNorms(*head.module());
   head.module()->eval();
   const at::Tensor x = torch::randn({1, 6, 9});
-  const auto with_grad = head.Forward(x);  // grad enabled: exactly the per-branch result
+  const auto with_grad = head.Forward(x).value();  // grad enabled: exactly the per-branch result
   torch::NoGradGuard no_grad;
   EXPECT_EQ(MaxAbsDiff(with_grad.offsets, head.head()->ForwardPerBranch(x).offsets), 0.0);
 }
@@ -565,11 +594,13 @@ TEST(KeypointOffsetsHead, WithoutCenterAndConfidence) {
   const auto head_owner = heads::KeypointOffsetsHead::Create(options).value();
   heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(6, 2).ok());
-  const auto out = head.Forward(torch::randn({1, 6, 5}));
+  const auto out = head.Forward(torch::randn({1, 6, 5})).value();
   EXPECT_EQ(out.offsets.sizes(), (std::vector<std::int64_t>{1, 3, 5, 3}));
   EXPECT_FALSE(out.confidences.defined());
   EXPECT_EQ(head.Provides(), (std::vector<std::string>{"labels", "offsets", "offset_magnitude"}));
-  EXPECT_THROW(head.Forward(torch::randn({1, 7, 5})), std::invalid_argument);
+  const std::string wrong_width = ErrorMessage(head.Forward(torch::randn({1, 7, 5})));
+  EXPECT_NE(wrong_width.find("head/keypoint_offsets: fused features must be B×6×N, got [1, 7, 5]"), std::string::npos)
+      << wrong_width;
   heads::KeypointOffsetsOptions bad;
   bad.keypoints = 0;
   EXPECT_EQ(heads::KeypointOffsetsHead::Create(bad).status().code(), util::StatusCode::kInvalidArgument);
@@ -584,7 +615,7 @@ TEST(KeypointOffsetsHead, GradientsReachEveryParameter) {
   heads::KeypointOffsetsHead& head = *head_owner;
   ASSERT_TRUE(head.Bind(6, 3).ok());
   head.module()->train();
-  const auto out = head.Forward(torch::randn({2, 6, 9}));
+  const auto out = head.Forward(torch::randn({2, 6, 9})).value();
   const at::Tensor loss = (out.seg_logits * torch::randn_like(out.seg_logits)).sum() +
                           (out.offsets * torch::randn_like(out.offsets)).sum() +
                           (out.confidences * torch::randn_like(out.confidences)).sum();
@@ -660,7 +691,7 @@ TEST(PluginLibraries, RegistryCreatesTheFusionAndHeadPluginsFromTheBuiltLibrarie
   EXPECT_EQ(block.value()->key(), "fusion/dftr");
   ASSERT_TRUE(block.value()->Bind(Stage("ds3", 8, 5, 6, 6, 7)).ok());
   const auto [image, points] =
-      block.value()->Fuse(torch::randn({1, 8, 5, 6}), torch::randn({1, 6, 7}), nn::NetworkInput{});
+      block.value()->Fuse(torch::randn({1, 8, 5, 6}), torch::randn({1, 6, 7}), nn::NetworkInput{}).value();
   EXPECT_EQ(image.sizes(), (std::vector<std::int64_t>{1, 8, 5, 6}));
   EXPECT_EQ(points.sizes(), (std::vector<std::int64_t>{1, 6, 7}));
 

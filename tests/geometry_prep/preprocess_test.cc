@@ -171,14 +171,14 @@ TEST(Preprocess, FillHolesFillsBelowTheTopRowOnly) {
 
 TEST(Preprocess, NormalsNoneAndPcl) {
   PreprocessOptions none;
-  none.normals = "none";
+  none.normals = pipeline::NormalEstimator::kNone;
   auto obs = Compose(none)->Preprocess(PlaneFrame());
   ASSERT_TRUE(obs.ok()) << obs.status().ToString();
   EXPECT_EQ(obs->normals.rows(), 0);
   EXPECT_TRUE(obs->normal_map.empty());
 
   PreprocessOptions pcl;
-  pcl.normals = "pcl";
+  pcl.normals = pipeline::NormalEstimator::kPcl;
   obs = Compose(pcl)->Preprocess(PlaneFrame());
   ASSERT_TRUE(obs.ok()) << obs.status().ToString();
   ASSERT_EQ(obs->normals.rows(), 12800);
@@ -220,7 +220,7 @@ TEST(PreprocessSchema, ReadsTheNewKeysWithTheirDefaults) {
   top.Set("preprocess", resolved);
   const PreprocessOptions read = PipelineSchema().Read(top).preprocess;
   EXPECT_TRUE(read.fill_holes);
-  EXPECT_EQ(read.normals, "pcl");
+  EXPECT_EQ(read.normals, pipeline::NormalEstimator::kPcl);
   EXPECT_EQ(read.num_points, 12800);
   EXPECT_EQ(read.pyramid.num_levels, 3);
   EXPECT_EQ(read.pyramid.num_neighbours, 16);

@@ -122,6 +122,10 @@ TEST(KnnIndex, NearestMatchesBruteForce) {
   const Points3f lattice = LatticePoints(6);
   const Points3f on_lattice = lattice.topRows(100);
   ASSERT_EQ(KnnIndex(lattice, 4).Nearest(on_lattice, 2), BruteForceKnn(lattice, on_lattice, 1).col(0));
+  // Cell centres: eight corners at exactly the same distance (dyadic coordinates), the smallest
+  // row wins.
+  const Points3f centres = on_lattice.rowwise() + Eigen::RowVector3f(0.0625f, 0.0625f, 0.0625f);
+  ASSERT_EQ(KnnIndex(lattice, 4).Nearest(centres, 2), BruteForceKnn(lattice, centres, 1).col(0));
 }
 
 TEST(KnnIndex, QueryOrderDoesNotChangeResults) {

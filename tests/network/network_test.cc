@@ -182,7 +182,7 @@ TEST(NetworkForward, TinyOutputsHaveTheHeadShapes) {
     EXPECT_GE(ms, 0.0);
   });
   at::NoGradGuard no_grad;
-  const auto out = net->Forward(TinySample().input);
+  const auto out = net->Forward(TinySample().input).value();
   const int n = c.num_points, k = net->num_keypoints();
   EXPECT_EQ(out.seg_logits.sizes(), (c10::IntArrayRef{1, c.num_classes, n}));
   EXPECT_EQ(out.offsets.sizes(), (c10::IntArrayRef{1, k + 1, n, 3}));
@@ -208,11 +208,11 @@ TEST(NetworkForward, ShippedCheckpointGivesTheSameOutputsOnTheInferencePath) {
   const util::Status loaded = net->Load(std::string(POSEVOTE_SOURCE_DIR) + "/models/dftr-synth-tiny.pt");
   ASSERT_TRUE(loaded.ok()) << loaded.message();
   net->eval();
-  const auto plain = net->Forward(TinySample().input);  // grad mode on
+  const auto plain = net->Forward(TinySample().input).value();  // grad mode on
   nn::VectorFieldHead::Output fast;
   {
     c10::InferenceMode inference;
-    fast = net->Forward(TinySample().input);
+    fast = net->Forward(TinySample().input).value();
   }
   const auto close = [](const at::Tensor& a, const at::Tensor& b) {
     const double scale = std::max(1.0, b.abs().max().item<double>());
@@ -233,7 +233,7 @@ TEST(NetworkForward, SameSeedGivesIdenticalWeightsAndOutputs) {
   a->eval();
   b->eval();
   at::NoGradGuard no_grad;
-  const auto oa = a->Forward(TinySample().input), ob = b->Forward(TinySample().input);
+  const auto oa = a->Forward(TinySample().input).value(), ob = b->Forward(TinySample().input).value();
   EXPECT_TRUE(at::equal(oa.seg_logits, ob.seg_logits));
   EXPECT_TRUE(at::equal(oa.offsets, ob.offsets));
   EXPECT_TRUE(at::equal(oa.confidences, ob.confidences));
@@ -245,7 +245,7 @@ TEST(NetworkForward, GradientsReachEveryParameter) {
   ASSERT_NE(net, nullptr);
   net->train();
   torch::manual_seed(5);
-  const auto out = net->Forward(TinySample().input);
+  const auto out = net->Forward(TinySample().input).value();
   // With batch statistics the sigmoid confidences stay strictly inside (0, 1), so the −log c
   // term of the training loss is finite from the first step.
   EXPECT_GT(out.confidences.min().item<float>(), 0.0f);
@@ -283,7 +283,7 @@ TEST(NetworkForward, EachPointsOutputsDependMostOnItsOwnInputPoint) {
   net->eval();
   nn::NetworkInput input = TinySample().input;
   input.cloud = input.cloud.clone().set_requires_grad(true);
-  const auto out = net->Forward(input);
+  const auto out = net->Forward(input).value();
   const std::int64_t n = input.cloud.size(2);
   int checked = 0, own = 0;
   for (std::int64_t i = 3; i < n; i += n / 16, ++checked) {
@@ -305,7 +305,7 @@ TEST(NetworkCheckpoint, SaveLoadRoundTripsExactly) {
   ASSERT_TRUE(a && b);
   // Move the batch-norm statistics away from their initial values, so that buffers are covered.
   a->train();
-  { at::NoGradGuard no_grad; a->Forward(TinySample().input); }
+  { at::NoGradGuard no_grad; a->Forward(TinySample().input).value(); }
   const std::string path = TempPath("roundtrip.pt");
   ASSERT_TRUE(a->Save(path).ok());
   EXPECT_FALSE(SameTensors(a->NamedTensors(), b->NamedTensors()));
@@ -315,7 +315,8 @@ TEST(NetworkCheckpoint, SaveLoadRoundTripsExactly) {
   a->eval();
   b->eval();
   at::NoGradGuard no_grad;
-  EXPECT_TRUE(at::equal(a->Forward(TinySample().input).offsets, b->Forward(TinySample().input).offsets));
+  EXPECT_TRUE(
+      at::equal(a->Forward(TinySample().input).value().offsets, b->Forward(TinySample().input).value().offsets));
   std::filesystem::remove(path);
 }
 
@@ -555,7 +556,7 @@ TEST(LearnedPredictor, ProducesAValidFieldPredictionThroughTheRealLoader) {
   ASSERT_NE(net, nullptr);
   net->eval();
   at::NoGradGuard no_grad;
-  const at::Tensor offsets = net->Forward(s.input).offsets[0];
+  const at::Tensor offsets = net->Forward(s.input).value().offsets[0];
   for (int f = 0; f < p.num_fields(); ++f) {
     const at::Tensor ours = torch::from_blob(const_cast<float*>(p.offsets[f].data()), {c.num_points, 3});
     EXPECT_TRUE(at::allclose(ours, offsets[f], 1e-5, 1e-6)) << "field " << f;
@@ -681,7 +682,7 @@ TEST(LearnedPredictor, FrameBatchNormUsesTheFramesStatisticsNotTheSavedOnes) {
     if (m->as<torch::nn::BatchNorm1dImpl>() || m->as<torch::nn::BatchNorm2dImpl>()) m->train(true);
   }
   at::NoGradGuard no_grad;
-  const at::Tensor offsets = reference->Forward(s.input).offsets[0].contiguous();  // F×N×3
+  const at::Tensor offsets = reference->Forward(s.input).value().offsets[0].contiguous();  // F×N×3
   for (int f = 0; f < frame_saved.num_fields(); ++f) {
     const at::Tensor ours = torch::from_blob(const_cast<float*>(frame_saved.offsets[f].data()), {offsets.size(1), 3});
     EXPECT_TRUE(at::allclose(ours, offsets[f], 1e-4, 1e-5)) << "field " << f;
@@ -706,7 +707,7 @@ TEST(LearnedPredictor, LoadsItsCheckpointAndNamesAMissingWeightsFile) {
     ASSERT_TRUE(prediction.ok()) << prediction.status().message();
     net->eval();
     at::NoGradGuard no_grad;
-    const at::Tensor center = net->Forward(s.input).offsets[0][net->num_keypoints()];
+    const at::Tensor center = net->Forward(s.input).value().offsets[0][net->num_keypoints()];
     const at::Tensor ours = torch::from_blob(const_cast<float*>(prediction->offsets.back().data()), center.sizes());
     EXPECT_TRUE(at::allclose(ours, center, 1e-5, 1e-6));
   }
@@ -750,7 +751,7 @@ TEST(NetworkLearning, TinyNetworkFitsTheOffsetsOfOneFrame) {
   net->train(true);
   double error = 0;
   for (int step = 0; step <= 30; ++step) {
-    const nn::VectorFieldHead::Output out = net->Forward(s.input);
+    const nn::VectorFieldHead::Output out = net->Forward(s.input).value();
     if (step == 30) {
       at::NoGradGuard no_grad;
       error = (out.offsets[0] - target_offsets[0]).norm(2, 2).index({torch::indexing::Slice(), foreground}).median().item<double>();

@@ -54,6 +54,10 @@ add_dependencies(plugin_test ${fixture_targets})
 target_compile_definitions(plugin_test PRIVATE ${fixture_definitions}
   POSEVOTE_INSTALL_PLUGIN_DIR="${POSEVOTE_INSTALL_PLUGIN_DIR}"
   POSEVOTE_NM="${CMAKE_NM}")
+# The worked example of docs/plugins.md (examples/plugins), loaded from its own folder.
+add_dependencies(plugin_test posevote_example_mine)
+target_compile_definitions(plugin_test PRIVATE
+  POSEVOTE_EXAMPLE_PLUGIN_DIR="$<TARGET_FILE_DIR:posevote_example_mine>")
 # The real plugin libraries of this build, for the test that loads the build tree's plugin folder.
 get_property(real_plugin_targets GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)
 if(real_plugin_targets)

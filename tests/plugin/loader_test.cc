@@ -400,5 +400,75 @@ TEST(LoadFoldersTest, BuildTreePluginLibrariesLoad) {
   }
 }
 
+// The worked example of docs/plugins.md (examples/plugins/voter_mine.cc), described from its
+// manifest and opened at the first Create as any plugin on the search path. Votes around a known
+// keypoint: six at ±1/64 m on each axis, one on it, one at (1, 1, 1)/64 m and two outliers 0.5 m
+// away (dyadic values, exact in float). The coordinate-wise median is the keypoint; the flat
+// kernel then averages exactly the eight near votes, the Gaussian one weighs them and the
+// outliers (by exp(-78)); both means are checked against the definition evaluated here.
+TEST(ExamplePluginTest, VoterMineFromTheDocsLoadsAndVotes) {
+  Registry registry;
+  Loader loader;
+  const util::Status status = loader.LoadFolders({POSEVOTE_EXAMPLE_PLUGIN_DIR}, registry);
+  ASSERT_TRUE(status.ok()) << status.ToString();
+  ASSERT_THAT(registry.Keys(), ElementsAre("voter/mine"));
+
+  const Eigen::Vector3d keypoint(0.125, -0.25, 0.75);
+  const double d = 1.0 / 64;
+  std::vector<Eigen::Vector3d> votes = {{0, 0, 0}, {d, 0, 0},  {-d, 0, 0},  {0, d, 0},   {0, -d, 0},
+                                        {0, 0, d}, {0, 0, -d}, {0.5, 0, 0}, {0, 0.5, 0}, {d, d, d}};
+  pipeline::VoteInput input;
+  input.obj_id = 4;
+  const int n = static_cast<int>(votes.size());
+  input.points.resize(n, 3);
+  Points3f offsets(n, 3);
+  for (int i = 0; i < n; ++i) {
+    input.points.row(i) = Eigen::RowVector3f(0.0625f * static_cast<float>(i), 0.25f, 1.0f);
+    offsets.row(i) = input.points.row(i) - (keypoint + votes[static_cast<std::size_t>(i)]).cast<float>().transpose();
+  }
+  input.offsets = {offsets};
+  std::vector<Eigen::Vector3d> seen;  // the votes p − o, exactly keypoint + votes[i]
+  for (int i = 0; i < n; ++i) seen.push_back(keypoint + votes[static_cast<std::size_t>(i)]);
+
+  for (const std::string kernel : {"flat", "gaussian"}) {
+    config::ConfigNode params = config::ConfigNode::Map();
+    params.Set("kernel", config::ConfigNode::Scalar(kernel, {}, /*quoted=*/true));
+    auto voter = registry.Create<pipeline::Voter>("voter/mine", params);
+    ASSERT_TRUE(voter.ok()) << voter.status().ToString();
+    auto result = (*voter)->Vote(input);
+    ASSERT_TRUE(result.ok()) << result.status().ToString();
+    // The median: the middle of each coordinate's nine values, the keypoint itself.
+    const Eigen::Vector3d median = keypoint;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    double weight = 0;
+    for (const Eigen::Vector3d& a : seen) {
+      const double r2 = (a - median).squaredNorm();
+      const double w = kernel == "flat" ? (r2 < 0.04 * 0.04 ? 1.0 : 0.0) : std::exp(-0.5 * r2 / (0.04 * 0.04));
+      sum += w * a;
+      weight += w;
+    }
+    EXPECT_LT((result->positions.row(0).transpose() - sum / weight).norm(), 1e-12) << kernel;
+    // 1e-12: the rounding of the sums. The mean, not the median: (1, 1, 1)/64 m pulls it by mm.
+    EXPECT_GT((result->positions.row(0).transpose() - keypoint).norm(), 1e-3) << kernel;
+    EXPECT_THAT(result->inlier_counts, ElementsAre(8)) << kernel;
+    EXPECT_TRUE(result->field_status[0].ok());
+  }
+
+  // The schema's rule refuses options at Create, with the plugin's words.
+  config::ConfigNode bad = config::ConfigNode::Map();
+  bad.Set("min_votes", config::ConfigNode::Scalar("5"));
+  bad.Set("max_votes", config::ConfigNode::Scalar("2"));
+  auto refused = registry.Create<pipeline::Voter>("voter/mine", bad);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("min_votes (5) exceeds max_votes (2)"));
+  // Too few votes for min_votes: the field, and so the object, is degenerate.
+  config::ConfigNode many = config::ConfigNode::Map();
+  many.Set("min_votes", config::ConfigNode::Scalar("11"));
+  auto degenerate = (*registry.Create<pipeline::Voter>("voter/mine", many))->Vote(input);
+  ASSERT_FALSE(degenerate.ok());
+  EXPECT_EQ(degenerate.status().code(), StatusCode::kDegenerate);
+}
+
 }  // namespace
 }  // namespace posevote::plugin

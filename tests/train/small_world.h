@@ -75,7 +75,8 @@ TORCH_MODULE(PointMlp);
 // A torch module (holder) as the trainer's model, saved and loaded with torch::save / load; 8
 // keypoints (9 fields).
 template <typename Holder>
-TrainableModel Trainable(Holder net, std::function<VectorFieldHead::Output(const NetworkInput&)> forward,
+TrainableModel Trainable(Holder net,
+                         std::function<util::Result<VectorFieldHead::Output>(const NetworkInput&)> forward,
                          int num_classes) {
   TrainableModel m;
   m.module = net.ptr();

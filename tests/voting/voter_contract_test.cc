@@ -9,11 +9,15 @@
 #include <thread>
 #include <vector>
 
-#include "voting/cpu.h"
+#include "posevote/util/cpu.h"
 #include "voting/synthetic_votes.h"
 #include "voting_test_util.h"
 
 namespace posevote::voting {
+
+using util::LimitSimdLevel;
+using util::SimdLevel;
+using util::SupportedSimdLevel;
 namespace {
 
 using testing::AllVoterCases;

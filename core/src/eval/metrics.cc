@@ -44,10 +44,17 @@ double AddError(const Points3f& model_points, const geometry::Rigid3d& estimate,
   return (posed.estimate - posed.truth).rowwise().norm().mean();
 }
 
-// Leaves of 12 points: the 1-NN of many nearby queries against a small fixed set.
+// Leaves of 32 points: the 1-NN of many nearby queries against a small fixed set (fewer, fuller
+// leaves for the branch-free leaf loop). The queries' own points are kept in the tree's leaf
+// order, so that the query loop reads them in sequence.
 struct AddSIndex::Impl {
   geometry::KdTree<double> tree;
-  explicit Impl(const Points3f& model_points) : tree(model_points.cast<double>(), 12) {}
+  Points3d leaf_ordered;  // tree.points() in tree.LeafOrder()
+  explicit Impl(const Points3f& model_points) : tree(model_points.cast<double>(), kLeafSize) {
+    leaf_ordered.resize(tree.size(), 3);
+    for (int k = 0; k < tree.size(); ++k) leaf_ordered.row(k) = tree.points().row(tree.LeafOrder()[k]);
+  }
+  static constexpr int kLeafSize = 32;
 };
 
 AddSIndex::AddSIndex(const Points3f& model_points) {
@@ -66,14 +73,14 @@ double AddSIndex::Error(const geometry::Rigid3d& estimate, const geometry::Rigid
                                 : Eigen::Matrix3d(estimate.rotation.transpose() * truth.rotation);
   const Eigen::Vector3d c = estimate.rotation.transpose() * (truth.translation - estimate.translation);
   const geometry::KdTree<double>& tree = impl_->tree;
-  const Points3d& points = tree.points();
+  const std::vector<int>& rows = tree.LeafOrder();
   double sum = 0;
-  // Each query starts from the bound ‖q_i − p_i‖ of its own counterpart (a close estimate moves
-  // q_i little from p_i).
-  for (int i = 0; i < tree.size(); ++i) {
-    const Eigen::Vector3d q = m * points.row(i).transpose() + c;
+  // Queries in leaf order, so that consecutive ones take nearly the same path; each starts from
+  // the bound ‖q_i − p_i‖ of its own counterpart (a close estimate moves q_i little from p_i).
+  for (int k = 0; k < tree.size(); ++k) {
+    const Eigen::Vector3d q = m * impl_->leaf_ordered.row(k).transpose() + c;
     double squared_distance = 0;
-    tree.Nearest(q.data(), &squared_distance, i);
+    tree.Nearest(q.data(), &squared_distance, rows[static_cast<std::size_t>(k)]);
     sum += std::sqrt(squared_distance);
   }
   return sum / static_cast<double>(tree.size());

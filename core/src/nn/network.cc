@@ -297,13 +297,17 @@ util::Result<std::unique_ptr<Network>> Network::Create(const NetworkConfig& conf
   return net;
 }
 
-VectorFieldHead::Output Network::Forward(const NetworkInput& input) {
-  PV_CHECK(input.rgb.defined() && input.rgb.dim() == 4);
-  PV_CHECK_MSG(input.rgb.size(2) == config_.image_height && input.rgb.size(3) == config_.image_width,
-               "network built for " << config_.image_height << "x" << config_.image_width << ", input "
-                                    << input.rgb.size(2) << "x" << input.rgb.size(3));
-  PV_CHECK_MSG(input.cloud.defined() && input.cloud.size(2) == config_.num_points,
-               "network built for " << config_.num_points << " points");
+util::Result<VectorFieldHead::Output> Network::Forward(const NetworkInput& input) {
+  if (!input.rgb.defined() || input.rgb.dim() != 4 || input.rgb.size(2) != config_.image_height ||
+      input.rgb.size(3) != config_.image_width) {
+    return util::InvalidArgument("network: built for B×3×" + std::to_string(config_.image_height) + "×" +
+                                 std::to_string(config_.image_width) + " images, the input rgb is " +
+                                 TensorText(input.rgb));
+  }
+  if (!input.cloud.defined() || input.cloud.dim() != 3 || input.cloud.size(2) != config_.num_points) {
+    return util::InvalidArgument("network: built for B×9×" + std::to_string(config_.num_points) +
+                                 " clouds, the input cloud is " + TensorText(input.cloud));
+  }
   const bool cuda = input.rgb.is_cuda();
   util::Stopwatch clock;
   auto lap = [&](const std::string& stage) {
@@ -318,28 +322,33 @@ VectorFieldHead::Output Network::Forward(const NetworkInput& input) {
   FeatureExtractor::State rgb_state, point_state;
   {
     RECORD_USER_SCOPE("begin.rgb");
-    rgb_state = rgb_->Begin(input);
+    util::Result<FeatureExtractor::State> begun = rgb_->Begin(input);
+    if (!begun.ok()) return begun.status();
+    rgb_state = std::move(begun).value();
   }
   {
     RECORD_USER_SCOPE("begin.point");
-    point_state = point_->Begin(input);
+    util::Result<FeatureExtractor::State> begun = point_->Begin(input);
+    if (!begun.ok()) return begun.status();
+    point_state = std::move(begun).value();
   }
   lap("begin");
   std::size_t next_fusion = 0;
   for (const StageShapes& stage : stages_) {
     {
       RECORD_USER_SCOPE(stage.stage + ".rgb");
-      rgb_->RunStage(stage.stage, input, rgb_state);
+      PV_RETURN_IF_ERROR(rgb_->RunStage(stage.stage, input, rgb_state));
     }
     {
       RECORD_USER_SCOPE(stage.stage + ".point");
-      point_->RunStage(stage.stage, input, point_state);
+      PV_RETURN_IF_ERROR(point_->RunStage(stage.stage, input, point_state));
     }
     if (next_fusion < fusion_.size() && fusion_[next_fusion].stage == stage.stage) {
       RECORD_USER_SCOPE(stage.stage + ".fusion");
       auto fused = fusion_[next_fusion].block->Fuse(rgb_state.features, point_state.features, input);
-      rgb_state.features = std::move(fused.first);
-      point_state.features = std::move(fused.second);
+      if (!fused.ok()) return fused.status();
+      rgb_state.features = std::move(fused->first);
+      point_state.features = std::move(fused->second);
       ++next_fusion;
     }
     lap(stage.stage);
@@ -347,14 +356,16 @@ VectorFieldHead::Output Network::Forward(const NetworkInput& input) {
   at::Tensor fused;
   {
     RECORD_USER_SCOPE("final_fusion");
-    fused = final_->Fuse(rgb_state.features, point_state.features, input).second;
+    auto final_fused = final_->Fuse(rgb_state.features, point_state.features, input);
+    if (!final_fused.ok()) return final_fused.status();
+    fused = std::move(final_fused->second);
   }
   lap("final_fusion");
-  VectorFieldHead::Output out;
-  {
+  util::Result<VectorFieldHead::Output> out = [&] {
     RECORD_USER_SCOPE("head");
-    out = head_->Forward(fused);
-  }
+    return head_->Forward(fused);
+  }();
+  if (!out.ok()) return out.status();
   lap("head");
   return out;
 }

@@ -7,10 +7,12 @@
 #include <ATen/autocast_mode.h>
 #include <cpuid.h>
 #include <ATen/Parallel.h>
+#include <c10/core/CPUAllocator.h>
 #include <torch/version.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cstddef>
 #include <cstdlib>
 #include <string>
 #include <thread>
@@ -30,6 +32,31 @@ template <typename Fn>
 Fn LookupSymbol(const char* name) {
   return reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, name));
 }
+
+// torch's CPU allocator with transparent huge pages for the blocks glibc mmaps afresh each time
+// (util::AdviseHugePages): everything else, the deleter included, is the default allocator's.
+class HugePageCpuAllocator final : public c10::Allocator {
+ public:
+  explicit HugePageCpuAllocator(c10::Allocator* base) : base_(base) {}
+  c10::DataPtr allocate(std::size_t bytes) const override {
+    c10::DataPtr data = base_->allocate(bytes);
+    if (bytes >= util::kFreshMmapBytes) util::AdviseHugePages(data.get(), bytes);
+    return data;
+  }
+  c10::DeleterFnPtr raw_deleter() const override { return base_->raw_deleter(); }
+
+ private:
+  c10::Allocator* base_;
+};
+
+void InstallHugePageCpuAllocator() {
+  static HugePageCpuAllocator* const allocator = [] {
+    auto* wrapper = new HugePageCpuAllocator(c10::GetDefaultCPUAllocator());  // lives as long as the process
+    c10::SetCPUAllocator(wrapper, /*priority=*/1);
+    return wrapper;
+  }();
+  (void)allocator;
+}
 }  // namespace
 
 int ConfigureTorchRuntime(int threads) {
@@ -43,6 +70,9 @@ int ConfigureTorchRuntime(int threads) {
   // Every forward allocates the same activations again: keep freed blocks for reuse instead of
   // page-faulting fresh mmaps in (≈ 45 % of DFTr-tiny's CPU time on this VM).
   util::ConfigureAllocatorForLargeBuffers();
+  // The blocks still mmapped afresh (≥ 32 MiB: FFB6D's 480×640 activations, DFTr's attention
+  // scores) fault in 2 MiB at a time instead of 4 KiB (docs/benchmarks.md, "Where the time goes").
+  InstallHugePageCpuAllocator();
   return threads;
 }
 

@@ -276,7 +276,7 @@ util::Status RecalibrateBatchNorm(const TrainableModel& model, const TrainingSet
       }
       auto batch = MakeBatch(samples, model.num_keypoints, model.num_classes);
       if (!batch.ok()) return batch.status();
-      model.forward(batch.value().input);
+      PV_RETURN_IF_ERROR(model.forward(batch.value().input).status());
     }
     return util::Status::Ok();
   };
@@ -510,9 +510,10 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
                              0x57E9 + static_cast<std::uint64_t>(m.rank())));
       const std::string where = "epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1);
       if (m.bn_sync) m.bn_sync->Begin(where);
-      const VectorFieldHead::Output out = m.model.forward(batch.value().input);
+      const util::Result<VectorFieldHead::Output> out = m.model.forward(batch.value().input);
       if (m.bn_sync && !m.bn_sync->ok()) return m.bn_sync->End();
-      const LossTerms terms = ComputeLoss(out, batch.value().targets, opt.loss);
+      if (!out.ok()) return util::Status(out.status().code(), where + ": " + out.status().message());
+      const LossTerms terms = ComputeLoss(*out, batch.value().targets, opt.loss);
       double total = terms.total.item<double>();
       double seg = terms.seg.item<double>(), kp = terms.kp.item<double>(), ctr = terms.ctr.item<double>();
       lap(record.profile.forward_s);

@@ -26,7 +26,9 @@ config::OptionsSchema<PreprocessOptions> MakePreprocessSchema() {
   s.Add("seed", &PreprocessOptions::seed).Min(0).Help("seed of the point sampling");
   s.Add("fill_holes", &PreprocessOptions::fill_holes).Help("Ku et al. 2018 multi-scale depth hole filling");
   s.Add("normals", &PreprocessOptions::normals)
-      .Choices({"reference", "pcl", "none"})
+      .Choices({{"reference", NormalEstimator::kReference},
+                {"pcl", NormalEstimator::kPcl},
+                {"none", NormalEstimator::kNone}})
       .Help("normal estimator: normalSpeed port, PCL integral image, or none");
   s.Add("num_threads", &PreprocessOptions::num_threads).Range(0, 256).Help("threads; 0 = all hardware threads");
   s.AddNested("pyramid", &PreprocessOptions::pyramid, MakePyramidSchema()).Help("kNN pyramid of the point backbone");

@@ -5,6 +5,7 @@
 #include <limits>
 #include <numeric>
 
+#include "posevote/geometry/meanshift.h"
 #include "posevote/util/check.h"
 
 namespace posevote::pipeline {
@@ -21,30 +22,29 @@ CenterClusters ClusterCenters(const Points3d& centers, double bandwidth_m, int m
   }
   if (finite.empty()) return out;
 
-  // 1.–2. Seeds climb the kernel density (10⁻³·h and 300 iterations: [PVN3D]'s MeanShiftTorch).
-  const double inv_two_h2 = 0.5 / (bandwidth_m * bandwidth_m);
-  const double stop = 1e-3 * bandwidth_m;
+  // 1.–2. Seeds climb the kernel density (geometry/meanshift.h), each until its own move is below
+  // 10⁻³·h, at most 300 updates ([PVN3D]'s MeanShiftTorch), in kernel units about the centroid.
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const int j : finite) centroid += centers.row(j).transpose();
+  centroid /= static_cast<double>(finite.size());
+  const double scale = geometry::kGaussianScale / bandwidth_m;
+  const auto num_data = static_cast<int>(finite.size());
   const std::size_t stride =
       (finite.size() + static_cast<std::size_t>(max_seeds) - 1) / static_cast<std::size_t>(max_seeds);
+  std::vector<double> data[3], climbed[3];
+  for (int d = 0; d < 3; ++d) {
+    for (const int j : finite) data[d].push_back((centers(j, d) - centroid[d]) * scale);
+    for (std::size_t s = 0; s < finite.size(); s += stride) climbed[d].push_back(data[d][s]);
+  }
+  const auto num_seeds = static_cast<int>(climbed[0].size());
+  geometry::MeanShiftClimbOptions climb;
+  climb.stop_each = true;
+  const double* const data_rows[3] = {data[0].data(), data[1].data(), data[2].data()};
+  double* const seed_rows[3] = {climbed[0].data(), climbed[1].data(), climbed[2].data()};
+  geometry::MeanShiftClimber().Climb(data_rows, num_data, seed_rows, num_seeds, climb);
   std::vector<Eigen::Vector3d> seeds;
-  for (std::size_t s = 0; s < finite.size(); s += stride) {
-    Eigen::Vector3d x = centers.row(finite[s]).transpose();
-    for (int iteration = 0; iteration < 300; ++iteration) {
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      double weight = 0;
-      for (const int j : finite) {
-        const Eigen::Vector3d q = centers.row(j).transpose();
-        const double w = std::exp(-(q - x).squaredNorm() * inv_two_h2);
-        sum += w * q;
-        weight += w;
-      }
-      if (!(weight > 0)) break;  // every weight underflowed: x stays where it is
-      const Eigen::Vector3d next = sum / weight;
-      const double moved = (next - x).norm();
-      x = next;
-      if (moved < stop) break;
-    }
-    seeds.push_back(x);
+  for (int s = 0; s < num_seeds; ++s) {
+    seeds.push_back(centroid + Eigen::Vector3d(climbed[0][s], climbed[1][s], climbed[2][s]) / scale);
   }
 
   // 3. Rank by support, merge seeds within h of a better one.

@@ -266,9 +266,10 @@ util::Result<Observation> PreprocessFrame(const Frame& frame, const PreprocessOp
     if (has_instances) obs.gt_instances[i] = frame.instance_map.at<int>(row, col);
   }
 
-  if (pre.normals != "none") {
-    auto normal_map = pre.normals == "pcl" ? geometry::PclIntegralImageNormals(obs.xyz_map)
-                                           : geometry::ReferenceNormals(depth, frame.camera, {}, num_threads);
+  if (pre.normals != NormalEstimator::kNone) {
+    auto normal_map = pre.normals == NormalEstimator::kPcl
+                          ? geometry::PclIntegralImageNormals(obs.xyz_map)
+                          : geometry::ReferenceNormals(depth, frame.camera, {}, num_threads);
     if (!normal_map.ok()) return normal_map.status();
     obs.normal_map = std::move(normal_map).value();
     obs.normals = geometry::GatherNormals(obs.normal_map, obs.pixel_index);

@@ -15,9 +15,11 @@
 #include <memory>
 #include <mutex>
 #include <set>
+#include <string>
 #include <string_view>
 #include <system_error>
 #include <utility>
+#include <vector>
 
 #include "posevote/plugin/abi.h"
 #include "posevote/plugin/manifest.h"
@@ -188,13 +190,35 @@ class LazyLibrary {
     PV_RETURN_IF_ERROR(Open());
     const PluginInfo* info = opened_.Find(key);
     PV_CHECK(info != nullptr);  // Open checked that the library registers every key of the manifest
-    // The manifest's schema resolved `params` (Registry::CreatePlugin); the library's own one also
-    // runs the cross-field rules, which a manifest only lists, at the params' marks. Components
-    // were resolved by the caller's registry; each is checked by its own plugin when made.
+    // The manifest's schema resolved `params` (Registry::CreatePlugin), its rules through CheckRule;
+    // the library's own schema resolves them again, so that an unverified library (untrusted
+    // plugins allowed) is held to its own params. Components were resolved by the caller's
+    // registry; each is checked by its own plugin when made.
     util::Diagnostics diagnostics;
     const config::ConfigNode resolved = info->schema->Resolve(params, key, &config::UncheckedComponents(), diagnostics);
     PV_RETURN_IF_ERROR(config::ErrorsToStatus(diagnostics));
     return info->factory(resolved);
+  }
+
+  // Runs rule `index` of the library's own schema of `key` (of the map at `nested`, a path of
+  // param names below the plugin's params) on `resolved`: what a manifest's rule stands for, as
+  // ParamRule::check. Opens the library on first use; a library that cannot be opened, or whose
+  // rule is another than the manifest lists, is itself the error.
+  std::string CheckRule(const std::string& key, const std::vector<std::string>& nested, std::size_t index,
+                        const std::string& description, const config::ConfigNode& resolved) {
+    const std::string unchecked = "the rule '" + description + "' of " + key + " could not be checked: ";
+    if (const util::Status opened = Open(); !opened.ok()) return unchecked + opened.message();
+    const config::ParamSchema* schema = opened_.Find(key)->schema.get();  // Open checked the keys
+    for (const std::string& name : nested) {
+      const config::ParamSpec* spec = schema->Find(name);
+      schema = spec != nullptr ? spec->nested.get() : nullptr;
+      if (schema == nullptr) return unchecked + "the library's params have no map '" + name + "'";
+    }
+    if (index >= schema->rules().size() || schema->rules()[index].description != description ||
+        !schema->rules()[index].check) {
+      return unchecked + "the library does not have it (its manifest is out of date; rebuild the library)";
+    }
+    return schema->rules()[index].check(resolved);
   }
 
  private:
@@ -261,6 +285,33 @@ class LazyLibrary {
   util::Status status_;
   Registry opened_;  // what the library itself registered
 };
+
+// `schema` (a manifest's, whose rules have no check: ParamRule) with each rule, at every depth,
+// checked by the library through `lazy` (LazyLibrary::CheckRule), so that resolving a config
+// against the manifest runs the cross-field rules too, opening the library only for them.
+std::shared_ptr<const config::ParamSchema> WithLibraryRuleChecks(const config::ParamSchema& schema,
+                                                                 const std::shared_ptr<LazyLibrary>& lazy,
+                                                                 const std::string& key,
+                                                                 const std::vector<std::string>& nested) {
+  auto out = std::make_shared<config::ParamSchema>();
+  out->allow_unknown_keys = schema.allow_unknown_keys;
+  for (config::ParamSpec spec : schema.specs()) {
+    if (spec.nested != nullptr) {
+      std::vector<std::string> below = nested;
+      below.push_back(spec.name);
+      spec.nested = WithLibraryRuleChecks(*spec.nested, lazy, key, below);
+    }
+    out->Add(std::move(spec));
+  }
+  for (std::size_t i = 0; i < schema.rules().size(); ++i) {
+    config::ParamRule rule = schema.rules()[i];
+    rule.check = [lazy, key, nested, i, description = rule.description](const config::ConfigNode& resolved) {
+      return lazy->CheckRule(key, nested, i, description, resolved);
+    };
+    out->AddRule(std::move(rule));
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -335,7 +386,7 @@ util::Status Loader::DescribeLibrary(const std::string& path, Registry& registry
     PluginInfo info;
     info.key = plugin.key;
     info.description = plugin.description;
-    info.schema = plugin.schema;
+    info.schema = WithLibraryRuleChecks(*plugin.schema, lazy, plugin.key, {});
     info.capabilities = plugin.capabilities;
     info.factory = [lazy, key = plugin.key](const config::ConfigNode& params) { return lazy->Create(key, params); };
     info.library = path;

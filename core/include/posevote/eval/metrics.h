@@ -35,8 +35,8 @@ double AddSError(const Points3f& model_points, const geometry::Rigid3d& estimate
 // reused for every pose pair. Rigid motions keep distances, so
 //   min_j ‖(R_g p_i + t_g) − (R_e p_j + t_e)‖ = min_j ‖q_i − p_j‖,  q_i = R_eᵀ(R_g p_i + t_g − t_e),
 // and the tree does not depend on the poses. The tree is geometry::KdTree<double> (geometry/kdtree.h,
-// leaves of 12); each query is seeded with its own counterpart p_i (a candidate), and the
-// minimum is exact. The
+// leaves of 32); the queries run in its leaf order, each seeded with its own counterpart p_i (a
+// candidate), and the minimum is exact. The
 // result equals AddSErrorBruteForce up to the rounding of the frame change (≈1e-16 relative);
 // equal rotations make the frame change exactly a translation, so equal poses give exactly 0.
 // Thread-safety: Error() is const and safe to call concurrently.

@@ -8,13 +8,18 @@
 // bound slightly above its current k-th distance, so nanoflann hands over ties and its
 // incremental box distances cannot prune a true neighbour by rounding: results are a function of
 // the points and the query alone (not of the tree's layout or leaf size) and equal a brute-force
-// loop's. Build O(N log N); a query O(log N + k) expected.
+// loop's. Nearest (k = 1) walks nanoflann's nodes itself, with the same order, bound and
+// tie rule, in a branch-free leaf loop over the points kept in leaf order (about 1.6× faster
+// than nanoflann's search with a result set on ADD-S's queries, benchmarks/eval_benchmark.cc).
+// Build O(N log N); a query O(log N + k) expected.
 // Thread-safety: the const queries may run concurrently. Memory: the tree keeps its own copy of
-// the points. Instantiated for float and double.
+// the points and one in leaf order, one array per axis (2 × 3N scalars). Instantiated for float
+// and double.
 #pragma once
 
 #include <Eigen/Core>
 #include <memory>
+#include <vector>
 
 namespace posevote::geometry {
 
@@ -32,8 +37,12 @@ class KdTree {
 
   int size() const;
   const Points& points() const;
+  // Every row once, leaf by leaf: queries issued in this order near their own rows walk the tree
+  // coherently (ADD-S queries each model point's counterpart).
+  const std::vector<int>& LeafOrder() const;
 
-  // The row nearest to `query` (3 coordinates) and its squared distance, or -1 for an empty set.
+  // The row nearest to `query` (3 coordinates) and its squared distance, or -1 for an empty set
+  // or a query with a NaN coordinate (squared_distance then untouched).
   // `seed` ≥ 0: a row known to be near (the previous query's answer, the query's own
   // counterpart); the search starts from its distance, which only makes it faster.
   int Nearest(const Scalar* query, Scalar* squared_distance = nullptr, int seed = -1) const;

@@ -120,9 +120,10 @@ class Network {
   Network(const Network&) = delete;
   Network& operator=(const Network&) = delete;
 
-  // The stage loop of nn/interfaces.h. The input must match the bound shapes (PV_CHECK'd: the
-  // caller validates observations; predictor/learned reports a mismatch as an error first).
-  VectorFieldHead::Output Forward(const NetworkInput& input);
+  // The stage loop of nn/interfaces.h. Errors: kInvalidArgument for an image or cloud of other
+  // sizes than the bound ones; the first component's error otherwise (its own input checks, or a
+  // caught torch error naming the plugin key and the stage: nn::GuardPluginCall).
+  util::Result<VectorFieldHead::Output> Forward(const NetworkInput& input);
 
   // The root module: every parameter and buffer, named by role (file comment).
   std::shared_ptr<torch::nn::Module> module() const;

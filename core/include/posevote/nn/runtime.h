@@ -31,7 +31,9 @@ struct TorchRuntimeInfo {
 // every core; torch's OpenMP teams would take the cores from OpenBLAS, since libgomp's idle workers
 // busy-wait after every parallel region (docs/benchmarks.md, "Thread policy", has the
 // measurements). Also calls util::ConfigureAllocatorForLargeBuffers() (glibc keeps freed blocks
-// for reuse), which halves the forward's CPU time here. Call once, early, from the main thread.
+// for reuse), which halves the forward's CPU time here, and wraps torch's CPU allocator so that
+// blocks of util::kFreshMmapBytes or more get transparent huge pages (util::AdviseHugePages).
+// Call once, early, from the main thread.
 // Returns OpenBLAS's thread count.
 int ConfigureTorchRuntime(int threads = 0);
 

@@ -62,7 +62,8 @@ using TrainingSet = pipeline::SplitSource;
 // written and read (for nn::Network: Network::Save / Load, the file predictor/learned reads).
 struct TrainableModel {
   std::shared_ptr<torch::nn::Module> module;
-  std::function<VectorFieldHead::Output(const NetworkInput&)> forward;
+  // The forward pass; an error (Network::Forward's) stops training with that Status.
+  std::function<util::Result<VectorFieldHead::Output>(const NetworkInput&)> forward;
   std::function<util::Status(const std::string& path)> save;
   std::function<util::Status(const std::string& path)> load;
   int num_keypoints = 8;   // K (the head also predicts the center)

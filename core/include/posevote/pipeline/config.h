@@ -17,12 +17,20 @@
 
 namespace posevote::pipeline {
 
+// The per-pixel normal estimator of the preprocess (geometry/normals.h); `normals:` in the schema
+// reads and writes the words reference, pcl, none.
+enum class NormalEstimator {
+  kReference,  // "reference": the normalSpeed port the reference code uses
+  kPcl,        // "pcl": PCL's integral-image estimator
+  kNone,       // "none": no normals (the cloud's normal rows are 0)
+};
+
 // Preprocessing of a frame into an Observation (Pipeline::Preprocess).
 struct PreprocessOptions {
   int num_points = 12800;  // N sampled points (reference: 12 800)
   int seed = 0;            // sampling seed (reproducible runs)
   bool fill_holes = false; // [Ku2018] multi-scale hole filling first (the reference does it for YCB-Video only)
-  std::string normals = "reference";  // reference (normalSpeed port) | pcl (integral image) | none
+  NormalEstimator normals = NormalEstimator::kReference;  // reference | pcl | none
   int num_threads = 0;     // threads for normals and kNN; 0 = all hardware threads
   geometry::PyramidOptions pyramid;   // kNN pyramid for the point backbone (+ FFB6D fusion indices)
 };

@@ -13,7 +13,9 @@
 //      max_seeds (the cost is seeds × M per iteration).
 //   2. Each seed x climbs the Gaussian kernel density: x ← Σ_j w_j q_j / Σ_j w_j with
 //      w_j = exp(−½‖q_j − x‖² / h²) over all M centers (no truncation), until it moves less than
-//      10⁻³·h, at most 300 times.
+//      10⁻³·h, at most 300 times (geometry::MeanShiftClimber, classic with stop_each: the
+//      voter's climb, single-precision kernel with double accumulation, modes within ~1e-8·h
+//      of a double evaluation).
 //   3. The converged seeds are ranked by their support (centers within h of them), ties by seed
 //      order; a seed within h of a better-ranked kept mode is merged into it.
 //   4. Every center goes to its nearest mode; modes are then sorted by their member count,

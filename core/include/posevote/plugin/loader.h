@@ -5,8 +5,12 @@
 // (plugin/manifest.h) and registers what the manifest lists, with factories that open the
 // library on the first Create of any of its plugins, after checking that the file still passes
 // the trust checks, that its SHA-256 is the manifest's, and (once opened) that it registers the
-// keys and param schemas the manifest lists (docs/plugins.md, "Manifests"). So listing plugins
-// and validating a config (schemas, defaults) never runs plugin code; composing a pipeline does.
+// keys and param schemas the manifest lists (docs/plugins.md, "Manifests"). A manifest lists a
+// schema's cross-field rules (OptionsSchema::Rule) but they are code: the registered schema's
+// rules open the library when they are checked, that is when a config that sets the plugin's
+// params resolves with every param in range (check-config, dump-config, run). So listing plugins
+// never runs plugin code; validating a config runs it only for those rules; composing a pipeline
+// runs it.
 //
 // Libraries are opened with RTLD_NOW | RTLD_LOCAL and are never closed: objects created by a
 // library's factories may live anywhere in the process, so a library stays loaded for the

@@ -1,8 +1,8 @@
-#include "voting/cpu.h"
+#include "posevote/util/cpu.h"
 
 #include <atomic>
 
-namespace posevote::voting {
+namespace posevote::util {
 
 namespace {
 std::atomic<int> simd_limit{static_cast<int>(SimdLevel::kAvx512)};
@@ -28,4 +28,4 @@ SimdLevel ActiveSimdLevel() {
 
 void LimitSimdLevel(SimdLevel limit) { simd_limit.store(static_cast<int>(limit), std::memory_order_relaxed); }
 
-}  // namespace posevote::voting
+}  // namespace posevote::util
