@@ -116,6 +116,9 @@ TEST(Cli, MissingFileIsNamed) {
 // component's rule in a file (fusion/dftr: heads divides dim), a predictor's rule from --set
 // (predictor/learned: precision bf16 needs device cpu).
 TEST(Cli, CheckConfigRunsThePluginsCrossFieldRules) {
+#ifndef POSEVOTE_WITH_TORCH
+  GTEST_SKIP() << "posevote was built without LibTorch (both rules are learned plugins')";
+#endif
   const std::string file = Data("dftr_heads_rule.yaml");
   CliRun r = Posevote("check-config " + file);
   EXPECT_EQ(r.exit_code, 2) << r.output;
