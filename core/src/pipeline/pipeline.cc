@@ -63,7 +63,7 @@ std::optional<StageFit> DeclaredStage(const config::ComponentConfig& component, 
   if (!info.capabilities.declared) return std::nullopt;
   const config::ConfigNode params = info.schema->WithDefaults(component.params);
   return StageFit{info.key, path, component.mark, info.capabilities.ProvidesFor(params),
-               info.capabilities.RequiresFor(params)};
+               info.capabilities.RequiresFor(params), {}};
 }
 
 // The requirements of every component nested in `params` (at `path`): a map whose `type` names a
@@ -102,7 +102,7 @@ StageFit WithNestedNeeds(StageFit stage, const config::ComponentConfig& componen
 // manifest, so the two must agree).
 StageFit InstanceStage(const plugin::Plugin& instance, const config::ComponentConfig& component, const std::string& path,
                     const plugin::Registry& registry, util::Diagnostics& diagnostics) {
-  StageFit stage{instance.key(), path, component.mark, instance.Provides(), instance.Requires()};
+  StageFit stage{instance.key(), path, component.mark, instance.Provides(), instance.Requires(), {}};
   const plugin::PluginInfo* info = registry.Find(instance.key());
   if (info == nullptr) return stage;
   const std::optional<StageFit> declared = DeclaredStage(component, path, *info);
@@ -423,8 +423,8 @@ std::unique_ptr<Voter> Pipeline::CreateVoter(const config::ComponentConfig& comp
   const StageFit stage = InstanceStage(*voter, component, path, registry, diagnostics);
   // The pipeline's own stages were checked against their declarations when it was composed.
   const StageFit predictor{predictor_->key(), "predictor", options_.predictor.mark, predictor_->Provides(),
-                        predictor_->Requires()};
-  const StageFit solver{solver_->key(), "solver", options_.solver.mark, solver_->Provides(), solver_->Requires()};
+                        predictor_->Requires(), {}};
+  const StageFit solver{solver_->key(), "solver", options_.solver.mark, solver_->Provides(), solver_->Requires(), {}};
   CheckFeeds(predictor, stage, diagnostics);
   CheckFeeds(stage, solver, diagnostics);
   if (diagnostics.num_errors() > errors_before) return nullptr;
