@@ -99,9 +99,15 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
 
   std::map<std::string, double> stage_ms;
   std::vector<std::string> order;
+  // POSEVOTE_STAGE_PEAK=1: the process's peak resident memory after each stage of the warm-up
+  // forward (counters hwm_<stage>_MiB), which shows the stage that sets the peak.
+  const char* stage_peak_env = std::getenv("POSEVOTE_STAGE_PEAK");
+  bool stage_peak = stage_peak_env != nullptr && *stage_peak_env != '\0' && std::string(stage_peak_env) != "0";
+  std::map<std::string, double> stage_hwm;
   (*net)->set_timing_hook([&](const std::string& stage, double ms) {
     if (!stage_ms.count(stage)) order.push_back(stage);
     stage_ms[stage] += ms;
+    if (stage_peak) stage_hwm[stage] = PeakRssMiB();
   });
   // Inference mode: no autograd bookkeeping at all (predictor/learned's NoGradGuard takes the same
   // eval paths, e.g. the head's fused one).
@@ -113,6 +119,7 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
     benchmark::DoNotOptimize(warm->offsets.data_ptr());
   }
   stage_ms.clear();
+  stage_peak = false;  // the warm-up's figures stand
   // POSEVOTE_TORCH_PROFILE=PREFIX: the timed forwards under torch's (legacy) profiler, written as a
   // Chrome trace to PREFIX<config>[_bf16].json; scripts/torch_profile.py sums it per operator
   // and stage (the profiler's own cost inflates the times a little).
@@ -136,6 +143,7 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
   state.counters["min_ms"] = fastest_ms;  // the fastest forward: the closest to the machine's own speed
   state.counters["params_M"] = static_cast<double>((*net)->num_parameters()) / 1e6;
   state.counters["peak_rss_MiB"] = PeakRssMiB();
+  for (const auto& [stage, mib] : stage_hwm) state.counters["hwm_" + stage + "_MiB"] = mib;
   state.counters["blas_threads"] = blas_threads;
   state.counters["torch_threads"] = at::get_num_threads();
 }

@@ -8,6 +8,7 @@
 #include "backbones/pointnet2_grouping.h"
 #include "backbones/randla.h"  // GatherNeighbours
 #include "backbones/register.h"
+#include "posevote/nn/conv.h"
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/check.h"
 
@@ -42,7 +43,7 @@ struct Pn2ConvBnReluImpl : tnn::Module {
     torch::NoGradGuard no_grad;
     tnn::init::kaiming_normal_(conv->weight);
   }
-  torch::Tensor forward(const torch::Tensor& x) { return torch::relu(bn(conv(x))); }
+  torch::Tensor forward(const torch::Tensor& x) { return torch::relu(bn(nn::Conv(*conv, x))); }
   tnn::Conv2d conv;
   nn::SyncBatchNorm2d bn;
 };

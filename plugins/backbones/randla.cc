@@ -6,6 +6,7 @@
 
 #include "backbones/common.h"
 #include "backbones/register.h"
+#include "posevote/nn/conv.h"
 #include "posevote/util/check.h"
 
 namespace posevote::backbones {
@@ -34,7 +35,7 @@ struct Fc0Impl : tnn::Module {
     bn = register_module("bn", std::make_shared<BnHolder<nn::SyncBatchNorm1d, tnn::BatchNorm1dOptions>>(out_channels))->bn;
     tnn::init::kaiming_normal_(conv->weight);
   }
-  torch::Tensor forward(const torch::Tensor& x) { return LeakyRelu(bn(conv(x))); }
+  torch::Tensor forward(const torch::Tensor& x) { return LeakyRelu(bn(nn::Conv(*conv, x))); }
   tnn::Conv1d conv;
   nn::SyncBatchNorm1d bn{nullptr};
 };
@@ -75,7 +76,7 @@ SharedMlpImpl::SharedMlpImpl(int64_t in_channels, int64_t out_channels, bool wit
 }
 
 torch::Tensor SharedMlpImpl::forward(const torch::Tensor& x) {
-  torch::Tensor y = bn(conv(x));
+  torch::Tensor y = bn(nn::Conv(*conv, x));
   return activation ? LeakyRelu(y) : y;
 }
 
@@ -84,7 +85,7 @@ AttentivePoolingImpl::AttentivePoolingImpl(int64_t in_channels, int64_t out_chan
       mlp(register_module("mlp", SharedMlp(in_channels, out_channels, true))) {}
 
 torch::Tensor AttentivePoolingImpl::forward(const torch::Tensor& feature_set) {
-  const torch::Tensor scores = torch::softmax(fc(feature_set), 3);
+  const torch::Tensor scores = torch::softmax(nn::Conv(*fc, feature_set), 3);
   return mlp(torch::sum(feature_set * scores, 3, /*keepdim=*/true));
 }
 

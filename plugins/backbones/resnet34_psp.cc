@@ -8,6 +8,7 @@
 
 #include "backbones/common.h"
 #include "backbones/register.h"
+#include "posevote/nn/conv.h"
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/util/check.h"
 
@@ -37,7 +38,7 @@ struct BasicBlockImpl : tnn::Module {
   torch::Tensor forward(const torch::Tensor& x) {
     torch::Tensor out = torch::relu(bn1(conv1(x)));
     out = bn2(conv2(out));
-    return torch::relu(out + (downsample ? downsample->forward(x) : x));
+    return torch::relu(out + (downsample ? nn::ForwardSequential(*downsample, x) : x));
   }
   tnn::Conv2d conv1;
   nn::SyncBatchNorm2d bn1;
@@ -103,14 +104,14 @@ struct PspModuleImpl : tnn::Module {
     const int64_t h = feats.size(2), w = feats.size(3);
     std::vector<torch::Tensor> priors;
     for (const auto& stage : *stages) {
-      priors.push_back(tnn::functional::interpolate(stage->as<tnn::Sequential>()->forward(feats),
+      priors.push_back(tnn::functional::interpolate(nn::ForwardSequential(*stage->as<tnn::Sequential>(), feats),
                                                     tnn::functional::InterpolateFuncOptions()
                                                         .size(std::vector<int64_t>{h, w})
                                                         .mode(torch::kBilinear)
                                                         .align_corners(false)));
     }
     priors.push_back(feats);
-    return torch::relu(bottleneck(torch::cat(priors, 1)));
+    return torch::relu(nn::Conv(*bottleneck, torch::cat(priors, 1)));
   }
   tnn::ModuleList stages{nullptr};
   tnn::Conv2d bottleneck{nullptr};
@@ -127,7 +128,7 @@ struct PspUpsampleImpl : tnn::Module {
                                                                .align_corners(true)),
                                              tnn::Conv2d(tnn::Conv2dOptions(in_channels, out_channels, 3).padding(1)),
                                              nn::SyncBatchNorm2d(out_channels), tnn::PReLU()))) {}
-  torch::Tensor forward(const torch::Tensor& x) { return conv->forward(x); }
+  torch::Tensor forward(const torch::Tensor& x) { return nn::ForwardSequential(*conv, x); }
   tnn::Sequential conv;
 };
 TORCH_MODULE(PspUpsample);
@@ -283,9 +284,9 @@ util::Status ResNet34PspBackbone::RunStageImpl(const std::string& stage, const n
   } else if (stage == "up1") {
     x = net.drop_2(net.up_2(x));
   } else if (stage == "up2") {
-    if (options_.final != PspFinal::kPvn3d) x = net.final_->forward(x);
+    if (options_.final != PspFinal::kPvn3d) x = nn::ForwardSequential(*net.final_, x);
   } else if (stage == "up3") {
-    x = net.final_->forward(net.up_3(x));
+    x = nn::ForwardSequential(*net.final_, net.up_3(x));
   } else {
     return util::InvalidArgument(std::string(kKey) + ": unknown stage '" + stage + "' (ds0..ds3, up0..up3)");
   }

@@ -1,3 +1,4 @@
+#include "posevote/nn/conv.h"
 #include "fusion/densefusion.h"
 
 #include <cmath>
@@ -93,8 +94,8 @@ DenseFusionImpl::DenseFusionImpl(std::int64_t rgb_channels, std::int64_t point_c
 
 at::Tensor DenseFusionImpl::forward(const at::Tensor& rgb, const at::Tensor& points) {
   const at::Tensor feat_1 = at::cat({rgb, points}, 1);
-  const at::Tensor feat_2 = at::cat({torch::relu(conv2_rgb_(rgb)), torch::relu(conv2_cld_(points))}, 1);
-  const at::Tensor hidden = torch::relu(conv4_(torch::relu(conv3_(feat_1))));
+  const at::Tensor feat_2 = at::cat({torch::relu(nn::Conv(*conv2_rgb_, rgb)), torch::relu(nn::Conv(*conv2_cld_, points))}, 1);
+  const at::Tensor hidden = torch::relu(nn::Conv(*conv4_, torch::relu(nn::Conv(*conv3_, feat_1))));
   const at::Tensor global = hidden.mean(2, /*keepdim=*/true).expand({-1, -1, points.size(2)});
   return at::cat({feat_1, feat_2, global}, 1);
 }

@@ -1,3 +1,4 @@
+#include "posevote/nn/conv.h"
 #include "fusion/dftr.h"
 
 #include <ATen/autocast_mode.h>
@@ -135,7 +136,7 @@ ConvBnReluImpl::ConvBnReluImpl(std::int64_t in_channels, std::int64_t out_channe
   tnn::init::kaiming_normal_(conv_->weight);
 }
 
-at::Tensor ConvBnReluImpl::forward(const at::Tensor& x) { return torch::relu(bn_(conv_(x))); }
+at::Tensor ConvBnReluImpl::forward(const at::Tensor& x) { return torch::relu(bn_(nn::Conv(*conv_, x))); }
 
 GlobalCrossAttentionImpl::GlobalCrossAttentionImpl(std::int64_t dim, std::int64_t heads, double dropout)
     : heads_(heads),

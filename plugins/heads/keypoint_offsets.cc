@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "heads/register.h"
+#include "posevote/nn/conv.h"
 #include "posevote/nn/sync_batch_norm.h"
 #include "posevote/plugin/plugin.h"
 
@@ -113,7 +114,7 @@ nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::Assemble(const std::vecto
 
 nn::VectorFieldHead::Output KeypointOffsetsModuleImpl::ForwardPerBranch(const at::Tensor& fused) {
   std::vector<at::Tensor> raw;
-  for (tnn::Sequential branch : Branches()) raw.push_back(branch->forward(fused));
+  for (tnn::Sequential branch : Branches()) raw.push_back(nn::ForwardSequential(*branch, fused));
   return Assemble(raw, fused.size(0), fused.size(2));
 }
 

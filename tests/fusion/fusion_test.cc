@@ -17,6 +17,7 @@
 #include "fusion/densefusion.h"
 #include "fusion/dftr.h"
 #include "heads/keypoint_offsets.h"
+#include "posevote/nn/conv.h"
 #include "posevote/config/node.h"
 #include "posevote/plugin/loader.h"
 
@@ -449,11 +450,13 @@ TEST(KeypointOffsetsHead, ShapesLayoutAndSigmoidRange) {
   ASSERT_EQ(out.confidences.sizes(), (std::vector<std::int64_t>{2, 5, 10}));
   EXPECT_GT(out.confidences.min().item<float>(), 0.0f);
   EXPECT_LT(out.confidences.max().item<float>(), 1.0f);
-  // kp-major channels: offsets[b][k][n][c] = raw[b][3k + c][n]; the center is the last row.
-  const at::Tensor kp = head.head()->keypoint_offsets()->forward(x);
-  const at::Tensor ctr = head.head()->center_offset()->forward(x);
-  const at::Tensor kp_score = head.head()->keypoint_scores()->forward(x);
-  const at::Tensor ctr_score = head.head()->center_score()->forward(x);
+  // kp-major channels: offsets[b][k][n][c] = raw[b][3k + c][n]; the center is the last row. The
+  // raw branches through the same 1×1-convolution path (nn::ForwardSequential; it is compared with
+  // torch's convolution in nn_test), so the layout can be compared exactly.
+  const at::Tensor kp = nn::ForwardSequential(*head.head()->keypoint_offsets(), x);
+  const at::Tensor ctr = nn::ForwardSequential(*head.head()->center_offset(), x);
+  const at::Tensor kp_score = nn::ForwardSequential(*head.head()->keypoint_scores(), x);
+  const at::Tensor ctr_score = nn::ForwardSequential(*head.head()->center_score(), x);
   auto off = out.offsets.accessor<float, 4>();
   auto conf = out.confidences.accessor<float, 3>();
   auto kpa = kp.accessor<float, 3>();
