@@ -2,7 +2,7 @@
 add_executable(posevote main.cc cli_util.cc experiment.cc overlay.cc cmd_config.cc cmd_doctor.cc cmd_vote_bench.cc cmd_synth.cc cmd_model.cc cmd_eval.cc cmd_run.cc cmd_weights.cc cmd_demo.cc torch_loader.cc)
 posevote_warnings(posevote)
 target_include_directories(posevote PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(posevote PRIVATE posevote_core CLI11::CLI11 nlohmann_json::nlohmann_json
+target_link_libraries(posevote PRIVATE posevote_core posevote_preinit CLI11::CLI11 nlohmann_json::nlohmann_json
   opencv_imgproc opencv_imgcodecs)
 target_compile_definitions(posevote PRIVATE
   POSEVOTE_VERSION="${PROJECT_VERSION}"

@@ -60,8 +60,10 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
                         {"openmp_max", info.omp_max_threads},
                         {"blas", info.blas_threads},
                         {"omp_wait_policy", policy.omp_wait_policy.empty() ? "unset" : policy.omp_wait_policy},
+                        {"openblas_thread_timeout", policy.blas_timeout.empty() ? "unset" : policy.blas_timeout},
                         {"policy", {{"torch", policy.torch_source}, {"blas", policy.blas_source},
-                                    {"omp_wait_policy", policy.wait_source}}}};
+                                    {"omp_wait_policy", policy.wait_source},
+                                    {"openblas_thread_timeout", policy.timeout_source}}}};
       out["cuda"] = info.cuda_available;
       out["matmul"] = {{"n", args->matmul_n}, {"gflops", torch->measure_matmul_gflops(args->matmul_n)}};
     }
@@ -85,8 +87,8 @@ void AddDoctorCommand(CLI::App& app, int* exit_code) {
                   << info.blas_threads << "\n  OpenMP wait     "
                   << (policy.omp_wait_policy.empty() ? std::string("unset") : policy.omp_wait_policy)
                   << "\n  policy          " << util::DescribeThreadPolicy(policy)
-                  << "\n  (POSEVOTE_TORCH_THREADS sets torch's, POSEVOTE_THREADS OpenBLAS's, OMP_WAIT_POLICY libgomp's;"
-                     " docs/blas.md, \"The thread policy\")"
+                  << "\n  (POSEVOTE_TORCH_THREADS sets torch's, POSEVOTE_THREADS OpenBLAS's, OMP_WAIT_POLICY libgomp's,"
+                     " OPENBLAS_THREAD_TIMEOUT OpenBLAS's idle spin; docs/blas.md, \"The thread policy\")"
                   << "\n\nCUDA  " << (info.cuda_available ? "available" : "not available") << "\n";
         std::cout << "\nmatmul " << args->matmul_n << "x" << args->matmul_n << " float32  " << std::fixed
                   << std::setprecision(1) << out["matmul"]["gflops"].get<double>() << " GFLOP/s\n";

@@ -4,7 +4,7 @@ function(posevote_add_benchmark)
   cmake_parse_arguments(B "" "NAME" "SOURCES;LIBS" ${ARGN})
   add_executable(${B_NAME} ${B_SOURCES})
   posevote_warnings(${B_NAME})
-  target_link_libraries(${B_NAME} PRIVATE posevote_core benchmark::benchmark benchmark::benchmark_main ${B_LIBS})
+  target_link_libraries(${B_NAME} PRIVATE posevote_core posevote_preinit benchmark::benchmark benchmark::benchmark_main ${B_LIBS})
 endfunction()
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/config_benchmark.cc)

@@ -63,6 +63,11 @@ if(NOT POSEVOTE_FUZZ)
   target_link_options(posevote_core PRIVATE -Wl,--no-undefined)
 endif()
 install(TARGETS posevote_core LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+# The thread policy's load-time parts (util/thread_policy.h): an entry in the .preinit_array of
+# every posevote executable that links this (the CLI, the tests, the benchmarks).
+add_library(posevote_preinit OBJECT preinit/preinit_entry.cc)
+posevote_warnings(posevote_preinit)
+target_link_libraries(posevote_preinit PUBLIC posevote_core)
 install(DIRECTORY include/posevote DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
   PATTERN "nn" EXCLUDE)
 

@@ -9,6 +9,9 @@ script starts itself ("loaded"). A policy is
   torch   POSEVOTE_TORCH_THREADS: torch's intra-op threads (nn::ConfigureTorchRuntime)
   blas    POSEVOTE_THREADS: OpenBLAS threads
   wait    OMP_WAIT_POLICY: passive, active, or unset (libgomp's default: spin, then sleep)
+  timeout OPENBLAS_THREAD_TIMEOUT: 4-30 (idle OpenBLAS workers spin 2^N cycles), or unset
+          (OpenBLAS's default, 28); "unset" for either runs the benchmark with
+          POSEVOTE_KEEP_LIBRARY_DEFAULTS=1, so that posevote's executables do not add their defaults
 
 Every forward is timed --repetitions times (after the benchmark's own warm-up forward) in each of
 --rounds sweeps over the policies (the sweeps interleave the policies, so a load that drifts
@@ -19,7 +22,7 @@ before and after, and `posevote doctor`'s report go to --out (JSON).
 
   /usr/bin/python3 scripts/thread_policy.py --out benchmarks/results/thread_policy.json
   /usr/bin/python3 scripts/thread_policy.py --forwards tiny,ffb6d_tiny,ffb6d_full --repetitions 3
-  /usr/bin/python3 scripts/thread_policy.py --policies 1/2/unset,2/1/active,1/1/unset --rounds 3
+  /usr/bin/python3 scripts/thread_policy.py --policies 1/2/unset/unset,2/2/passive/20 --rounds 3
 
 Exit status: 0 done, 1 a benchmark run failed, 2 bad arguments.
 """
@@ -33,7 +36,13 @@ import subprocess
 import sys
 import tempfile
 
-DEFAULT = {"torch": "1", "blas": "all", "wait": "unset"}  # util::DefaultThreadPolicy (util/thread_policy.h)
+DEFAULT = {"torch": "all", "blas": "all", "wait": "passive", "timeout": "20"}  # util::DefaultThreadPolicy (util/thread_policy.h)
+# The default before issue 23's change (torch on one thread, the libraries' own idle waits).
+BEFORE = {"torch": "1", "blas": "all", "wait": "unset", "timeout": "unset"}
+
+
+def valid_timeout(v):
+    return v == "unset" or (v.isdigit() and 4 <= int(v) <= 30)
 
 
 def parse_args():
@@ -45,30 +54,35 @@ def parse_args():
     p.add_argument("--torch", default="1,2", help="torch intra-op thread counts")
     p.add_argument("--blas", default="1,2", help="OpenBLAS thread counts")
     p.add_argument("--wait", default="unset,passive,active", help="OMP_WAIT_POLICY values (unset = not set)")
+    p.add_argument("--timeout", default="unset,20", help="OPENBLAS_THREAD_TIMEOUT values (unset = not set)")
     p.add_argument("--loads", default="quiet,loaded", help="quiet, loaded (one competing CPU-bound process) or both")
     p.add_argument("--policies", default="",
-                   help="explicit candidates TORCH/BLAS/WAIT, comma-separated (e.g. 2/1/active,1/1/unset); "
-                        "replaces the product of --torch, --blas and --wait")
+                   help="explicit candidates TORCH/BLAS/WAIT[/TIMEOUT], comma-separated (e.g. 2/2/passive/20,1/2/unset); "
+                        "replaces the product of --torch, --blas, --wait and --timeout")
     p.add_argument("--repetitions", type=int, default=3)
     p.add_argument("--rounds", type=int, default=1, help="sweeps over all policies, interleaved")
     p.add_argument("--out", default="", help="JSON file for the raw results")
     a = p.parse_args()
-    for name in ("forwards", "torch", "blas", "wait", "loads", "policies"):
+    for name in ("forwards", "torch", "blas", "wait", "timeout", "loads", "policies"):
         setattr(a, name, [v for v in getattr(a, name).split(",") if v])
     bad = [v for v in a.loads if v not in ("quiet", "loaded")]
     if a.policies:
         parsed = []
         for v in a.policies:
             parts = v.split("/")
-            if len(parts) != 3 or not all(x.isdigit() and int(x) > 0 for x in parts[:2]) or \
-                    parts[2] not in ("unset", "passive", "active"):
+            if len(parts) == 3:
+                parts.append("unset")
+            if len(parts) != 4 or not all(x.isdigit() and int(x) > 0 for x in parts[:2]) or \
+                    parts[2] not in ("unset", "passive", "active") or not valid_timeout(parts[3]):
                 bad.append(v)
             else:
-                parsed.append({"torch": parts[0], "blas": parts[1], "wait": parts[2]})
+                parsed.append({"torch": parts[0], "blas": parts[1], "wait": parts[2], "timeout": parts[3]})
         a.policies = parsed
     else:
         bad += [v for v in a.wait if v not in ("unset", "passive", "active")]
-        a.policies = [{"torch": t, "blas": b, "wait": w} for t, b, w in itertools.product(a.torch, a.blas, a.wait)]
+        bad += [v for v in a.timeout if not valid_timeout(v)]
+        a.policies = [{"torch": t, "blas": b, "wait": w, "timeout": o}
+                      for t, b, w, o in itertools.product(a.torch, a.blas, a.wait, a.timeout)]
     if bad or a.repetitions < 1 or a.rounds < 1 or not os.access(a.benchmark, os.X_OK):
         p.error("bad --loads/--wait/--policies value %s (a policy is TORCH/BLAS/WAIT, e.g. 2/1/active), "
                 "--repetitions or --rounds < 1, or %s is not an executable (build it: "
@@ -78,11 +92,17 @@ def parse_args():
 
 def run_policy(args, policy):
     env = dict(os.environ)
-    env.pop("OMP_WAIT_POLICY", None)
+    for name in ("OMP_WAIT_POLICY", "OPENBLAS_THREAD_TIMEOUT", "POSEVOTE_LOAD_TIME_DEFAULTS",
+                 "POSEVOTE_KEEP_LIBRARY_DEFAULTS"):
+        env.pop(name, None)
     env["POSEVOTE_TORCH_THREADS"] = policy["torch"]
     env["POSEVOTE_THREADS"] = policy["blas"]
     if policy["wait"] != "unset":
         env["OMP_WAIT_POLICY"] = policy["wait"].upper()
+    if policy["timeout"] != "unset":
+        env["OPENBLAS_THREAD_TIMEOUT"] = policy["timeout"]
+    if "unset" in (policy["wait"], policy["timeout"]):
+        env["POSEVOTE_KEEP_LIBRARY_DEFAULTS"] = "1"
     flt = "^BM_Forward/(%s)/" % "|".join(args.forwards)
     with tempfile.NamedTemporaryFile(suffix=".json") as out:
         cmd = [args.benchmark, "--benchmark_filter=" + flt, "--benchmark_repetitions=%d" % args.repetitions,
@@ -108,9 +128,11 @@ def main():
     args = parse_args()
     policies = args.policies
     cores = str(os.cpu_count())
-    today = dict(DEFAULT, blas=cores)
-    if today not in policies:
-        policies.insert(0, today)
+    today = dict(DEFAULT, torch=cores, blas=cores)
+    before = dict(BEFORE, blas=cores)
+    for p in (before, today):
+        if p not in policies:
+            policies.insert(0, p)
     doctor = subprocess.run([args.posevote, "doctor"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True).stdout \
         if os.access(args.posevote, os.X_OK) else ""
     report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -124,8 +146,9 @@ def main():
             runs = [{} for _ in policies]
             for round_index in range(args.rounds):
                 for i, policy in enumerate(policies):
-                    print("%s round %d/%d torch %s blas %s wait %s ..." % (load, round_index + 1, args.rounds,
-                          policy["torch"], policy["blas"], policy["wait"]), file=sys.stderr, flush=True)
+                    print("%s round %d/%d torch %s blas %s wait %s timeout %s ..." % (
+                          load, round_index + 1, args.rounds, policy["torch"], policy["blas"], policy["wait"],
+                          policy["timeout"]), file=sys.stderr, flush=True)
                     times = run_policy(args, policy)
                     for name, t in times.items():
                         runs[i].setdefault(name, []).extend(t)
@@ -142,16 +165,17 @@ def main():
 
     # The table: one row per policy, best / median ms per forward and load.
     cols = [(load, f) for load in args.loads for f in args.forwards]
-    print("| torch | blas | wait | " + " | ".join("%s %s" % (f, load) for load, f in cols) + " |")
-    print("|---|---|---|" + "---|" * len(cols))
+    print("| torch | blas | wait | timeout | " + " | ".join("%s %s" % (f, load) for load, f in cols) + " |")
+    print("|---|---|---|---|" + "---|" * len(cols))
     for policy in policies:
         cells = []
         for load, f in cols:
             row = next(r for r in report["results"] if r["load"] == load and r["policy"] == policy)
             t = row["forwards"].get(f)
             cells.append("%.1f / %.1f" % (t["best_ms"], t["median_ms"]) if t else "-")
-        mark = " (default)" if policy == today else ""
-        print("| %s | %s | %s%s | %s |" % (policy["torch"], policy["blas"], policy["wait"], mark, " | ".join(cells)))
+        mark = " (default)" if policy == today else (" (before)" if policy == before else "")
+        print("| %s | %s | %s | %s%s | %s |" % (policy["torch"], policy["blas"], policy["wait"], policy["timeout"], mark,
+                                              " | ".join(cells)))
     print("(best / median of %d forwards (%d rounds of %d), ms; load average %.2f before, %.2f after; niceness %d)" %
           (args.repetitions * args.rounds, args.rounds, args.repetitions, report["loadavg_before"][0],
            report["loadavg_after"][0], report["niceness"]))

@@ -11,13 +11,16 @@ function(posevote_add_test)
     # Later flags win, so this overrides CMAKE_CXX_FLAGS_RELEASE's -O3 for these sources alone.
     target_compile_options(${T_NAME} PRIVATE $<$<CONFIG:Release,RelWithDebInfo>:-O1>)
   endif()
-  target_link_libraries(${T_NAME} PRIVATE posevote_core GTest::gtest GTest::gtest_main ${T_LIBS})
+  target_link_libraries(${T_NAME} PRIVATE posevote_core posevote_preinit GTest::gtest GTest::gtest_main ${T_LIBS})
   target_compile_definitions(${T_NAME} PRIVATE
     POSEVOTE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     POSEVOTE_BINARY_DIR="${PROJECT_BINARY_DIR}"
     POSEVOTE_BUILD_PLUGIN_DIR="${POSEVOTE_BUILD_PLUGIN_DIR}")
   add_test(NAME ${T_NAME} COMMAND ${T_NAME} --gtest_brief=1)
-  set_tests_properties(${T_NAME} PROPERTIES ENVIRONMENT "POSEVOTE_PLUGIN_PATH=")
+  # The thread policy's load-time defaults already in the environment (util/thread_policy.h), so
+  # that no binary starts itself a second time to add them; the doctor test unsets them.
+  set_tests_properties(${T_NAME} PROPERTIES ENVIRONMENT
+    "POSEVOTE_PLUGIN_PATH=;OMP_WAIT_POLICY=PASSIVE;OPENBLAS_THREAD_TIMEOUT=20;POSEVOTE_LOAD_TIME_DEFAULTS=OMP_WAIT_POLICY,OPENBLAS_THREAD_TIMEOUT")
   if(T_PLUGINS)
     get_property(plugin_targets GLOBAL PROPERTY POSEVOTE_PLUGIN_TARGETS)
     if(plugin_targets)

@@ -9,7 +9,18 @@ The C++ core (posevote._posevote) with numpy in and out; see docs/python.md.
 posevote.compat holds drop-ins for the reference implementations' voting functions
 (FFB6D/PVN3D MeanShiftTorch, DFTr's linear_decode_point, best_fit_transform, cal_auc);
 """
-from . import _posevote
+import os as _os
+
+# The thread policy's load-time parts (core/include/posevote/util/thread_policy.h): libgomp and
+# OpenBLAS read these when they load, which is when the extension (or a learned plugin) loads them,
+# so they go into the environment first, unless it sets them or asks for the libraries' defaults.
+# (A process that loaded torch before posevote keeps what those libraries read then.)
+if not _os.environ.get("POSEVOTE_KEEP_LIBRARY_DEFAULTS"):
+    for _name, _value in (("OMP_WAIT_POLICY", "PASSIVE"), ("OPENBLAS_THREAD_TIMEOUT", "20")):
+        if not _os.environ.get(_name):
+            _os.environ[_name] = _value
+
+from . import _posevote  # noqa: E402
 from ._posevote import (  # noqa: F401
     AbiMismatchError,
     AlreadyExistsError,

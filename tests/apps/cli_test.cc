@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "posevote/util/thread_policy.h"
 #include "posevote/geometry/keypoints.h"
 #include "posevote/geometry/mesh.h"
 #include "posevote/io/keypoints.h"
@@ -299,19 +300,36 @@ TEST(Cli, ALibraryThatDoesNotMatchItsManifestIsRefusedWhenComposed) {
 
 #ifdef POSEVOTE_WITH_TORCH
 TEST(Cli, DoctorReportsOpenBlasAndTheThreadPolicy) {
-  // util::DefaultThreadPolicy (util/thread_policy.h): OpenBLAS on every core, torch's OpenMP on
-  // one thread, libgomp's own wait policy; each part from the environment when it is set there.
-  const std::string clean = "env -u OMP_WAIT_POLICY -u OMP_NUM_THREADS -u POSEVOTE_THREADS -u POSEVOTE_TORCH_THREADS";
+  // util::DefaultThreadPolicy (util/thread_policy.h): torch and OpenBLAS on every core, libgomp's
+  // and OpenBLAS's idle threads sleeping soon; each part from the environment when it is set
+  // there. Started without the load-time variables, the executable starts itself again with them
+  // (the .preinit_array entry), so what doctor reports is what libgomp and OpenBLAS read.
+  const std::string clean = "env -u OMP_WAIT_POLICY -u OPENBLAS_THREAD_TIMEOUT -u POSEVOTE_LOAD_TIME_DEFAULTS "
+                            "-u POSEVOTE_KEEP_LIBRARY_DEFAULTS -u OMP_NUM_THREADS -u POSEVOTE_THREADS "
+                            "-u POSEVOTE_TORCH_THREADS";
   const CliRun r = Posevote("doctor --json --matmul-size 256", clean);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto doc = nlohmann::json::parse(r.output);
   EXPECT_TRUE(Contains(doc["blas"]["library"].get<std::string>(), "openblas")) << r.output;
   const int cores = static_cast<int>(std::thread::hardware_concurrency());
+  const util::ThreadPolicy defaults = util::DefaultThreadPolicy(cores);
   EXPECT_EQ(doc["threads"]["blas"].get<int>(), cores) << r.output;
-  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), 1) << r.output;
-  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), 1) << r.output;
-  EXPECT_EQ(doc["threads"]["omp_wait_policy"].get<std::string>(), "unset") << r.output;
+  EXPECT_EQ(doc["threads"]["torch_intraop"].get<int>(), defaults.torch_threads) << r.output;
+  EXPECT_EQ(doc["threads"]["openmp_max"].get<int>(), defaults.torch_threads) << r.output;
+  EXPECT_EQ(doc["threads"]["omp_wait_policy"].get<std::string>(), util::kDefaultOmpWaitPolicy) << r.output;
+  EXPECT_EQ(doc["threads"]["openblas_thread_timeout"].get<std::string>(), util::kDefaultOpenblasThreadTimeout)
+      << r.output;
   EXPECT_EQ(doc["threads"]["policy"]["torch"].get<std::string>(), "default") << r.output;
+  EXPECT_EQ(doc["threads"]["policy"]["omp_wait_policy"].get<std::string>(), "default") << r.output;
+  EXPECT_EQ(doc["threads"]["policy"]["openblas_thread_timeout"].get<std::string>(), "default") << r.output;
+
+  // POSEVOTE_KEEP_LIBRARY_DEFAULTS: no restart, the libraries' own defaults.
+  const CliRun kept = Posevote("doctor --json --matmul-size 16", clean + " POSEVOTE_KEEP_LIBRARY_DEFAULTS=1");
+  ASSERT_EQ(kept.exit_code, 0) << kept.output;
+  const auto kept_doc = nlohmann::json::parse(kept.output);
+  EXPECT_EQ(kept_doc["threads"]["omp_wait_policy"].get<std::string>(), "unset") << kept.output;
+  EXPECT_EQ(kept_doc["threads"]["policy"]["openblas_thread_timeout"].get<std::string>(), "library default")
+      << kept.output;
   EXPECT_GT(doc["matmul"]["gflops"].get<double>(), 0.0);
 
   // Each part from the environment instead (OMP_NUM_THREADS, as torchrun sets it, for torch's).

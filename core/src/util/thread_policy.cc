@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdlib>
+#include <cstring>
+#include <unistd.h>
 #include <thread>
 
 namespace posevote::util {
@@ -19,15 +21,73 @@ int PositiveFromEnvironment(const char* name) {
   return static_cast<int>(parsed);
 }
 
+// The variable naming the load-time parts that posevote put into the environment (so that a
+// process, and the processes it starts, report them as the default, not as the user's).
+constexpr const char* kLoadTimeMarker = "POSEVOTE_LOAD_TIME_DEFAULTS";
+
+// The value of NAME in envp (nullptr when absent); plain code, no libc state (it runs before libc's
+// own initialiser has set environ).
+const char* Lookup(char** envp, const char* name) {
+  const std::size_t length = std::strlen(name);
+  for (char** e = envp; e != nullptr && *e != nullptr; ++e) {
+    if (std::strncmp(*e, name, length) == 0 && (*e)[length] == '=') return *e + length + 1;
+  }
+  return nullptr;
+}
+
+bool NonEmpty(const char* value) { return value != nullptr && *value != '\0'; }
+
+// The source of a load-time part: "default" when posevote set it, the variable's name when the
+// environment did, "library default" when it is unset.
+std::string LoadTimeSource(const char* name, std::string* value) {
+  const char* v = std::getenv(name);
+  *value = v == nullptr ? "" : v;
+  if (!NonEmpty(v)) return "library default";
+  const char* marker = std::getenv(kLoadTimeMarker);
+  return marker != nullptr && std::strstr(marker, name) != nullptr ? "default" : name;
+}
+
 }  // namespace
 
+extern "C" void posevote_apply_load_time_thread_policy(int /*argc*/, char** argv, char** envp) {
+  // The environment is read here from envp: at .preinit_array time libc has not yet set environ,
+  // and what is set here could not survive its initialiser anyway. So a process started without
+  // the variables starts itself again, once, with them added (the new image finds them set).
+  if (envp == nullptr || argv == nullptr || NonEmpty(Lookup(envp, "POSEVOTE_KEEP_LIBRARY_DEFAULTS"))) return;
+  const bool add_wait = !NonEmpty(Lookup(envp, "OMP_WAIT_POLICY"));
+  const bool add_timeout = !NonEmpty(Lookup(envp, "OPENBLAS_THREAD_TIMEOUT"));
+  if (!add_wait && !add_timeout) return;
+  // kDefaultOmpWaitPolicy and kDefaultOpenblasThreadTimeout, spelt out (static storage: no allocation
+  // this early); Cli.DoctorReportsOpenBlasAndTheThreadPolicy checks that they agree.
+  static char wait[] = "OMP_WAIT_POLICY=PASSIVE";
+  static char timeout[] = "OPENBLAS_THREAD_TIMEOUT=20";
+  static char marker_both[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OMP_WAIT_POLICY,OPENBLAS_THREAD_TIMEOUT";
+  static char marker_wait[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OMP_WAIT_POLICY";
+  static char marker_timeout[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OPENBLAS_THREAD_TIMEOUT";
+  std::size_t count = 0;
+  while (envp[count] != nullptr) ++count;
+  if (count > 65536) return;
+  char** fresh = static_cast<char**>(__builtin_alloca((count + 4) * sizeof(char*)));
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    if (std::strncmp(envp[i], "POSEVOTE_LOAD_TIME_DEFAULTS=", 28) != 0) fresh[n++] = envp[i];
+  }
+  if (add_wait) fresh[n++] = wait;
+  if (add_timeout) fresh[n++] = timeout;
+  fresh[n++] = add_wait && add_timeout ? marker_both : (add_wait ? marker_wait : marker_timeout);
+  fresh[n] = nullptr;
+  execve("/proc/self/exe", argv, fresh);  // returns only on failure: go on with the libraries' defaults
+}
+
 ThreadPolicy DefaultThreadPolicy(int hardware_threads) {
-  // Measured on the quiet 2-core machine (docs/benchmarks.md, "Thread policy"): the GEMMs of
-  // convolutions, linear layers and attention on every core through OpenBLAS, torch's own
-  // operators on one thread (its OpenMP workers would spin and take the cores from OpenBLAS's).
+  // Measured on the quiet 2-core machine and beside a competing process (docs/benchmarks.md,
+  // "Thread policy"): torch's own operators (oneDNN's convolutions among them) and OpenBLAS's GEMMs
+  // each on every core, neither library's idle threads spinning (the load-time parts).
   ThreadPolicy policy;
-  policy.torch_threads = 1;
+  policy.torch_threads = std::max(1, hardware_threads);
   policy.blas_threads = std::max(1, hardware_threads);
+  policy.omp_wait_policy = kDefaultOmpWaitPolicy;
+  policy.blas_timeout = kDefaultOpenblasThreadTimeout;
   return policy;
 }
 
@@ -48,10 +108,8 @@ ThreadPolicy CurrentThreadPolicy(int requested_blas_threads) {
     policy.blas_threads = blas;
     policy.blas_source = "POSEVOTE_THREADS";
   }
-  if (const char* wait = std::getenv("OMP_WAIT_POLICY"); wait != nullptr) {
-    policy.omp_wait_policy = wait;
-    policy.wait_source = "OMP_WAIT_POLICY";
-  }
+  policy.wait_source = LoadTimeSource("OMP_WAIT_POLICY", &policy.omp_wait_policy);
+  policy.timeout_source = LoadTimeSource("OPENBLAS_THREAD_TIMEOUT", &policy.blas_timeout);
   return policy;
 }
 
@@ -60,7 +118,10 @@ std::string DescribeThreadPolicy(const ThreadPolicy& policy) {
          std::to_string(policy.blas_threads) + " (" + policy.blas_source + "), OMP_WAIT_POLICY " +
          (policy.omp_wait_policy.empty() ? std::string("unset: libgomp's default, spin a while then sleep")
                                          : policy.omp_wait_policy) +
-         " (" + policy.wait_source + ")";
+         " (" + policy.wait_source + "), OPENBLAS_THREAD_TIMEOUT " +
+         (policy.blas_timeout.empty() ? std::string("unset: OpenBLAS's default, spin 2^28 cycles")
+                                      : policy.blas_timeout) +
+         " (" + policy.timeout_source + ")";
 }
 
 }  // namespace posevote::util
