@@ -11,6 +11,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "posevote/nn/runtime.h"
 #include "posevote/nn/input.h"
 #include "posevote/nn/loss.h"
 #include "posevote/nn/targets.h"
@@ -363,6 +364,50 @@ TEST(TrainerTest, ResumeContinuesIdentically) {
   EXPECT_EQ(lines, 7);
   fs::remove_all(full);
   fs::remove_all(part);
+}
+
+// train.precision bf16: the same run under bfloat16 autocast. Its losses differ from float32's
+// (the autocast is on) by the size of bfloat16's rounding, and it learns as well.
+TEST(TrainerTest, Bf16PrecisionTrainsUnderAutocast) {
+  if (const std::string why = Bf16Unavailable(); !why.empty()) GTEST_SKIP() << why;
+  const TrainingSet set = SmallSet(4);
+  const auto run = [&](pipeline::TrainPrecision precision, const fs::path& dir) {
+    pipeline::TrainOptions o = FastOptions(6);
+    o.precision = precision;
+    auto trainer = Trainer::Create(MakeModel(11), o, SmallPreprocess(), set, dir);
+    EXPECT_TRUE(trainer.ok()) << trainer.status().ToString();
+    std::vector<StepRecord> steps;
+    TrainerCallbacks cb;
+    cb.on_step = [&](const StepRecord& r) { steps.push_back(r); };
+    auto summary = trainer.value()->Run(false, cb);
+    EXPECT_TRUE(summary.ok()) << summary.status().ToString();
+    return steps;
+  };
+  const fs::path a = FreshDir("fp32"), b = FreshDir("bf16");
+  const std::vector<StepRecord> fp32 = run(pipeline::TrainPrecision::kFloat32, a);
+  const std::vector<StepRecord> bf16 = run(pipeline::TrainPrecision::kBf16, b);
+  ASSERT_EQ(fp32.size(), 12u);
+  ASSERT_EQ(bf16.size(), 12u);
+  EXPECT_NE(bf16[0].total, fp32[0].total);                           // autocast changed the arithmetic
+  EXPECT_NEAR(bf16[0].total, fp32[0].total, 0.02 * fp32[0].total);  // by bfloat16's rounding, no more
+  for (const StepRecord& r : bf16) EXPECT_TRUE(std::isfinite(r.total)) << "step " << r.step;
+  const double first = (bf16[0].total + bf16[1].total) / 2, last = (bf16[10].total + bf16[11].total) / 2;
+  EXPECT_LT(last, 0.8 * first);
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+TEST(TrainerTest, Bf16PrecisionIsRefusedWithoutTheInstructions) {
+  ::setenv("POSEVOTE_ASSUME_NO_BF16", "1", 1);
+  pipeline::TrainOptions o = FastOptions(1);
+  o.precision = pipeline::TrainPrecision::kBf16;
+  const TrainingSet set = SmallSet(2);
+  auto trainer = Trainer::Create(MakeModel(1), o, SmallPreprocess(), set, FreshDir("nobf16"));
+  ::unsetenv("POSEVOTE_ASSUME_NO_BF16");
+  ASSERT_FALSE(trainer.ok());
+  EXPECT_EQ(trainer.status().code(), util::StatusCode::kFailedPrecondition);
+  EXPECT_NE(trainer.status().message().find("train.precision bf16"), std::string::npos) << trainer.status().message();
+  EXPECT_NE(trainer.status().message().find("use train.precision: float32"), std::string::npos);
 }
 
 TEST(TrainerTest, ResumeWithoutStateIsAnError) {

@@ -1,4 +1,5 @@
 #include "posevote/nn/trainer.h"
+#include "posevote/nn/runtime.h"
 
 #include "posevote/nn/batch_norm_layers.h"
 
@@ -68,6 +69,23 @@ double CyclicLearningRate(std::int64_t step, std::int64_t step_size_up, double b
 }
 
 namespace {
+
+// The model's forward at the run's precision: under bfloat16 autocast for bf16, its outputs then
+// back in float32, so that the loss (and the offsets' small differences) is computed as for float32.
+util::Result<VectorFieldHead::Output> ForwardAtPrecision(TrainableModel& model, const NetworkInput& input,
+                                                        pipeline::TrainPrecision precision) {
+  const bool bf16 = precision == pipeline::TrainPrecision::kBf16;
+  util::Result<VectorFieldHead::Output> out = [&] {
+    const ScopedBf16Autocast autocast(bf16);
+    return model.forward(input);
+  }();
+  if (bf16 && out.ok()) {
+    for (at::Tensor* t : {&out->seg_logits, &out->offsets, &out->confidences}) {
+      if (t->defined()) *t = t->to(at::kFloat);
+    }
+  }
+  return out;
+}
 
 std::uint64_t Mix(std::uint64_t a, std::uint64_t b, std::uint64_t c = 0) {
   // splitmix64 over the combined words: independent streams for (seed, epoch, position).
@@ -331,6 +349,12 @@ util::Result<std::unique_ptr<Trainer>> Trainer::Create(TrainableModel model, con
     return util::InvalidArgument("the model needs a module, a forward pass, save and load");
   }
   if (options.max_lr < options.base_lr) return util::InvalidArgument("train.max_lr must be >= train.base_lr");
+  if (options.precision == pipeline::TrainPrecision::kBf16) {
+    if (const std::string why = Bf16Unavailable(); !why.empty()) {
+      return util::FailedPrecondition("train.precision bf16 needs AVX-512 BF16 and oneDNN, but " + why +
+                                      "; use train.precision: float32");
+    }
+  }
   auto impl = std::make_unique<Impl>();
   impl->model = std::move(model);
   impl->options = options;
@@ -510,7 +534,7 @@ util::Result<TrainSummary> Trainer::Run(bool resume, const TrainerCallbacks& cal
                              0x57E9 + static_cast<std::uint64_t>(m.rank())));
       const std::string where = "epoch " + std::to_string(epoch) + " step " + std::to_string(step + 1);
       if (m.bn_sync) m.bn_sync->Begin(where);
-      const util::Result<VectorFieldHead::Output> out = m.model.forward(batch.value().input);
+      util::Result<VectorFieldHead::Output> out = ForwardAtPrecision(m.model, batch.value().input, opt.precision);
       if (m.bn_sync && !m.bn_sync->ok()) return m.bn_sync->End();
       if (!out.ok()) return util::Status(out.status().code(), where + ": " + out.status().message());
       const LossTerms terms = ComputeLoss(*out, batch.value().targets, opt.loss);

@@ -91,6 +91,9 @@ config::OptionsSchema<TrainOptions> MakeTrainSchema() {
       .Help("with several processes: BatchNorm statistics of the global batch, all-reduced over the ranks (false = each rank's own)");
   s.Add("canonical_symmetric_targets", &TrainOptions::canonical_symmetric_targets)
       .Help("offset targets of a symmetric object from its canonical equivalent pose (false = the raw pose, as the reference)");
+  s.Add("precision", &TrainOptions::precision)
+      .Choices({{"float32", TrainPrecision::kFloat32}, {"bf16", TrainPrecision::kBf16}})
+      .Help("forward and backward in float32, or under bfloat16 autocast (CPUs with AVX-512 BF16; float32 weights and loss)");
   s.AddNested("loss", &TrainOptions::loss, MakeLossSchema()).Help("loss weights (DFTr of_l1_loss + focal)");
   s.AddNested("augment", &TrainOptions::augment, MakeAugmentSchema()).Help("training augmentation");
   return s;

@@ -25,6 +25,15 @@ enum class NormalEstimator {
   kNone,       // "none": no normals (the cloud's normal rows are 0)
 };
 
+// The arithmetic of training's forward and backward passes (`train.precision`): float32, or
+// bfloat16 autocast for the convolutions, linear layers and matrix products (nn::ScopedBf16Autocast,
+// as predictor/learned's `precision: bf16` runs inference), with float32 weights, optimiser and
+// loss. The schema reads and writes float32, bf16.
+enum class TrainPrecision {
+  kFloat32,  // "float32"
+  kBf16,     // "bf16": CPUs with AVX-512 BF16 only (nn::Bf16Unavailable)
+};
+
 // Preprocessing of a frame into an Observation (Pipeline::Preprocess).
 struct PreprocessOptions {
   int num_points = 12800;  // N sampled points (reference: 12 800)
@@ -82,6 +91,7 @@ struct TrainOptions {
   // Targets of an object with symmetries from its canonical equivalent pose
   // (nn::ComputePointTargets); false = the raw ground-truth pose, as the reference does.
   bool canonical_symmetric_targets = false;
+  TrainPrecision precision = TrainPrecision::kFloat32;
   LossOptions loss;
   AugmentOptions augment;
 };
