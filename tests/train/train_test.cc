@@ -290,9 +290,12 @@ fs::path FreshDir(const std::string& name) {
 }
 
 std::vector<StepRecord> RunTraining(const TrainingSet& set, const fs::path& dir, int epochs, bool resume,
-                                    std::uint64_t init_seed = 11) {
+                                    std::uint64_t init_seed = 11,
+                                    pipeline::TrainPrecision precision = pipeline::TrainPrecision::kFloat32) {
   TrainableModel model = MakeModel(init_seed);
-  auto trainer = Trainer::Create(model, FastOptions(epochs), SmallPreprocess(), set, dir);
+  pipeline::TrainOptions options = FastOptions(epochs);
+  options.precision = precision;
+  auto trainer = Trainer::Create(model, options, SmallPreprocess(), set, dir);
   EXPECT_TRUE(trainer.ok()) << trainer.status().ToString();
   std::vector<StepRecord> steps;
   TrainerCallbacks cb;
@@ -371,21 +374,9 @@ TEST(TrainerTest, ResumeContinuesIdentically) {
 TEST(TrainerTest, Bf16PrecisionTrainsUnderAutocast) {
   if (const std::string why = Bf16Unavailable(); !why.empty()) GTEST_SKIP() << why;
   const TrainingSet set = SmallSet(4);
-  const auto run = [&](pipeline::TrainPrecision precision, const fs::path& dir) {
-    pipeline::TrainOptions o = FastOptions(6);
-    o.precision = precision;
-    auto trainer = Trainer::Create(MakeModel(11), o, SmallPreprocess(), set, dir);
-    EXPECT_TRUE(trainer.ok()) << trainer.status().ToString();
-    std::vector<StepRecord> steps;
-    TrainerCallbacks cb;
-    cb.on_step = [&](const StepRecord& r) { steps.push_back(r); };
-    auto summary = trainer.value()->Run(false, cb);
-    EXPECT_TRUE(summary.ok()) << summary.status().ToString();
-    return steps;
-  };
   const fs::path a = FreshDir("fp32"), b = FreshDir("bf16");
-  const std::vector<StepRecord> fp32 = run(pipeline::TrainPrecision::kFloat32, a);
-  const std::vector<StepRecord> bf16 = run(pipeline::TrainPrecision::kBf16, b);
+  const std::vector<StepRecord> fp32 = RunTraining(set, a, 6, false);
+  const std::vector<StepRecord> bf16 = RunTraining(set, b, 6, false, 11, pipeline::TrainPrecision::kBf16);
   ASSERT_EQ(fp32.size(), 12u);
   ASSERT_EQ(bf16.size(), 12u);
   EXPECT_NE(bf16[0].total, fp32[0].total);                           // autocast changed the arithmetic
