@@ -36,6 +36,7 @@
 #include "posevote/pipeline/pipeline.h"
 #include "posevote/synth/scene.h"
 #include "posevote/plugin/loader.h"
+#include "posevote/util/strings.h"
 
 namespace posevote {
 namespace {
@@ -101,8 +102,7 @@ void BM_Forward(benchmark::State& state, const std::string& config_name, bool bf
   std::vector<std::string> order;
   // POSEVOTE_STAGE_PEAK=1: the process's peak resident memory after each stage of the warm-up
   // forward (counters hwm_<stage>_MiB), which shows the stage that sets the peak.
-  const char* stage_peak_env = std::getenv("POSEVOTE_STAGE_PEAK");
-  bool stage_peak = stage_peak_env != nullptr && *stage_peak_env != '\0' && std::string(stage_peak_env) != "0";
+  bool stage_peak = util::EnvironmentSwitch("POSEVOTE_STAGE_PEAK");
   std::map<std::string, double> stage_hwm;
   (*net)->set_timing_hook([&](const std::string& stage, double ms) {
     if (!stage_ms.count(stage)) order.push_back(stage);

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "posevote/util/allocator.h"
+#include "posevote/util/strings.h"
 #include "posevote/util/thread_policy.h"
 
 namespace posevote::nn {
@@ -113,8 +114,7 @@ double MeasureMatmulGflops(int n, int repeats) {
 }
 
 std::string Bf16Unavailable() {
-  const char* assume_none = std::getenv("POSEVOTE_ASSUME_NO_BF16");
-  const bool forced = assume_none != nullptr && *assume_none != '\0' && std::string(assume_none) != "0";
+  const bool forced = util::EnvironmentSwitch("POSEVOTE_ASSUME_NO_BF16");
   unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
   const bool has_leaf = __get_cpuid_count(7, 1, &eax, &ebx, &ecx, &edx) != 0;
   if (forced || !has_leaf || (eax & (1u << 5)) == 0) {

@@ -1,7 +1,7 @@
 #include "posevote/nn/trainer.h"
-#include "posevote/nn/runtime.h"
 
 #include "posevote/nn/batch_norm_layers.h"
+#include "posevote/nn/runtime.h"
 
 #include <torch/torch.h>
 

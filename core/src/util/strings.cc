@@ -1,6 +1,7 @@
 #include "posevote/util/strings.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <numeric>
 
 namespace posevote::util {
@@ -64,5 +65,10 @@ std::vector<std::string> Split(std::string_view text, char separator) {
 
 bool StartsWith(std::string_view text, std::string_view prefix) { return text.starts_with(prefix); }
 bool EndsWith(std::string_view text, std::string_view suffix) { return text.ends_with(suffix); }
+
+bool EnvironmentSwitch(const char* name) {
+  const char* value = std::getenv(name);
+  return value != nullptr && *value != '\0' && std::string_view(value) != "0";
+}
 
 }  // namespace posevote::util

@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <initializer_list>
 #include <unistd.h>
 #include <thread>
 
@@ -21,21 +22,35 @@ int PositiveFromEnvironment(const char* name) {
   return static_cast<int>(parsed);
 }
 
-// The variable naming the load-time parts that posevote put into the environment (so that a
-// process, and the processes it starts, report them as the default, not as the user's).
+// The load-time variables and the one naming those that posevote put into the environment (so
+// that a process, and the processes it starts, report them as the default, not as the user's).
+constexpr const char* kWaitVariable = "OMP_WAIT_POLICY";
+constexpr const char* kTimeoutVariable = "OPENBLAS_THREAD_TIMEOUT";
 constexpr const char* kLoadTimeMarker = "POSEVOTE_LOAD_TIME_DEFAULTS";
 
-// The value of NAME in envp (nullptr when absent); plain code, no libc state (it runs before libc's
-// own initialiser has set environ).
-const char* Lookup(char** envp, const char* name) {
+// Whether `entry` ("NAME=value") sets NAME; plain code, no libc state (the preinit entry runs before
+// libc's own initialiser has set environ).
+bool Sets(const char* entry, const char* name) {
   const std::size_t length = std::strlen(name);
+  return std::strncmp(entry, name, length) == 0 && entry[length] == '=';
+}
+
+// The value of NAME in envp (nullptr when absent).
+const char* Lookup(char** envp, const char* name) {
   for (char** e = envp; e != nullptr && *e != nullptr; ++e) {
-    if (std::strncmp(*e, name, length) == 0 && (*e)[length] == '=') return *e + length + 1;
+    if (Sets(*e, name)) return *e + std::strlen(name) + 1;
   }
   return nullptr;
 }
 
 bool NonEmpty(const char* value) { return value != nullptr && *value != '\0'; }
+
+// Appends `text` to the entry being written at `*end` (within `limit`); no allocation.
+void Append(char** end, const char* limit, const char* text) {
+  const std::size_t length = std::min<std::size_t>(std::strlen(text), static_cast<std::size_t>(limit - *end));
+  std::memcpy(*end, text, length);
+  *end += length;
+}
 
 // The source of a load-time part: "default" when posevote set it, the variable's name when the
 // environment did, "library default" when it is unset.
@@ -54,27 +69,32 @@ extern "C" void posevote_apply_load_time_thread_policy(int /*argc*/, char** argv
   // and what is set here could not survive its initialiser anyway. So a process started without
   // the variables starts itself again, once, with them added (the new image finds them set).
   if (envp == nullptr || argv == nullptr || NonEmpty(Lookup(envp, "POSEVOTE_KEEP_LIBRARY_DEFAULTS"))) return;
-  const bool add_wait = !NonEmpty(Lookup(envp, "OMP_WAIT_POLICY"));
-  const bool add_timeout = !NonEmpty(Lookup(envp, "OPENBLAS_THREAD_TIMEOUT"));
+  const bool add_wait = !NonEmpty(Lookup(envp, kWaitVariable));
+  const bool add_timeout = !NonEmpty(Lookup(envp, kTimeoutVariable));
   if (!add_wait && !add_timeout) return;
-  // kDefaultOmpWaitPolicy and kDefaultOpenblasThreadTimeout, spelt out (static storage: no allocation
-  // this early); Cli.DoctorReportsOpenBlasAndTheThreadPolicy checks that they agree.
-  static char wait[] = "OMP_WAIT_POLICY=PASSIVE";
-  static char timeout[] = "OPENBLAS_THREAD_TIMEOUT=20";
-  static char marker_both[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OMP_WAIT_POLICY,OPENBLAS_THREAD_TIMEOUT";
-  static char marker_wait[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OMP_WAIT_POLICY";
-  static char marker_timeout[] = "POSEVOTE_LOAD_TIME_DEFAULTS=OPENBLAS_THREAD_TIMEOUT";
+  // The added entries, written from the constants into static storage (no allocation this early).
+  static char wait[64], timeout[64], marker[128];
+  const auto write = [](char* entry, std::size_t size, std::initializer_list<const char*> parts) {
+    char* end = entry;
+    for (const char* part : parts) Append(&end, entry + size - 1, part);
+    *end = '\0';
+  };
+  write(wait, sizeof wait, {kWaitVariable, "=", kDefaultOmpWaitPolicy});
+  write(timeout, sizeof timeout, {kTimeoutVariable, "=", kDefaultOpenblasThreadTimeout});
+  write(marker, sizeof marker,
+        {kLoadTimeMarker, "=", add_wait ? kWaitVariable : "", add_wait && add_timeout ? "," : "",
+         add_timeout ? kTimeoutVariable : ""});
   std::size_t count = 0;
   while (envp[count] != nullptr) ++count;
   if (count > 65536) return;
   char** fresh = static_cast<char**>(__builtin_alloca((count + 4) * sizeof(char*)));
   std::size_t n = 0;
   for (std::size_t i = 0; i < count; ++i) {
-    if (std::strncmp(envp[i], "POSEVOTE_LOAD_TIME_DEFAULTS=", 28) != 0) fresh[n++] = envp[i];
+    if (!Sets(envp[i], kLoadTimeMarker)) fresh[n++] = envp[i];
   }
   if (add_wait) fresh[n++] = wait;
   if (add_timeout) fresh[n++] = timeout;
-  fresh[n++] = add_wait && add_timeout ? marker_both : (add_wait ? marker_wait : marker_timeout);
+  fresh[n++] = marker;
   fresh[n] = nullptr;
   execve("/proc/self/exe", argv, fresh);  // returns only on failure: go on with the libraries' defaults
 }
@@ -108,8 +128,8 @@ ThreadPolicy CurrentThreadPolicy(int requested_blas_threads) {
     policy.blas_threads = blas;
     policy.blas_source = "POSEVOTE_THREADS";
   }
-  policy.wait_source = LoadTimeSource("OMP_WAIT_POLICY", &policy.omp_wait_policy);
-  policy.timeout_source = LoadTimeSource("OPENBLAS_THREAD_TIMEOUT", &policy.blas_timeout);
+  policy.wait_source = LoadTimeSource(kWaitVariable, &policy.omp_wait_policy);
+  policy.timeout_source = LoadTimeSource(kTimeoutVariable, &policy.blas_timeout);
   return policy;
 }
 

@@ -28,4 +28,7 @@ std::vector<std::string> Split(std::string_view text, char separator);
 bool StartsWith(std::string_view text, std::string_view prefix);
 bool EndsWith(std::string_view text, std::string_view suffix);
 
+// An environment variable used as a switch: on when it is set, non-empty and not "0".
+bool EnvironmentSwitch(const char* name);
+
 }  // namespace posevote::util

@@ -17,7 +17,7 @@
 //
 // The two load-time parts are put into the environment before any library loads: by
 // posevote_apply_load_time_thread_policy, which every posevote executable runs from its
-// .preinit_array (core/src/util/preinit_entry.cc), and by the Python package before it loads
+// .preinit_array (core/preinit/preinit_entry.cc), and by the Python package before it loads
 // its extension.
 #pragma once
 
