@@ -17,6 +17,18 @@ void AddWidthParam(config::OptionsSchema<Options>& schema, double Options::*memb
       .Help("channel multiplier: every layer has round(width x the reference's channels)");
 }
 
+// The `color_scale` param both backbones declare: the factor the cloud's colour rows (3–5, 0–255
+// as the references feed them) are multiplied by before the first layer. 1 (the default) is the
+// references' input; 1/255 puts the colours on the scale of the coordinates (m) and the unit
+// normals, so that the first layer's mix is not 100–400× dominated by colour (docs/training.md,
+// "What limits learning": the point branch's inputs).
+template <typename Options>
+void AddColorScaleParam(config::OptionsSchema<Options>& schema, double Options::*member) {
+  schema.Add("color_scale", member)
+      .Range(1e-6, 1)
+      .Help("factor on the cloud's rgb rows (0-255) before the first layer; 1 = the reference, 1/255 = unit scale");
+}
+
 // The channel count `base` of the reference network scaled by the `width` multiplier, rounded to
 // the nearest integer (width 1 gives the reference's channels exactly). May be 0 for a tiny
 // width: Bind refuses that with ChannelError.

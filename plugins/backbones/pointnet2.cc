@@ -4,6 +4,7 @@
 #include <sstream>
 #include <utility>
 
+#include "backbones/cloud_colors.h"
 #include "backbones/common.h"
 #include "backbones/pointnet2_grouping.h"
 #include "backbones/randla.h"  // GatherNeighbours
@@ -130,6 +131,7 @@ config::OptionsSchema<PointNet2Options> PointNet2Schema() {
       .Min(1e-6)
       .Help("ball query radii, 2 per level, level-major (PVN3D: 0.0175 0.025, 0.025 0.05, 0.05 0.1, 0.1 0.2)");
   s.Add("nsamples", &PointNet2Options::nsamples).Min(1).Help("neighbours per scale, 2 values (PVN3D: 16, 32)");
+  AddColorScaleParam(s, &PointNet2Options::color_scale);
   return s;
 }
 
@@ -286,7 +288,7 @@ util::Result<nn::FeatureExtractor::State> PointNet2Backbone::BeginImpl(const nn:
   if (device != torch::Device(torch::kCPU)) {
     for (at::Tensor& t : state.skips) t = t.to(device);
   }
-  state.features = input.cloud.narrow(1, 3, kInputFeatures);  // B×6×N
+  state.features = ScaleCloudColors(input.cloud.narrow(1, 3, kInputFeatures), 0, options_.color_scale);  // B×6×N
   return state;
 }
 

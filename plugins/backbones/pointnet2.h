@@ -46,6 +46,7 @@ struct PointNet2Options {
   std::vector<int> npoints = {2048, 1024, 512, 128};  // centres per set abstraction level
   std::vector<double> radii = {0.0175, 0.025, 0.025, 0.05, 0.05, 0.1, 0.1, 0.2};  // m, level-major: 2 per level
   std::vector<int> nsamples = {16, 32};           // neighbours per scale (the same at every level)
+  double color_scale = 1.0;                       // factor on the cloud's rgb rows (1 = the reference's 0–255)
 };
 
 config::OptionsSchema<PointNet2Options> PointNet2Schema();

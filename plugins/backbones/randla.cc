@@ -4,6 +4,7 @@
 #include <charconv>
 #include <utility>
 
+#include "backbones/cloud_colors.h"
 #include "backbones/common.h"
 #include "backbones/register.h"
 #include "posevote/nn/conv.h"
@@ -148,6 +149,7 @@ config::OptionsSchema<RandlaOptions> RandlaSchema() {
   s.Add("sub_sampling_ratio", &RandlaOptions::sub_sampling_ratio)
       .Range(2, 64)
       .Help("N_{l+1} = N_l / ratio; must equal the pyramid's sub_sampling_ratio");
+  AddColorScaleParam(s, &RandlaOptions::color_scale);
   return s;
 }
 
@@ -264,7 +266,7 @@ util::Status RandlaBackbone::CheckInput(const nn::NetworkInput& input) const {
 util::Result<nn::FeatureExtractor::State> RandlaBackbone::BeginImpl(const nn::NetworkInput& input) {
   PV_CHECK_MSG(net_ != nullptr, kKey << ": Begin before a successful Bind");
   State state;
-  state.features = net_->fc0(input.cloud);
+  state.features = net_->fc0(ScaleCloudColors(input.cloud, 3, options_.color_scale));
   return state;
 }
 

@@ -47,6 +47,7 @@ struct RandlaOptions {
   int levels = 4;              // encoder levels; must equal the pyramid's level count
   int neighbours = 16;         // k of the pyramid's kNN; must equal the pyramid's
   int sub_sampling_ratio = 4;  // N_{l+1} = floor(N_l / ratio), as the pyramid was built
+  double color_scale = 1.0;    // factor on the cloud's rgb rows before fc0 (1 = the reference's 0–255)
 };
 
 config::OptionsSchema<RandlaOptions> RandlaSchema();

@@ -281,6 +281,25 @@ TEST(Randla, SameSeedSameOutput) {
   EXPECT_FALSE(torch::equal(a, c));
 }
 
+// color_scale s multiplies the cloud's colour rows before fc0: the same weights on the original
+// input give what scale 1 gives on a cloud whose colours were multiplied by s, and the input itself
+// is left as it was.
+TEST(Randla, ColorScaleMultipliesTheColourRowsOnly) {
+  const NetworkInput input = MakeInput(120, 160, 2048, 4, 8);
+  const at::Tensor original = input.cloud.clone();
+  NetworkInput scaled = input;
+  scaled.cloud = input.cloud.clone();
+  scaled.cloud.narrow(1, 3, 3).div_(255.0);
+  RandlaOptions with_option = PointOptions(0.25);
+  with_option.color_scale = 1.0 / 255.0;
+  const auto a = SeededForward<RandlaBackbone>(with_option, 23, input, 120, 160, 2048);
+  const auto b = SeededForward<RandlaBackbone>(PointOptions(0.25), 23, scaled, 120, 160, 2048);
+  const auto c = SeededForward<RandlaBackbone>(PointOptions(0.25), 23, input, 120, 160, 2048);
+  EXPECT_TRUE(torch::allclose(a, b, 1e-4, 1e-5)) << (a - b).abs().max().item<float>();
+  EXPECT_FALSE(torch::allclose(a, c, 1e-3, 1e-3));
+  EXPECT_TRUE(torch::equal(input.cloud, original));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Hand computations
 
@@ -537,7 +556,7 @@ TEST(BackbonePlugins, RegisterBothKeysWithDocumentedParams) {
   EXPECT_EQ(ResNet34PspSchema().schema().Names(),
             (std::vector<std::string>{"width", "psp_sizes", "psp_dropout", "up_dropout", "final"}));
   EXPECT_EQ(RandlaSchema().schema().Names(),
-            (std::vector<std::string>{"width", "levels", "neighbours", "sub_sampling_ratio"}));
+            (std::vector<std::string>{"width", "levels", "neighbours", "sub_sampling_ratio", "color_scale"}));
   EXPECT_EQ(RegisterBackbonePlugins(registry).code(), util::StatusCode::kAlreadyExists);
 }
 

@@ -378,5 +378,34 @@ TEST(PointNet2Backbone, SameSeedSameWeightsAndOutputs) {
   EXPECT_FALSE(at::equal(run(1), run(2)));
 }
 
+// color_scale s multiplies the colour rows before the first layer: the same weights on the original
+// cloud give what scale 1 gives on a cloud whose colours were multiplied by s, and not what scale 1
+// gives on the original (the reference's input is unchanged by the default).
+TEST(PointNet2Backbone, ColorScaleMultipliesTheColourRowsOnly) {
+  backbones::PointNet2Options o;
+  o.width = 0.25;
+  o.npoints = {64, 32, 16, 4};
+  auto run = [&](double scale, const nn::NetworkInput& input) {
+    torch::manual_seed(3);
+    o.color_scale = scale;
+    backbones::PointNet2Backbone net(o);
+    EXPECT_TRUE(net.Bind(8, 8, 256).ok());
+    net.module()->eval();
+    at::NoGradGuard no_grad;
+    auto state = net.Begin(input).value();
+    for (const auto& stage : net.Stages()) EXPECT_TRUE(net.RunStage(stage.stage, input, state).ok()) << stage.stage;
+    return state.features;
+  };
+  const nn::NetworkInput input = CloudInput(1, 256, 41);
+  nn::NetworkInput scaled = input;
+  scaled.cloud = input.cloud.clone();
+  scaled.cloud.narrow(1, 3, 3).div_(255.0);
+  const at::Tensor original = input.cloud.clone();
+  const at::Tensor with_option = run(1.0 / 255.0, input);
+  EXPECT_TRUE(at::allclose(with_option, run(1.0, scaled), 1e-5, 1e-6));
+  EXPECT_FALSE(at::allclose(with_option, run(1.0, input), 1e-3, 1e-3));
+  EXPECT_TRUE(at::equal(input.cloud, original));  // the input itself is not scaled in place
+}
+
 }  // namespace
 }  // namespace posevote
