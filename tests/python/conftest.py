@@ -11,6 +11,12 @@ import posevote
 SOURCE_DIR = pathlib.Path(os.environ.get("POSEVOTE_SOURCE_DIR", pathlib.Path(__file__).resolve().parents[2]))
 
 
+def posevote_bin():
+    """The posevote executable: ctest sets POSEVOTE_BIN; by hand, that of the build tree the module comes from."""
+    default = pathlib.Path(posevote._posevote.__file__).resolve().parents[2] / "bin" / "posevote"
+    return os.environ.get("POSEVOTE_BIN", str(default))
+
+
 def make_votes(num_fields=9, num_points=2000, seed=0, noise=0.0, dtype=np.float32):
     """Keypoints, points around them and exact (or noisy) offsets = point − keypoint."""
     rng = np.random.default_rng(seed)

@@ -10,15 +10,9 @@ import pytest
 
 import posevote
 from posevote import replay
-from conftest import SOURCE_DIR
+from conftest import SOURCE_DIR, posevote_bin
 
 torch = pytest.importorskip("torch")
-
-
-def posevote_bin():
-    # ctest sets POSEVOTE_BIN; by hand, the executable of the build tree the module comes from.
-    default = pathlib.Path(posevote._posevote.__file__).resolve().parents[2] / "bin" / "posevote"
-    return os.environ.get("POSEVOTE_BIN", str(default))
 
 
 def run_eval(root, out, *extra):
