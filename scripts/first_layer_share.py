@@ -88,7 +88,7 @@ def main():
             groups = np.array([np.linalg.norm(row[0:3]), np.linalg.norm(row[3:6]), np.linalg.norm(row[6:9])])
             share = groups / groups.sum()
             print(f"  channel {c}: {share[0]:6.1%} / {share[1]:6.1%} / {share[2]:6.1%}   "
-                  f"(rgb / normal = {groups[1] / groups[2]:.0f}x)")
+                  f"(rgb / normal = {groups[1] / groups[2]:.3g}x)")
         w = tensors["point_backbone.dilated_res_blocks.0.lfa.mlp1.conv.weight"].double().numpy()
         w = w.reshape(w.shape[0], 10)
         print(f"  local spatial encoding (block 0): share of the local shape (|delta|, delta) against x_i")
