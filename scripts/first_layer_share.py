@@ -72,7 +72,10 @@ def main():
           f"rgb {np.round(rgb_sd, 1).tolist()} (0-255), normals 1/sqrt(3) = {1 / math.sqrt(3):.3f}, "
           f"16-NN delta {np.round(delta_sd, 4).tolist()} m, |delta| {dist_sd:.4f} m")
     for path in args.checkpoints:
-        ckpt = torch.load(path, map_location="cpu")
+        try:
+            ckpt = torch.load(path, map_location="cpu")
+        except (OSError, RuntimeError) as e:
+            sys.exit(f"error: {path}: cannot read a checkpoint ({e})")
         if not isinstance(ckpt, dict) or "tensors" not in ckpt or "config" not in ckpt:
             sys.exit(f"error: {path}: not a posevote checkpoint (expected the keys format, config, tensors)")
         tensors, config = ckpt["tensors"], yaml.safe_load(ckpt["config"])
