@@ -11,9 +11,13 @@ For the built-in `posevote synth` objects whose shape and texture are symmetric 
 A model vertex of the part is in view when, posed with the ground truth and projected with the
 frame's K, it lands on a pixel of the instance's visible mask whose depth is within --tolerance-mm
 of the vertex's. An instance shows the part when at least --min-vertices of its vertices are in
-view. Prints, per object, how many instances show it, over the split's ground truth.
+view. Prints, per object, how many instances show it, over the split's ground truth, and for the
+striped can the share of turns about its axis that stay within 0.1 d in ADD (the mean displacement
+of the model's vertices, θ in 0.5° steps, against 0.1 × models_info.json's diameter): how often a
+guess is right when the band is out of view.
 """
 import argparse
+import json
 import sys
 
 import numpy as np
@@ -72,6 +76,20 @@ def main():
         if not sel.any():
             sys.exit(f"error: {path}: no vertex of the {name} (is this a posevote synth dataset?)")
         parts[obj] = (name, v[sel] / 1000.0)  # metres
+        if obj == 6:
+            can_vertices = v
+
+    info_path = f"{args.dataset}/models/models_info.json"
+    try:
+        with open(info_path) as f:
+            diameter = float(json.load(f)["6"]["diameter"])
+    except (OSError, KeyError, ValueError) as e:
+        sys.exit(f"error: {info_path}: no diameter for object 6 ({e})")
+    turns = np.radians(np.arange(0.0, 360.0, 0.5))
+    within = 0
+    for t in turns:
+        R = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0.0, 0.0, 1.0]])
+        within += np.linalg.norm(can_vertices @ R.T - can_vertices, axis=1).mean() < 0.1 * diameter
 
     ds = posevote.BopDataset(args.dataset, args.split)
     shown = {obj: [] for obj in parts}
@@ -103,6 +121,8 @@ def main():
         k = int((counts >= args.min_vertices).sum())
         print(f"  obj {obj} ({parts[obj][0]}, {len(parts[obj][1])} vertices): {k} of {counts.size} instances "
               f"({100.0 * k / counts.size:.1f} %), median {int(np.median(counts))} vertices in view")
+    print(f"  obj 6: a turn about its axis is within 0.1 d (ADD) for {100.0 * within / len(turns):.1f} % of the angles "
+          f"(diameter {diameter:.1f} mm)")
 
 
 if __name__ == "__main__":
