@@ -2,11 +2,15 @@
 # DenseFusion, the same heads) scaled down to train on a 2-core CPU. What was scaled:
 #   - image 480×640 → 120×160 (the stage strides stay: ds3 15×20, up0 30×40 tokens);
 #   - points 12 800 → 2 048 (levels 2048/512/128/32, ds3 8 points, up0 32 points);
-#   - channel widths × 0.25 in both backbones and the DenseFusion convs;
+#   - channel widths × 0.25 in the image backbone and the DenseFusion convs; the point backbone
+#     keeps the reference's widths (width 1: its first layer has 8 channels, not 2) and takes its
+#     colours at 1/255 (color_scale), on the scale of the coordinates and normals: trained from
+#     scratch, a 2-channel first layer fed 0–255 colours saw colour and almost no shape
+#     (docs/training.md, "What limits learning");
 #   - DFTr dims 2048 → 128 (ds3) and 512 → 64 (up0), still 2 heads and 1 layer;
 #   - head hidden widths 1024/512/128 → 256/128/64;
 #   - num_classes 22 → 7 (background + the 6 built-in objects of `posevote synth`, ids 1–6).
-# 3.14 M parameters (12.6 MB fp32); one forward peaks at 0.27 GB resident (measured:
+# 4.26 M parameters (17.0 MB fp32); the peak resident memory of one forward: (measured
 # build/bin/network_benchmark --benchmark_filter=tiny, counters params_M and peak_rss_MiB).
 #   posevote check-config configs/dftr-tiny.yaml
 posevote: 1
@@ -24,7 +28,7 @@ predictor:
     num_points: 2048
     num_classes: 7           # background + posevote synth's objects 1–6
     rgb_backbone: {type: backbone/resnet34_psp, params: {width: 0.25}}
-    point_backbone: {type: backbone/randla, params: {width: 0.25}}
+    point_backbone: {type: backbone/randla, params: {width: 1.0, color_scale: 0.00392156862745098}}   # 1/255
     fusion:
       - {at: ds3, type: fusion/dftr, params: {dim: 128, heads: 2, layers: 1, variant: paper}}
       - {at: up0, type: fusion/dftr, params: {dim: 64, heads: 2, layers: 1, variant: paper}}
@@ -35,13 +39,14 @@ predictor:
 # data/synth-val (seed 3 000 000): docs/training.md.
 voter: {type: voter/wvwv, params: {top_k: 80, robust: {loss: huber, scale_m: 0.02}}}
 solver: {type: solver/kabsch}
-# Training recipe of the shipped model models/dftr-synth-tiny.pt (README and docs/training.md have
-# the exact commands): these 2 epochs on `posevote synth --seed 1` data (100 scenes × 10 frames,
-# 160×120), one learning-rate triangle, then `--resume --epochs 16` (the triangle stretched over
-# 16 epochs), then `--resume --epochs 24 --set train.max_lr=3e-4`, of which epoch 18 was best on
-# a validation split; 2 h 16 min of training on the shared 2-core machine.
+# Training recipe of the shipped model models/dftr-synth-tiny.pt (docs/training.md, "The shipped
+# model", has the exact commands): `posevote synth --seed 1` data (100 scenes × 10 frames,
+# 160×120), `posevote train --epochs 16` with canonical symmetric targets, BatchNorm
+# recalibration after every epoch and bf16 steps (three --set flags: bf16 needs AVX-512 BF16,
+# and float32 trains the same at 1.4× the time), one learning-rate triangle over the 16 epochs,
+# the checkpoint chosen on a validation split (seed 3 000 000).
 train:
-  epochs: 2
+  epochs: 16
   batch_size: 2
   seed: 1
   lr_cycles: 1
