@@ -10,7 +10,7 @@
 #   - DFTr dims 2048 → 128 (ds3) and 512 → 64 (up0), still 2 heads and 1 layer;
 #   - head hidden widths 1024/512/128 → 256/128/64;
 #   - num_classes 22 → 7 (background + the 6 built-in objects of `posevote synth`, ids 1–6).
-# 4.26 M parameters (17.0 MB fp32); the peak resident memory of one forward: (measured
+# 4.26 M parameters (17.0 MB fp32); one forward peaks at 276 MiB resident (measured:
 # build/bin/network_benchmark --benchmark_filter=tiny, counters params_M and peak_rss_MiB).
 #   posevote check-config configs/dftr-tiny.yaml
 posevote: 1
