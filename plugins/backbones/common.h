@@ -20,7 +20,7 @@ void AddWidthParam(config::OptionsSchema<Options>& schema, double Options::*memb
 // The `color_scale` param both backbones declare: the factor the cloud's colour rows (3–5, 0–255
 // as the references feed them) are multiplied by before the first layer. 1 (the default) is the
 // references' input; 1/255 puts the colours on the scale of the coordinates (m) and the unit
-// normals, so that the first layer's mix is not 100–400× dominated by colour (docs/training.md,
+// normals, so that the first layer's mix is not 40–220× dominated by colour (docs/training.md,
 // "What limits learning": the point branch's inputs).
 template <typename Options>
 void AddColorScaleParam(config::OptionsSchema<Options>& schema, double Options::*member) {
