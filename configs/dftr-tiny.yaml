@@ -44,7 +44,8 @@ solver: {type: solver/kabsch}
 # 160×120), `posevote train --epochs 16` with canonical symmetric targets, BatchNorm
 # recalibration after every epoch and bf16 steps (three --set flags: bf16 needs AVX-512 BF16,
 # and float32 trains the same at 1.4× the time), one learning-rate triangle over the 16 epochs,
-# the checkpoint chosen on a validation split (seed 3 000 000).
+# then `--resume --epochs 24 --set train.max_lr=3e-4` (the rate only falls from there); epoch 24,
+# chosen on a validation split (seed 3 000 000); 122 min of training on the 2-core machine.
 train:
   epochs: 16
   batch_size: 2
