@@ -83,7 +83,7 @@ def main():
         if backbone.get("type") != "backbone/randla" or "point_backbone.fc0.conv.weight" not in tensors:
             sys.exit(f"error: {path}: point_backbone is {backbone.get('type')}, expected backbone/randla with fc0")
         scale = float(backbone.get("params", {}).get("color_scale", 1.0))
-        w = tensors["point_backbone.fc0.conv.weight"].reshape(tensors["point_backbone.fc0.conv.weight"].shape[0], 9)
+        w = tensors["point_backbone.fc0.conv.weight"].reshape(-1, 9)
         sigma = np.concatenate([xyz_sd, rgb_sd * scale, np.full(3, 1 / math.sqrt(3))])
         contrib = np.abs(w.double().numpy()) * sigma[None, :]
         print(f"{path} (color_scale {scale:g}): fc0 share per channel, xyz / rgb / normal")
